@@ -1,0 +1,49 @@
+"""Every error loadersim raises on purpose derives from LoaderSimError."""
+
+from __future__ import annotations
+
+
+class LoaderSimError(Exception):
+    """Base class of loadersim's errors."""
+
+
+class ModelError(LoaderSimError):
+    """The MJCF model lacks a site, joint or actuator loadersim needs, or is inconsistent."""
+
+
+class WorkspaceError(LoaderSimError):
+    """A pose lies outside the machine's workspace (stroke, stop or no assembly).
+
+    Attributes:
+        limit: Name of the limit that is broken, e.g. ``"lift stroke max"``.
+        excess: By how much it is broken, in the limit's unit ([m] or [rad]).
+    """
+
+    def __init__(self, message: str, limit: str = "", excess: float = float("nan")):
+        super().__init__(message)
+        self.limit = limit
+        self.excess = excess
+
+
+class UnreachableTrajectoryError(WorkspaceError):
+    """A target trajectory leaves the workspace somewhere along its path."""
+
+
+class SimulationError(LoaderSimError):
+    """MuJoCo raised a warning (e.g. a diverged step, which it silently resets)."""
+
+
+class ScenarioError(LoaderSimError):
+    """A scenario or sweep file has an unknown key, a bad value or is missing."""
+
+
+class SettingsError(LoaderSimError, ValueError):
+    """A settings dataclass was built with an invalid value."""
+
+
+class ControllerNotFound(LoaderSimError):
+    """No controller is registered under the requested name."""
+
+
+class InfeasibleConstraintsError(SettingsError):
+    """A constraint set admits no input (e.g. u_min > u_max or a rate box excluding zero)."""

@@ -1,0 +1,281 @@
+"""The loader's geometry: pins in body frames, assembly branches and limits.
+
+Conventions (SPEC §1, GEOMETRY.md): the paper's x forward, y up; MuJoCo's x-z plane. Body frames:
+front frame at s_v = 0 with origin on the ground under O2; boom = origin O2, x along O2→O3;
+rocker = origin O4, x along O4→O5; bucket = origin O3, x along O3→P; local y = x turned +90°.
+
+The geometry comes either from the compiled MJCF model (`from_model`, the single source of truth
+at run time) or from the geometry table that generates the model (`from_table`, used only by the
+model generator and by the test that the two agree).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from loadersim.exceptions import ModelError, SettingsError
+
+Vec = tuple[float, float]
+
+PIN_NAMES = ("O2", "A0", "B0", "A1", "O4", "O3", "O5", "B1", "O6", "P")
+"""Sites every loader model must carry, named after the paper's points (Fig. 2)."""
+
+ACTUATOR_NAMES = ("vehicle", "lift", "tilt")
+"""Actuators (and their joints) every loader model must carry, in drive-space order."""
+
+BETA_NUMERIC = "loadersim_bucket_floor_angle"
+"""Name of the MJCF custom numeric holding β, the bucket-floor angle to O3→P [rad]."""
+
+BUCKET_JOINT = "bucket"
+ROCKER_JOINT = "rocker"
+
+
+@dataclass(frozen=True)
+class Pins:
+    """Pin coordinates in their body frames [m] and the bucket-floor angle β [rad].
+
+    Frame pins O2, A0, B0 are in the front-frame system at s_v = 0; A1, O4, O3 in the boom
+    frame; O5, B1 in the rocker frame; O6, P in the bucket frame. By the frame conventions
+    O3 = (l2, 0), O5 = (|O4O5|, 0) and P = (l3, 0).
+    """
+
+    O2: Vec
+    A0: Vec
+    B0: Vec
+    A1: Vec
+    O4: Vec
+    O3: Vec
+    O5: Vec
+    B1: Vec
+    O6: Vec
+    P: Vec
+    link_length: float
+    beta: float
+
+    def __post_init__(self) -> None:
+        for name in ("O3", "O5", "P"):
+            x, y = getattr(self, name)
+            if abs(y) > 1e-9 or x <= 0:
+                raise SettingsError(f"pin {name} must lie on its body's +x axis, got ({x}, {y})")
+        if self.link_length <= 0:
+            raise SettingsError(f"link length must be positive, got {self.link_length}")
+
+    @property
+    def l1(self) -> float:
+        """Height of O2 over the ground [m]."""
+        return self.O2[1]
+
+    @property
+    def l2(self) -> float:
+        """Boom length |O2O3| [m]."""
+        return self.O3[0]
+
+    @property
+    def l3(self) -> float:
+        """Bucket length |O3P| [m]."""
+        return self.P[0]
+
+
+@dataclass(frozen=True)
+class Branches:
+    """Assembly branch of each triangle: +1 when the point lies left of the directed line.
+
+    Attributes:
+        lift: side of A1 from A0→O2.
+        tilt: side of B1 from B0→O4.
+        link_inverse: side of O5 from O4→O6 (bucket angle → rocker angle).
+        link_forward: side of O6 from O3→O5 (rocker angle → bucket angle).
+    """
+
+    lift: int
+    tilt: int
+    link_inverse: int
+    link_forward: int
+
+    def __post_init__(self) -> None:
+        for name in ("lift", "tilt", "link_inverse", "link_forward"):
+            if getattr(self, name) not in (-1, 1):
+                raise SettingsError(f"branch {name} must be +1 or -1, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A closed interval [lo, hi] in the unit of its quantity."""
+
+    lo: float
+    hi: float
+
+    def __post_init__(self) -> None:
+        if not self.lo < self.hi:
+            raise SettingsError(f"interval needs lo < hi, got [{self.lo}, {self.hi}]")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Strokes [m] and stops [rad] of the working mechanism.
+
+    Attributes:
+        lift: lift-cylinder length l_l range (the stroke) [m].
+        tilt: tilt-cylinder length l_t range [m].
+        bucket: bucket angle on the boom θ3 (dump stop, roll-back stop) [rad].
+        rocker: rocker angle relative to the boom (rocker x-axis angle − θ2) [rad].
+    """
+
+    lift: Interval
+    tilt: Interval
+    bucket: Interval
+    rocker: Interval
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Everything the analytic kinematics needs to know about one loader."""
+
+    pins: Pins
+    branches: Branches
+    limits: Limits
+    name: str = "loader"
+
+    @classmethod
+    def from_table(cls, path: str | Path) -> "Geometry":
+        """Reads a geometry table in the format of `models/loader_geometry.toml`."""
+        table = tomllib.loads(Path(path).read_text())
+        t = lambda v: (float(v[0]), float(v[1]))  # noqa: E731
+        pins = Pins(
+            O2=t(table["frame"]["O2"]), A0=t(table["frame"]["A0"]), B0=t(table["frame"]["B0"]),
+            A1=t(table["boom"]["A1"]), O4=t(table["boom"]["O4"]), O3=t(table["boom"]["O3"]),
+            O5=t(table["rocker"]["O5"]), B1=t(table["rocker"]["B1"]),
+            O6=t(table["bucket"]["O6"]), P=t(table["bucket"]["P"]),
+            link_length=float(table["link"]["l5"]),
+            beta=math.radians(table["bucket"]["beta_bottom_deg"]),
+        )
+        b = table["branches"]
+        branches = Branches(
+            lift=b["A1_side_of_A0_O2"], tilt=b["B1_side_of_B0_O4"],
+            link_inverse=b["O5_side_of_O4_O6"], link_forward=b["O6_side_of_O3_O5"],
+        )
+        cyl, stops = table["cylinders"], table["stops"]
+        limits = Limits(
+            lift=Interval(cyl["lift"]["L_min"], cyl["lift"]["L_max"]),
+            tilt=Interval(cyl["tilt"]["L_min"], cyl["tilt"]["L_max"]),
+            bucket=Interval(math.radians(stops["th3_min_deg"]), math.radians(stops["th3_max_deg"])),
+            rocker=Interval(*(math.radians(v) for v in stops["rocker_rel_boom_deg"])),
+        )
+        return cls(pins=pins, branches=branches, limits=limits, name=table["meta"]["name"])
+
+    @classmethod
+    def from_model(cls, model) -> "Geometry":
+        """Reads the pins from a compiled `mujoco.MjModel` at its reference pose.
+
+        The reference pose is the `home` keyframe (qpos0 when there is none). Pins are taken
+        from the world positions of the named sites and expressed in the body frames of SPEC §1,
+        so the MJCF may orient its bodies any way it likes. Branches are the sides the pins lie
+        on at the reference pose; limits are the joint ranges of the named joints.
+        """
+        import mujoco
+
+        _require_names(model)
+        data = mujoco.MjData(model)
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        if key >= 0:
+            mujoco.mj_resetDataKeyframe(model, data, key)
+        mujoco.mj_kinematics(model, data)
+
+        def world(name: str) -> np.ndarray:
+            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+            return data.site_xpos[sid][[0, 2]].copy()
+
+        w = {name: world(name) for name in PIN_NAMES}
+        s_v = data.qpos[model.jnt_qposadr[_joint_id(model, "vehicle")]]
+        shift = np.array([s_v, 0.0])
+
+        def local(origin: str, axis_to: str, name: str) -> Vec:
+            ex = w[axis_to] - w[origin]
+            ex = ex / np.linalg.norm(ex)
+            ey = np.array([-ex[1], ex[0]])
+            d = w[name] - w[origin]
+            return (float(d @ ex), 0.0 if name == axis_to else float(d @ ey))
+
+        beta_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, BETA_NUMERIC)
+        if beta_id < 0:
+            raise ModelError(f"model has no custom numeric '{BETA_NUMERIC}' (β [rad])")
+        pins = Pins(
+            O2=_vec(w["O2"] - shift), A0=_vec(w["A0"] - shift), B0=_vec(w["B0"] - shift),
+            A1=local("O2", "O3", "A1"), O4=local("O2", "O3", "O4"), O3=local("O2", "O3", "O3"),
+            O5=local("O4", "O5", "O5"), B1=local("O4", "O5", "B1"),
+            O6=local("O3", "P", "O6"), P=local("O3", "P", "P"),
+            link_length=float(np.linalg.norm(w["O6"] - w["O5"])),
+            beta=float(model.numeric_data[model.numeric_adr[beta_id]]),
+        )
+        branches = Branches(
+            lift=side_of(w["A1"], w["A0"], w["O2"]), tilt=side_of(w["B1"], w["B0"], w["O4"]),
+            link_inverse=side_of(w["O5"], w["O4"], w["O6"]),
+            link_forward=side_of(w["O6"], w["O3"], w["O5"]),
+        )
+        th2 = _angle(w["O3"] - w["O2"])
+        th3_ref = _angle(w["P"] - w["O3"]) - th2
+        rocker_ref = _angle(w["O5"] - w["O4"]) - th2
+        limits = Limits(
+            lift=_joint_range(model, "lift"), tilt=_joint_range(model, "tilt"),
+            bucket=_hinge_range(model, data, BUCKET_JOINT, th3_ref),
+            rocker=_hinge_range(model, data, ROCKER_JOINT, rocker_ref),
+        )
+        return cls(pins=pins, branches=branches, limits=limits)
+
+
+def side_of(point, start, end) -> int:
+    """+1 when `point` lies left of the directed line start→end, −1 otherwise."""
+    d, p = np.asarray(end) - np.asarray(start), np.asarray(point) - np.asarray(start)
+    return 1 if d[0] * p[1] - d[1] * p[0] > 0 else -1
+
+
+def _vec(a) -> Vec:
+    return (float(a[0]), float(a[1]))
+
+
+def _angle(v) -> float:
+    return float(math.atan2(v[1], v[0]))
+
+
+def _joint_id(model, name: str) -> int:
+    import mujoco
+
+    jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+    if jid < 0:
+        raise ModelError(f"model has no joint '{name}'")
+    return jid
+
+
+def _joint_range(model, name: str) -> Interval:
+    jid = _joint_id(model, name)
+    if not model.jnt_limited[jid]:
+        raise ModelError(f"joint '{name}' needs a range (the stroke or stop)")
+    return Interval(float(model.jnt_range[jid][0]), float(model.jnt_range[jid][1]))
+
+
+def _hinge_range(model, data, name: str, angle_at_reference: float) -> Interval:
+    """Converts a hinge range to the paper's counter-clockwise angle [rad]."""
+    jid = _joint_id(model, name)
+    raw = _joint_range(model, name)
+    sign = -float(np.sign(model.jnt_axis[jid][1]))  # axis -y turns x toward +z (CCW)
+    q_ref = float(data.qpos[model.jnt_qposadr[jid]])
+    lo, hi = sorted(angle_at_reference + sign * (v - q_ref) for v in (raw.lo, raw.hi))
+    return Interval(lo, hi)
+
+
+def _require_names(model) -> None:
+    import mujoco
+
+    missing = [n for n in PIN_NAMES if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) < 0]
+    if missing:
+        raise ModelError(f"model lacks the pin sites {missing}; required: {list(PIN_NAMES)}")
+    acts = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
+    if tuple(acts[:3]) != ACTUATOR_NAMES:
+        raise ModelError(f"model actuators are {acts}; required first, in order: {list(ACTUATOR_NAMES)}")
+    for name in (*ACTUATOR_NAMES, BUCKET_JOINT, ROCKER_JOINT):
+        _joint_id(model, name)

@@ -1,0 +1,273 @@
+"""Analytic kinematics of the Z-bar loader: drive ↔ joint ↔ task space (SPEC §2, Eqs. 4–16).
+
+One implementation serves numeric and CasADi symbolic use: the maths is written once against a
+small table of operations (`NUMPY`, `CASADI`). Each triangle of Eqs. 11–15 is one circle
+intersection on the branch that the geometry names.
+
+Spaces: drive q = (s_v [m], l_l [m], l_t [m]); joint (s_v [m], θ2 [rad], θ3 [rad]); task
+ξ = (x_P [m], y_P [m], θ_P [rad]) with θ_P the bucket-floor angle, 0 = flat, + = rolled back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import casadi as ca
+import numpy as np
+
+from loadersim.exceptions import WorkspaceError
+from loadersim.geometry import Geometry, Interval
+
+
+@dataclass(frozen=True)
+class Ops:
+    """The elementary functions the kinematics is written in."""
+
+    sqrt: Callable
+    sin: Callable
+    cos: Callable
+    atan2: Callable
+    asin: Callable
+
+
+NUMPY = Ops(np.sqrt, np.sin, np.cos, np.arctan2, np.arcsin)
+CASADI = Ops(ca.sqrt, ca.sin, ca.cos, ca.atan2, ca.asin)
+
+Point = tuple[Any, Any]
+
+
+def _rotate(ops: Ops, angle, p: Point) -> Point:
+    c, s = ops.cos(angle), ops.sin(angle)
+    return (c * p[0] - s * p[1], s * p[0] + c * p[1])
+
+
+def _add(a: Point, b: Point) -> Point:
+    return (a[0] + b[0], a[1] + b[1])
+
+
+def _sub(a: Point, b: Point) -> Point:
+    return (a[0] - b[0], a[1] - b[1])
+
+
+def _norm(ops: Ops, a: Point):
+    return ops.sqrt(a[0] ** 2 + a[1] ** 2)
+
+
+def _angle_from(ops: Ops, local: Point, world: Point):
+    """Rotation [rad] that turns the body-frame vector `local` onto `world`, in (−π, π]."""
+    cross = local[0] * world[1] - local[1] * world[0]
+    dot = local[0] * world[0] + local[1] * world[1]
+    return ops.atan2(cross, dot)
+
+
+@dataclass
+class _Triangle:
+    """A circle intersection and what is needed to check that it assembles."""
+
+    name: str
+    d: Any  # distance of the centres [m]
+    r1: float
+    r2: Any
+    h2: Any  # squared half-chord; < 0 means the triangle does not close
+
+
+def _intersect(ops: Ops, name: str, c1: Point, r1, c2: Point, r2, side: int, log: list):
+    """Point at distance r1 from c1 and r2 from c2, on `side` of c1→c2 (+1 = left) [m]."""
+    dx, dy = c2[0] - c1[0], c2[1] - c1[1]
+    d2 = dx * dx + dy * dy
+    d = ops.sqrt(d2)
+    a = (r1 * r1 - r2 * r2 + d2) / (2 * d)
+    h2 = r1 * r1 - a * a
+    log.append(_Triangle(name, d, r1, r2, h2))
+    h = ops.sqrt(h2 * (h2 > 0)) if ops is NUMPY else ops.sqrt(h2)
+    ex, ey = dx / d, dy / d
+    return (c1[0] + a * ex - side * h * ey, c1[1] + a * ey + side * h * ex)
+
+
+def drive_to_points(geometry: Geometry, q, ops: Ops = NUMPY, log: list | None = None) -> dict:
+    """Assembles the linkage from drive coordinates (Eqs. 11–15 forward, then Eq. 4).
+
+    Returns the world position of every pin [m] and the angles th2, th3, rocker (relative to
+    the boom), th_abs (O3→P) and theta_P [rad].
+    """
+    g, b, log = geometry.pins, geometry.branches, [] if log is None else log
+    s_v, l_l, l_t = q[0], q[1], q[2]
+    O2, A0, B0 = ((p[0] + s_v, p[1]) for p in (g.O2, g.A0, g.B0))
+    A1 = _intersect(ops, "lift triangle O2-A0-A1", A0, l_l, O2, math.hypot(*g.A1), b.lift, log)
+    th2 = _angle_from(ops, g.A1, _sub(A1, O2))  # Eq. 11
+    O4, O3 = _add(O2, _rotate(ops, th2, g.O4)), _add(O2, _rotate(ops, th2, g.O3))
+    B1 = _intersect(ops, "tilt triangle O4-B0-B1", B0, l_t, O4, math.hypot(*g.B1), b.tilt, log)
+    phi = _angle_from(ops, g.B1, _sub(B1, O4))  # Eqs. 12-13
+    O5 = _add(O4, _rotate(ops, phi, g.O5))
+    O6 = _intersect(ops, "four-bar O3-O5-O6", O3, math.hypot(*g.O6), O5, g.link_length,
+                    b.link_forward, log)
+    th_abs = _angle_from(ops, g.O6, _sub(O6, O3))  # Eqs. 14-15
+    P = _add(O3, _rotate(ops, th_abs, g.P))
+    return dict(O2=O2, A0=A0, B0=B0, A1=A1, O4=O4, O3=O3, B1=B1, O5=O5, O6=O6, P=P,
+                th2=th2, th3=th_abs - th2, rocker=phi - th2, th_abs=th_abs,
+                theta_P=th_abs + g.beta, s_v=s_v, l_l=l_l, l_t=l_t)
+
+
+def task_to_points(geometry: Geometry, xi, ops: Ops = NUMPY, log: list | None = None) -> dict:
+    """Inverse map: tip pose → linkage (Eq. 6, then the triangles of Eqs. 11–15 backwards)."""
+    g, b, log = geometry.pins, geometry.branches, [] if log is None else log
+    x_P, y_P, theta_P = xi[0], xi[1], xi[2]
+    th_abs = theta_P - g.beta
+    P = (x_P, y_P)
+    O3 = _sub(P, _rotate(ops, th_abs, g.P))
+    sin_th2 = (O3[1] - g.O2[1]) / g.l2
+    log.append(("boom reach |y_O3 - l1| / l2", sin_th2))
+    clipped = np.clip(sin_th2, -1.0, 1.0) if ops is NUMPY else sin_th2
+    th2 = ops.asin(clipped)  # Eq. 6, θ2 ∈ (−π/2, π/2)
+    s_v = O3[0] - g.O2[0] - g.l2 * ops.cos(th2)
+    O2 = (g.O2[0] + s_v, g.O2[1])
+    A0, B0 = (g.A0[0] + s_v, g.A0[1]), (g.B0[0] + s_v, g.B0[1])
+    A1, O4 = _add(O2, _rotate(ops, th2, g.A1)), _add(O2, _rotate(ops, th2, g.O4))
+    O6 = _add(O3, _rotate(ops, th_abs, g.O6))
+    O5 = _intersect(ops, "four-bar O4-O5-O6", O4, g.O5[0], O6, g.link_length,
+                    b.link_inverse, log)
+    phi = _angle_from(ops, g.O5, _sub(O5, O4))
+    B1 = _add(O4, _rotate(ops, phi, g.B1))
+    l_l, l_t = _norm(ops, _sub(A1, A0)), _norm(ops, _sub(B1, B0))
+    return dict(O2=O2, A0=A0, B0=B0, A1=A1, O4=O4, O3=O3, B1=B1, O5=O5, O6=O6, P=P,
+                th2=th2, th3=th_abs - th2, rocker=phi - th2, th_abs=th_abs,
+                theta_P=theta_P, s_v=s_v, l_l=l_l, l_t=l_t)
+
+
+def joint_to_task(geometry: Geometry, joint, ops: Ops = NUMPY):
+    """Eq. 4: (s_v [m], θ2 [rad], θ3 [rad]) → ξ = (x_P, y_P, θ_P)."""
+    g = geometry.pins
+    s_v, th2, th3 = joint[0], joint[1], joint[2]
+    th_abs = th2 + th3
+    return (s_v + g.O2[0] + g.l2 * ops.cos(th2) + g.l3 * ops.cos(th_abs),
+            g.l1 + g.l2 * ops.sin(th2) + g.l3 * ops.sin(th_abs), th_abs + g.beta)
+
+
+class Kinematics:
+    """Φk and Φk⁻¹ of one loader, numeric with workspace checks, and symbolic for CasADi.
+
+    Args:
+        geometry: pins, branches and limits, normally `Geometry.from_model(model)`.
+    """
+
+    def __init__(self, geometry: Geometry):
+        self.geometry = geometry
+        q = ca.SX.sym("q", 3)
+        xi = ca.SX.sym("xi", 3)
+        fwd = self.forward_expr(q)
+        inv = self.inverse_expr(xi)
+        self._jacobian = ca.Function("J", [q], [ca.jacobian(fwd, q)])  # Eq. 16, velocity level
+        self._inverse_jacobian = ca.Function("Jinv", [xi], [ca.jacobian(inv, xi)])
+
+    # ---- symbolic -------------------------------------------------------------------------
+    def forward_expr(self, q) -> ca.SX:
+        """ξ = Φk(q) as a CasADi expression of a 3-vector q (Eq. 16)."""
+        p = drive_to_points(self.geometry, [q[0], q[1], q[2]], CASADI)
+        return ca.vertcat(p["P"][0], p["P"][1], p["theta_P"])
+
+    def inverse_expr(self, xi) -> ca.SX:
+        """q = Φk⁻¹(ξ) as a CasADi expression (Eq. 16)."""
+        p = task_to_points(self.geometry, [xi[0], xi[1], xi[2]], CASADI)
+        return ca.vertcat(p["s_v"], p["l_l"], p["l_t"])
+
+    # ---- numeric, position level ----------------------------------------------------------
+    def forward(self, q, check: bool = True) -> np.ndarray:
+        """Tip pose ξ = Φk(q) [m, m, rad]; q may be (3,) or (3, n).
+
+        Raises:
+            WorkspaceError: q outside a stroke, a stop broken or no assembly (with `check`).
+        """
+        p = self.drive_points(q, check)
+        return np.array([p["P"][0], p["P"][1], p["theta_P"]], dtype=float)
+
+    def inverse(self, xi, check: bool = True) -> np.ndarray:
+        """Drive coordinates q = Φk⁻¹(ξ) [m]; ξ may be (3,) or (3, n)."""
+        p = self.task_points(xi, check)
+        return np.array([p["s_v"], p["l_l"], p["l_t"]], dtype=float)
+
+    def joint_to_drive(self, joint, check: bool = True) -> np.ndarray:
+        """Drive coordinates [m] of joint coordinates (s_v [m], θ2 [rad], θ3 [rad])."""
+        return self.inverse(np.array(joint_to_task(self.geometry, np.asarray(joint, float))), check)
+
+    def drive_points(self, q, check: bool = True) -> dict:
+        """All pins and angles of the linkage assembled at drive coordinates q."""
+        q = np.asarray(q, dtype=float)
+        log: list = []
+        with np.errstate(invalid="ignore"):
+            p = drive_to_points(self.geometry, q, NUMPY, log)
+        if check:
+            lim = self.geometry.limits
+            _check_interval("lift stroke", q[1], lim.lift, "m")
+            _check_interval("tilt stroke", q[2], lim.tilt, "m")
+            _check_log(log)
+            _check_interval("bucket stop th3", p["th3"], lim.bucket, "rad")
+            _check_interval("rocker range", p["rocker"], lim.rocker, "rad")
+        return p
+
+    def task_points(self, xi, check: bool = True) -> dict:
+        """All pins and angles of the linkage with its tip at pose ξ."""
+        xi = np.asarray(xi, dtype=float)
+        log: list = []
+        with np.errstate(invalid="ignore"):
+            p = task_to_points(self.geometry, xi, NUMPY, log)
+        if check:
+            lim = self.geometry.limits
+            _check_log(log)
+            _check_interval("bucket stop th3", p["th3"], lim.bucket, "rad")
+            _check_interval("rocker range", p["rocker"], lim.rocker, "rad")
+            _check_interval("lift stroke", p["l_l"], lim.lift, "m")
+            _check_interval("tilt stroke", p["l_t"], lim.tilt, "m")
+        return p
+
+    # ---- numeric, velocity level ----------------------------------------------------------
+    def jacobian(self, q) -> np.ndarray:
+        """∂ξ/∂q at q, shape (3, 3) (Eq. 16 at velocity level)."""
+        return np.array(self._jacobian(np.asarray(q, dtype=float)))
+
+    def forward_velocity(self, q, q_dot) -> np.ndarray:
+        """Tip velocity ξ̇ = J(q) q̇ [m/s, m/s, rad/s]."""
+        return self.jacobian(q) @ np.asarray(q_dot, dtype=float)
+
+    def inverse_velocity(self, xi, xi_dot) -> np.ndarray:
+        """Drive rates q̇ = ∂Φk⁻¹/∂ξ · ξ̇ [m/s] that move the tip at ξ̇."""
+        return np.array(self._inverse_jacobian(np.asarray(xi, dtype=float))) @ np.asarray(xi_dot)
+
+
+def _check_interval(name: str, value, interval: Interval, unit: str) -> None:
+    value = np.atleast_1d(value)
+    if np.any(np.isnan(value)):
+        return  # an assembly failure was reported before this
+    hi, lo = float(np.max(value)), float(np.min(value))
+    scale = math.degrees(1) if unit == "rad" else 1.0
+    shown = "deg" if unit == "rad" else unit
+    if hi > interval.hi + 1e-9:
+        raise WorkspaceError(
+            f"{name} max exceeded by {(hi - interval.hi) * scale:.4g} {shown} "
+            f"(value {hi * scale:.4f}, limit {interval.hi * scale:.4f})",
+            f"{name} max", hi - interval.hi)
+    if lo < interval.lo - 1e-9:
+        raise WorkspaceError(
+            f"{name} min exceeded by {(interval.lo - lo) * scale:.4g} {shown} "
+            f"(value {lo * scale:.4f}, limit {interval.lo * scale:.4f})",
+            f"{name} min", interval.lo - lo)
+
+
+def _check_log(log: list) -> None:
+    for entry in log:
+        if isinstance(entry, tuple):  # the boom reach of Eq. 6
+            name, ratio = entry
+            worst = float(np.max(np.abs(ratio)))
+            if worst > 1.0:
+                raise WorkspaceError(f"no assembly: {name} = {worst:.4f} > 1", name, worst - 1.0)
+            continue
+        h2 = np.atleast_1d(entry.h2)
+        if np.any(~(h2 >= 0)):
+            i = int(np.argmin(np.where(np.isnan(h2), -np.inf, h2)))
+            d = float(np.atleast_1d(entry.d)[i])
+            r2 = float(np.atleast_1d(entry.r2 * np.ones_like(h2))[i])
+            gap = max(d - (entry.r1 + r2), abs(entry.r1 - r2) - d)
+            raise WorkspaceError(
+                f"no assembly: {entry.name} does not close by {gap * 1000:.1f} mm",
+                entry.name, gap)

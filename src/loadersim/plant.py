@@ -1,0 +1,181 @@
+"""The simulated machine: MuJoCo steps the loader while a velocity command is held (ZOH).
+
+The plant is what a real controller would talk to: it takes a drive-space velocity command
+u = (ṡ_v, l̇_l, l̇_t) [m/s], holds it for one control period, and returns a `Measurement`.
+Any MuJoCo warning raises `SimulationError`, since MuJoCo silently resets a diverged state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from loadersim.exceptions import ModelError, SettingsError, SimulationError
+from loadersim.geometry import ACTUATOR_NAMES, BUCKET_JOINT, Geometry
+from loadersim.kinematics import Kinematics
+from loadersim.paths import default_model_path
+
+STOP_TOLERANCE_M = 0.5e-3
+"""A cylinder within this distance of a stroke end counts as at its stop [m]."""
+STOP_TOLERANCE_RAD = math.radians(0.05)
+"""The bucket within this angle of a stop counts as at it [rad]."""
+
+STOP_NAMES = ("lift_min", "lift_max", "tilt_min", "tilt_max", "bucket_dump", "bucket_rollback")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the plant reports after each control period.
+
+    Attributes:
+        t: simulated time [s].
+        xi: tip pose (x_P [m], y_P [m], θ_P [rad]) measured from the model's sites.
+        q: drive coordinates (s_v, l_l, l_t) [m] measured from the joints.
+        loop_opening: largest gap of a closed loop (pin equality) [m].
+        cylinder_force: axial force of the lift and tilt cylinders [N], + = pushing.
+        stops: names of the strokes or bucket stops the machine sits at (see STOP_NAMES).
+    """
+
+    t: float
+    xi: np.ndarray
+    q: np.ndarray
+    loop_opening: float
+    cylinder_force: np.ndarray
+    stops: tuple[str, ...]
+
+
+class Plant:
+    """MuJoCo model of the loader, stepped under a zero-order-hold velocity command.
+
+    Args:
+        model_path: MJCF file with the sites and actuators of `loadersim.geometry`.
+        control_period: T, how long one command is held [s]; a multiple of the physics step.
+    """
+
+    def __init__(self, model_path: str | Path | None = None, control_period: float = 0.05):
+        self.model_path = Path(model_path) if model_path else default_model_path()
+        if not self.model_path.is_file():
+            raise ModelError(f"model file not found: {self.model_path}")
+        self.model = mujoco.MjModel.from_xml_path(str(self.model_path))
+        self.data = mujoco.MjData(self.model)
+        self.geometry = Geometry.from_model(self.model)
+        self.kinematics = Kinematics(self.geometry)
+        steps = control_period / self.model.opt.timestep
+        if control_period <= 0 or abs(steps - round(steps)) > 1e-9:
+            raise SettingsError(f"control period {control_period} s must be a positive multiple "
+                                f"of the physics step {self.model.opt.timestep} s")
+        self.control_period = control_period
+        self._nstep = int(round(steps))
+        m = self.model
+        name2id = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
+        self._drive_qpos = [m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ACTUATOR_NAMES]
+        self._bucket_qpos = m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)]
+        self._site = {n: name2id(mujoco.mjtObj.mjOBJ_SITE, n) for n in ("O3", "P", "A0", "A1", "B0", "B1")}
+        self._home = name2id(mujoco.mjtObj.mjOBJ_KEY, "home")
+        if self._home < 0:
+            raise ModelError(f"{self.model_path} has no 'home' keyframe")
+        self._loops = [i for i in range(m.neq) if m.eq_type[i] == mujoco.mjtEq.mjEQ_CONNECT
+                       and m.eq_objtype[i] == mujoco.mjtObj.mjOBJ_SITE]
+        self._lift_eq = self._loop_to(self._site["A1"])
+        self._tilt_eq = self._loop_to(self._site["B1"])
+        bucket_jid = name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)
+        self._bucket_sign = -float(np.sign(m.jnt_axis[bucket_jid][1]))
+        self.reset()
+
+    def _loop_to(self, site: int) -> int:
+        for i in self._loops:
+            if site in (self.model.eq_obj1id[i], self.model.eq_obj2id[i]):
+                return i
+        raise ModelError(f"no site connect equality closes the loop at site "
+                         f"'{mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_SITE, site)}'")
+
+    @property
+    def timestep(self) -> float:
+        """Physics step [s]."""
+        return float(self.model.opt.timestep)
+
+    def reset(self) -> Measurement:
+        """Puts the machine at rest in its `home` keyframe (the flat dig pose) at t = 0."""
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
+        mujoco.mj_forward(self.model, self.data)
+        self._bucket_ref = float(self.data.qpos[self._bucket_qpos])
+        self._th3_ref = float(self.kinematics.drive_points(self._q(), check=False)["th3"])
+        return self.measure()
+
+    def step(self, command) -> Measurement:
+        """Holds the velocity command u [m/s] for one control period and measures.
+
+        Raises:
+            SimulationError: MuJoCo warned (diverged step, bad control, ...) during the period.
+        """
+        u = np.asarray(command, dtype=float)
+        if u.shape != (3,) or not np.all(np.isfinite(u)):
+            raise SimulationError(f"command must be 3 finite velocities [m/s], got {command!r}")
+        self.data.ctrl[:3] = u
+        mujoco.mj_step(self.model, self.data, self._nstep)
+        mujoco.mj_forward(self.model, self.data)  # site positions at the end of the period
+        self._check_warnings()
+        return self.measure()
+
+    def run_bare(self, duration: float) -> None:
+        """Steps with zero command for `duration` [s] with no measurement (benchmark baseline)."""
+        self.data.ctrl[:3] = 0.0
+        mujoco.mj_step(self.model, self.data, int(round(duration / self.timestep)))
+        self._check_warnings()
+
+    def _q(self) -> np.ndarray:
+        return self.data.qpos[self._drive_qpos].copy()
+
+    def _check_warnings(self) -> None:
+        for kind in mujoco.mjtWarning.__members__.values():
+            if kind == mujoco.mjtWarning.mjNWARNING:
+                continue
+            w = self.data.warning[kind]
+            if w.number > 0:
+                raise SimulationError(f"MuJoCo warning {kind.name} ({w.number}x, info {w.lastinfo}) "
+                                      f"by t = {self.data.time:.3f} s: the state is not trustworthy")
+
+    def measure(self) -> Measurement:
+        """Reads the measurement of the current state (no stepping)."""
+        d, s, beta = self.data, self._site, self.geometry.pins.beta
+        tip, hinge = d.site_xpos[s["P"]][[0, 2]], d.site_xpos[s["O3"]][[0, 2]]
+        theta_P = math.atan2(tip[1] - hinge[1], tip[0] - hinge[0]) + beta
+        q = self._q()
+        return Measurement(
+            t=float(d.time), xi=np.array([tip[0], tip[1], theta_P]), q=q,
+            loop_opening=self._loop_opening(),
+            cylinder_force=np.array([self._axial_force(self._lift_eq, "A0", "A1"),
+                                     self._axial_force(self._tilt_eq, "B0", "B1")]),
+            stops=self._stops(q))
+
+    def _loop_opening(self) -> float:
+        m, d = self.model, self.data
+        gaps = [np.linalg.norm(d.site_xpos[m.eq_obj1id[i]] - d.site_xpos[m.eq_obj2id[i]])
+                for i in self._loops]
+        return float(max(gaps, default=0.0))
+
+    def _axial_force(self, eq: int, base: str, eye: str) -> float:
+        """Pushing force of a cylinder [N], from its loop-closure constraint rows."""
+        d = self.data
+        rows = np.flatnonzero((d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == eq))
+        if rows.size < 3:
+            return float("nan")
+        force_on_obj1 = d.efc_force[rows[:3]]
+        axis = d.site_xpos[self._site[eye]] - d.site_xpos[self._site[base]]
+        axis /= np.linalg.norm(axis)
+        rod_is_obj1 = self.model.eq_obj2id[eq] == self._site[eye]
+        on_rod = force_on_obj1 if rod_is_obj1 else -force_on_obj1
+        return float(-on_rod @ axis)  # the load presses the rod back into the barrel
+
+    def _stops(self, q: np.ndarray) -> tuple[str, ...]:
+        lim = self.geometry.limits
+        th3 = self._th3_ref + self._bucket_sign * (self.data.qpos[self._bucket_qpos] - self._bucket_ref)
+        tol_m, tol_r = STOP_TOLERANCE_M, STOP_TOLERANCE_RAD
+        flags = (q[1] <= lim.lift.lo + tol_m, q[1] >= lim.lift.hi - tol_m,
+                 q[2] <= lim.tilt.lo + tol_m, q[2] >= lim.tilt.hi - tol_m,
+                 th3 <= lim.bucket.lo + tol_r, th3 >= lim.bucket.hi - tol_r)
+        return tuple(n for n, f in zip(STOP_NAMES, flags) if f)
