@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
+from pathlib import Path
 
 from loadersim.exceptions import LoaderSimError
 
@@ -17,6 +19,38 @@ def _model_check(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+def _run(args: argparse.Namespace) -> int:
+    from loadersim import controllers
+    from loadersim.plant import Plant
+    from loadersim.results import format_table, write_run
+    from loadersim.scenario import load_scenario
+    from loadersim.simulation import build_trajectory, run_controller
+
+    scenario = load_scenario(args.scenario)
+    names = list(scenario.controllers) if args.controller == "all" else [args.controller]
+    for name in names:
+        controllers.controller_class(name)  # unknown names fail before anything runs
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
+    build_trajectory(scenario, plant)  # an unreachable path fails before any controller runs
+    results, failed = [], []
+    for name in names:
+        print(f"running {name} on {scenario.name} ...", file=sys.stderr, flush=True)
+        try:
+            result = run_controller(scenario, name, plant)
+        except LoaderSimError as exc:  # keep the other controllers' results
+            print(f"loadersim: {name} failed: {exc}", file=sys.stderr)
+            failed.append(name)
+            continue
+        write_run(result, out)
+        results.append(result)
+    if results:
+        print(f"\n{scenario.name}: {scenario.description}")
+        print(format_table(results, scenario.paper))
+        print(f"\nwritten to {out}/")
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="loadersim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -26,6 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("path", nargs="?", default=None, help="MJCF file (default: the reference loader)")
     check.add_argument("--grid", type=int, default=5, help="grid poses per axis (default 5)")
     check.set_defaults(func=_model_check)
+    run = sub.add_parser("run", help="run a scenario with one or all of its controllers")
+    run.add_argument("scenario", help="scenario TOML file, or the name of a bundled one (group2)")
+    run.add_argument("--controller", default="all", help="controller name, or 'all' (default)")
+    run.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<time>/)")
+    run.set_defaults(func=_run)
     return parser
 
 

@@ -1,0 +1,80 @@
+"""System constraints of Eq. 19, shared by every controller.
+
+u_min ≤ u ≤ u_max and a_min·T ≤ Δu ≤ a_max·T, with Δu against the previously applied command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from loadersim.exceptions import InfeasibleConstraintsError
+
+INF3 = (float("inf"),) * 3
+NEG_INF3 = (-float("inf"),) * 3
+VIOLATION_TOLERANCE = 1e-9  # [m/s]; solver round-off below this is not a violation
+
+DRIVES = ("vehicle", "lift", "tilt")
+
+
+@dataclass(frozen=True)
+class SystemConstraints:
+    """Input and rate bounds (Eq. 19, Table 3), in drive order (vehicle, lift, tilt).
+
+    Attributes:
+        u_min, u_max: command bounds [m/s].
+        a_min, a_max: bounds of the command's rate of change [m/s²]; Δu per period is a·T.
+    """
+
+    u_min: tuple[float, float, float] = NEG_INF3
+    u_max: tuple[float, float, float] = INF3
+    a_min: tuple[float, float, float] = NEG_INF3
+    a_max: tuple[float, float, float] = INF3
+
+    def __post_init__(self) -> None:
+        for name in ("u_min", "u_max", "a_min", "a_max"):
+            value = tuple(float(v) for v in getattr(self, name))
+            if len(value) != 3 or any(np.isnan(value)):
+                raise InfeasibleConstraintsError(f"{name} needs 3 numbers {DRIVES}, got {value}")
+            object.__setattr__(self, name, value)
+        for i, drive in enumerate(DRIVES):
+            if self.u_min[i] > self.u_max[i]:
+                raise InfeasibleConstraintsError(
+                    f"{drive}: u_min {self.u_min[i]} > u_max {self.u_max[i]} admits no command")
+            if not self.a_min[i] <= 0 <= self.a_max[i]:
+                raise InfeasibleConstraintsError(
+                    f"{drive}: the rate box [{self.a_min[i]}, {self.a_max[i]}] m/s² must contain 0,"
+                    " or holding a command becomes infeasible")
+            if self.u_min[i] > 0 or self.u_max[i] < 0:
+                raise InfeasibleConstraintsError(
+                    f"{drive}: the box [{self.u_min[i]}, {self.u_max[i]}] m/s must contain 0, "
+                    "the command the machine starts from")
+
+    @property
+    def active(self) -> bool:
+        """Whether any bound is finite."""
+        return bool(np.isfinite([*self.u_min, *self.u_max, *self.a_min, *self.a_max]).any())
+
+    def arrays(self, period: float) -> tuple[np.ndarray, ...]:
+        """(u_min, u_max, Δu_min, Δu_max) as arrays [m/s] for a control period T [s]."""
+        return (np.array(self.u_min), np.array(self.u_max),
+                np.array(self.a_min) * period, np.array(self.a_max) * period)
+
+    def apply(self, u, u_prev, period: float) -> np.ndarray:
+        """Saturates a command the paper's way: rate limit against u_prev, then magnitude."""
+        u_min, u_max, du_min, du_max = self.arrays(period)
+        u_prev = np.asarray(u_prev, dtype=float)
+        limited = np.clip(np.asarray(u, dtype=float), u_prev + du_min, u_prev + du_max)
+        return np.clip(limited, u_min, u_max)
+
+    def violations(self, u_series, period: float, u_initial=(0.0, 0.0, 0.0)) -> dict:
+        """Counts of commands outside the box and of steps outside the rate box, per drive."""
+        u = np.atleast_2d(np.asarray(u_series, dtype=float))  # (n, 3)
+        u_min, u_max, du_min, du_max = self.arrays(period)
+        du = np.diff(np.vstack([np.asarray(u_initial, float), u]), axis=0)
+        tol = VIOLATION_TOLERANCE
+        box = (u < u_min - tol) | (u > u_max + tol)
+        rate = (du < du_min - tol) | (du > du_max + tol)
+        return {"input": {d: int(box[:, i].sum()) for i, d in enumerate(DRIVES)},
+                "rate": {d: int(rate[:, i].sum()) for i, d in enumerate(DRIVES)}}

@@ -1,0 +1,122 @@
+"""Runs a CasADi function as compiled C when a C compiler exists, else in CasADi's interpreter.
+
+The generated source is compiled once and cached under `LOADERSIM_CACHE` (default
+`~/.cache/loadersim`), keyed by a hash of the source, so a second run loads the library at once.
+The compiled function is called through ctypes: a `casadi.Function` call from Python costs more
+than the compiled solve itself (PLATFORM_NOTES: ≈ 32 µs against ≈ 10 µs).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from loadersim.exceptions import LoaderSimError
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("LOADERSIM_CACHE", Path.home() / ".cache" / "loadersim"))
+
+
+def compiler() -> str | None:
+    """Path of a C compiler, or None."""
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def interpreted(fn: ca.Function):
+    """Calls `fn` (two vector inputs → one vector output) through CasADi."""
+
+    def call(z0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        return np.array(fn(z0, p)).ravel()
+
+    return call
+
+
+def _build(fn: ca.Function, cc: str) -> Path:
+    casadi_dir = Path(ca.__file__).parent
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / f"{fn.name()}.c"
+        cg = ca.CodeGenerator(source.name, {"with_header": False})
+        cg.add(fn)
+        cwd = os.getcwd()
+        os.chdir(tmp)
+        try:
+            cg.generate()
+        finally:
+            os.chdir(cwd)
+        text = source.read_bytes()
+        key = hashlib.sha256(text + ca.__version__.encode()).hexdigest()[:16]
+        lib = cache_dir() / f"{fn.name()}-{key}.so"
+        if lib.exists():
+            return lib
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        partial = lib.with_suffix(f".{os.getpid()}.tmp")
+        cmd = [cc, "-O2", "-shared", "-fPIC", str(source), "-o", str(partial),
+               f"-I{casadi_dir / 'include'}", f"-I{casadi_dir / 'include' / 'daqp'}",
+               f"-L{casadi_dir}", "-ldaqp", f"-Wl,-rpath,{casadi_dir}", "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise LoaderSimError(f"compiling {fn.name()} failed:\n{proc.stderr[-2000:]}")
+        partial.replace(lib)  # atomic: parallel builders never load half a library
+        return lib
+
+
+class CompiledFunction:
+    """A generated CasADi function with two dense vector inputs and one output, via ctypes."""
+
+    def __init__(self, library: Path, name: str, n_out: int):
+        self._lib = ctypes.CDLL(str(library))
+        f = getattr(self._lib, name)
+        work = getattr(self._lib, f"{name}_work")
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        if work(*(ctypes.byref(s) for s in sizes)) != 0:
+            raise LoaderSimError(f"{name}_work failed")
+        n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
+        getattr(self._lib, f"{name}_incref")()
+        checkout = getattr(self._lib, f"{name}_checkout")
+        checkout.restype = ctypes.c_int
+        self._mem = checkout()
+        self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
+        self._w = np.zeros(max(n_w, 1), dtype=np.float64)
+        self._out = np.zeros(n_out, dtype=np.float64)
+        self._args = (ctypes.c_void_p * max(n_arg, 2))()
+        self._res = (ctypes.c_void_p * max(n_res, 1))()
+        self._res[0] = self._out.ctypes.data
+        self._f = f
+        self._f.restype = ctypes.c_int
+        self._call_args = (self._args, self._res, ctypes.c_void_p(self._iw.ctypes.data),
+                           ctypes.c_void_p(self._w.ctypes.data), ctypes.c_int(self._mem))
+
+    def __call__(self, z0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        z0 = np.ascontiguousarray(z0, dtype=np.float64)
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        self._args[0], self._args[1] = z0.ctypes.data, p.ctypes.data
+        if self._f(*self._call_args) != 0:
+            self._out[:] = np.nan  # the caller treats a non-finite answer as a failed solve
+        return self._out.copy()
+
+
+def compiled(fn: ca.Function, required: bool = False):
+    """`fn` as compiled C, or None when no compiler exists (an error if `required`)."""
+    cc = compiler()
+    if cc is None:
+        if required:
+            raise LoaderSimError("solver 'compiled' needs a C compiler (cc, gcc or clang); none found")
+        return None
+    try:
+        return CompiledFunction(_build(fn, cc), fn.name(), fn.size1_out(0))
+    except (LoaderSimError, OSError, AttributeError):
+        if required:
+            raise
+        return None

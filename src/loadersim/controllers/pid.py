@@ -1,0 +1,57 @@
+"""Inverse-kinematics decoupled PID (Eqs. 31–33): one discrete loop per drive coordinate."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from loadersim.controllers.base import Command, Controller
+from loadersim.exceptions import SettingsError
+
+
+@dataclass(frozen=True)
+class PIDSettings:
+    """Gains of Eq. 31, the same for the three loops (Table 2).
+
+    Attributes:
+        kp: proportional gain K_P [1/s] (command [m/s] per error [m]).
+        ti: integral time constant T_I [s].
+        td: derivative time constant T_D [s].
+        anti_windup: freeze the integral while the constrained output saturates (not in the
+            paper, whose PID has none; off by default).
+    """
+
+    kp: float = 10.0
+    ti: float = 100.0
+    td: float = 0.005
+    anti_windup: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.kp > 0 or not self.ti > 0 or not self.td >= 0:
+            raise SettingsError(f"PID needs kp > 0, ti > 0, td >= 0; got {self}")
+
+
+class PID(Controller):
+    """u(t) = K_P [e(t) + T/T_I Σ e(i) + T_D/T (e(t) − e(t−1))], e = Φk⁻¹(ξr(t)) − q (Eq. 31),
+    then the system constraints (rate first, then magnitude)."""
+
+    Settings = PIDSettings
+    description = "inverse-kinematics decoupled PID (Eqs. 31-33)"
+
+    def reset(self) -> None:
+        self._sum = np.zeros(3)
+        self._last_error: np.ndarray | None = None
+
+    def compute(self, measurement, reference, previous) -> Command:
+        s, T = self.settings, self.context.period
+        e = reference.drive(measurement.t) - measurement.q  # Eq. 32-33
+        last = e if self._last_error is None else self._last_error  # no derivative kick at t = 0
+        total = self._sum + e
+        raw = s.kp * (e + T / s.ti * total + s.td / T * (e - last))
+        u = self.context.constraints.apply(raw, previous, T)
+        saturated = np.abs(u - raw) > 1e-12
+        if s.anti_windup:
+            total = np.where(saturated & (np.sign(raw - u) == np.sign(e)), self._sum, total)
+        self._sum, self._last_error = total, e
+        return Command(u, {"saturated": int(saturated.sum())})

@@ -1,0 +1,50 @@
+"""Reaching-law sliding-mode control (Eqs. 34–39), in drive space."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from loadersim.controllers.base import Command, Controller
+from loadersim.exceptions import SettingsError
+
+
+@dataclass(frozen=True)
+class SMCSettings:
+    """Parameters of Eqs. 34 and 37 (Table 2).
+
+    Attributes:
+        c: sliding-surface slope of s = c·e [-].
+        mu: switching gain μ of the exponential reaching law [m/s · c].
+        k: exponential gain k of the reaching law [1/s].
+    """
+
+    c: float = 5.0
+    mu: float = 0.15
+    k: float = 7.0
+
+    def __post_init__(self) -> None:
+        if not (self.c > 0 and self.mu > 0 and self.k > 0):
+            raise SettingsError(f"SMC needs c, mu, k > 0 (Eqs. 34, 37); got {self}")
+
+
+class SMC(Controller):
+    """u(t) = c⁻¹(μ sgn s(t) + k s(t)) + ΔL_drive,r(t+1)/T with s = c·e (Eq. 39), then the
+    system constraints (rate first, then magnitude)."""
+
+    Settings = SMCSettings
+    description = "exponential reaching-law sliding-mode control (Eqs. 34-39)"
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, measurement, reference, previous) -> Command:
+        st, T, t = self.settings, self.context.period, measurement.t
+        q_ref = reference.drive(t)
+        e = q_ref - measurement.q  # Eq. 32
+        s = st.c * e  # Eq. 34
+        feedforward = (reference.drive(t + T) - q_ref) / T  # Eq. 36
+        raw = (st.mu * np.sign(s) + st.k * s) / st.c + feedforward  # Eq. 39
+        u = self.context.constraints.apply(raw, previous, T)
+        return Command(u, {"sliding_norm": float(np.linalg.norm(s))})

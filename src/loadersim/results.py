@@ -1,0 +1,91 @@
+"""Writing a run to disk (timeseries.csv, metrics.json) and printing the comparison table."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from loadersim.simulation import RunResult
+
+TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", "u_l", "u_t",
+                      "x_r", "y_r", "theta_r", "e_d", "e_theta")
+"""Columns of timeseries.csv, SI units, theta columns in degrees; row = one control step."""
+
+
+def write_run(result: RunResult, directory: Path) -> Path:
+    """Writes `<directory>/<controller>/timeseries.csv` and `metrics.json`; returns the folder."""
+    folder = Path(directory) / result.controller
+    folder.mkdir(parents=True, exist_ok=True)
+    deg = np.degrees
+    table = np.column_stack([
+        result.t, result.xi[:, 0], result.xi[:, 1], deg(result.xi[:, 2]), result.q, result.u,
+        result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]), result.e_d,
+        deg(result.e_theta)])
+    extra = sorted(k for k, v in result.diagnostics.items() if v.dtype != object)
+    with open(folder / "timeseries.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow([*TIMESERIES_COLUMNS, *extra])
+        for i, row in enumerate(table):
+            writer.writerow([f"{v:.9g}" for v in row] + [f"{result.diagnostics[k][i]:.6g}" for k in extra])
+    payload = {"scenario": result.scenario, "controller": result.controller, "metrics": result.metrics,
+               "positions": result.trajectory.positions.tolist(),
+               "position_times": result.trajectory.times.tolist()}
+    tmp = folder / "metrics.json.tmp"
+    tmp.write_text(json.dumps(payload, indent=2, default=_json_default))
+    tmp.replace(folder / "metrics.json")  # atomic: a reader never sees half a file
+    return folder
+
+
+def _json_default(value):
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
+
+def _fmt(value, spec: str, missing: str = "-") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return missing
+    return format(value, spec)
+
+
+def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | None = None) -> str:
+    """The side-by-side table of the controllers' metrics, with the paper's maxima if known."""
+    paper = paper or {}
+    rows = [
+        ("max |e_d| [m]", lambda r: _fmt(r.metrics["max_e_d"], ".4f")),
+        ("  paper [m]", lambda r: _fmt(paper.get(r.controller, {}).get("max_e_d"), ".3f")),
+        ("  near position", lambda r: str(r.metrics["max_e_d_near_position"])),
+        ("  at t [s]", lambda r: _fmt(r.metrics["max_e_d_t"], ".2f")),
+        ("RMS e_d [m]", lambda r: _fmt(r.metrics["rms_e_d"], ".4f")),
+        ("max |e_theta| [deg]", lambda r: _fmt(r.metrics["max_e_theta_deg"], ".2f")),
+        ("  paper [deg]", lambda r: _fmt(paper.get(r.controller, {}).get("max_e_theta_deg"), ".2f")),
+        ("  near position", lambda r: str(r.metrics["max_e_theta_near_position"])),
+        ("RMS e_theta [deg]", lambda r: _fmt(r.metrics["rms_e_theta_deg"], ".2f")),
+        ("max e_d before/after 3 [m]", lambda r: _fmt(r.metrics["max_e_d_before_p3"], ".3f") + " / "
+         + _fmt(r.metrics["max_e_d_after_p3"], ".3f")),
+        ("e_d grows after 3", lambda r: {True: "yes", False: "no", None: "-"}[r.metrics["e_d_growing_after_p3"]]),
+        ("completion [%]", lambda r: _fmt(100 * r.metrics["completion"], ".1f")),
+        ("time to position 5 [s]", lambda r: _fmt(r.metrics["time_to_position_5"], ".2f", "never")),
+        ("total variation v/l/t [m/s]", lambda r: "/".join(f"{v:.2f}" for v in r.metrics["total_variation"].values())),
+        ("du sign reversals v/l/t", lambda r: "/".join(str(v) for v in r.metrics["sign_reversals"].values())),
+        ("max |du|/T v/l/t [m/s2]", lambda r: "/".join(f"{v:.2f}" for v in r.metrics["max_rate"].values())),
+        ("constraint violations", lambda r: str(r.metrics["constraint_violation_count"])),
+        ("steps at a stop", lambda r: str(r.metrics["steps_at_a_stop"])),
+        ("solve time med/p95/max [ms]", lambda r: "/".join(f"{v:.3f}" for v in r.metrics["solve_time_ms"].values())
+         if "solve_time_ms" in r.metrics else "-"),
+        ("solver fallbacks", lambda r: str(r.metrics.get("solver_fallbacks", "-"))),
+        ("run wall time [s]", lambda r: _fmt(r.wall_time, ".2f")),
+    ]
+    width = max(len(label) for label, _ in rows) + 2
+    col = max(14, *(len(r.controller) + 2 for r in results))
+    cells = [[fn(r) for r in results] for _, fn in rows]
+    col = max(col, *(len(c) + 2 for line in cells for c in line))
+    header = "".ljust(width) + "".join(r.controller.rjust(col) for r in results)
+    lines = [header, "-" * len(header)]
+    lines += [label.ljust(width) + "".join(c.rjust(col) for c in line) for (label, _), line in zip(rows, cells)]
+    return "\n".join(lines)

@@ -1,0 +1,120 @@
+"""The co-simulation loop: controller and plant exchange command and measurement every T.
+
+The machine starts at rest on position 0 (its home pose); every controller runs the same
+duration, until t5 plus the scenario's settle time. The command is held over each period (ZOH).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from loadersim import controllers
+from loadersim.controllers import ControlContext, Reference
+from loadersim.exceptions import SimulationError
+from loadersim.metrics import compute_metrics, path_errors
+from loadersim.plant import Plant
+from loadersim.scenario import Scenario
+from loadersim.trajectory import Trajectory
+
+
+@dataclass
+class RunResult:
+    """Every time series of one closed-loop run, one row per control step, and its metrics.
+
+    Row k holds the measurement at t_k and the command computed from it, held over
+    [t_k, t_k + T). Arrays: t (n,) [s]; xi, xi_ref (n, 3) [m, m, rad]; q, q_ref (n, 3) [m];
+    u (n, 3) [m/s]; e_d (n,) [m]; e_theta (n,) [rad]; cylinder_force (n, 2) [N].
+    """
+
+    scenario: str
+    controller: str
+    trajectory: Trajectory
+    t: np.ndarray
+    xi: np.ndarray
+    q: np.ndarray
+    u: np.ndarray
+    xi_ref: np.ndarray
+    q_ref: np.ndarray
+    e_d: np.ndarray
+    e_theta: np.ndarray
+    loop_opening: np.ndarray
+    cylinder_force: np.ndarray
+    stops: list[tuple[str, ...]]
+    diagnostics: dict[str, np.ndarray]
+    metrics: dict
+    wall_time: float
+    extras: dict = field(default_factory=dict)
+
+
+def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
+    """The scenario's trajectory starting at the plant's home tip, checked against the workspace."""
+    home = plant.reset()
+    trajectory = Trajectory(scenario.trajectory, start=home.xi[:2])
+    trajectory.check_reachable(plant.kinematics)
+    return trajectory
+
+
+def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
+                   progress=None) -> RunResult:
+    """Runs one controller on the scenario and returns the whole record.
+
+    Args:
+        progress: optional callable(step, total) for long runs.
+    Raises:
+        UnreachableTrajectoryError: the trajectory leaves the workspace (before any step).
+        SimulationError: MuJoCo warned, or the controller gave a non-finite command.
+    """
+    sim = scenario.simulation
+    plant = plant or Plant(sim.model, sim.control_period)
+    trajectory = build_trajectory(scenario, plant)
+    T = plant.control_period
+    context = ControlContext(plant.kinematics, scenario.constraints, T)
+    controller = controllers.controller_class(name)(scenario.settings_for(name), context)
+    controller.reset()
+    reference = Reference(trajectory, plant.kinematics)
+    n = int(math.ceil((trajectory.times[-1] + sim.settle_time) / T - 1e-9))
+    meas = plant.reset()
+    rows = {k: [] for k in ("t", "xi", "q", "u", "xi_ref", "q_ref", "loop", "force", "stops")}
+    diag: dict[str, list] = {}
+    previous = np.zeros(3)
+    start = time.perf_counter()
+    for k in range(n):
+        cmd = controller.compute(meas, reference, previous)
+        u = np.asarray(cmd.u, dtype=float)
+        if u.shape != (3,) or not np.all(np.isfinite(u)):
+            raise SimulationError(f"controller {name!r} returned {cmd.u!r} at t = {meas.t:.2f} s")
+        for key, value in cmd.diagnostics.items():
+            diag.setdefault(key, [None] * k).append(value)
+        for values in diag.values():
+            if len(values) < k + 1:
+                values.append(None)
+        rows["t"].append(meas.t)
+        rows["xi"].append(meas.xi)
+        rows["q"].append(meas.q)
+        rows["u"].append(u)
+        rows["xi_ref"].append(reference.pose(meas.t))
+        rows["q_ref"].append(reference.drive(meas.t))
+        rows["loop"].append(meas.loop_opening)
+        rows["force"].append(meas.cylinder_force)
+        rows["stops"].append(meas.stops)
+        meas = plant.step(u)
+        previous = u
+        if progress:
+            progress(k + 1, n)
+    wall = time.perf_counter() - start
+    arr = {k: np.array(v) for k, v in rows.items() if k != "stops"}
+    diagnostics = {k: np.array(v, dtype=object if any(isinstance(x, str) for x in v) else float)
+                   for k, v in diag.items()}
+    e_d, e_th, _ = path_errors(trajectory, arr["xi"])
+    metrics = compute_metrics(trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T,
+                              meas.xi, diagnostics)
+    metrics["max_loop_opening_mm"] = float(arr["loop"].max() * 1e3)
+    metrics["steps_at_a_stop"] = int(sum(bool(s) for s in rows["stops"]))
+    metrics["wall_time_s"] = wall
+    return RunResult(scenario.name, name, trajectory, arr["t"], arr["xi"], arr["q"], arr["u"],
+                     arr["xi_ref"], arr["q_ref"], e_d, e_th, arr["loop"], arr["force"],
+                     rows["stops"], diagnostics, metrics, wall, {"final_xi": meas.xi})
