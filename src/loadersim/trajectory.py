@@ -166,6 +166,18 @@ class Trajectory:
             out[SEGMENT_NAMES[i]] = (rates.min(axis=1), rates.max(axis=1))
         return out
 
+    def rate_conflicts(self, kinematics, constraints) -> list[str]:
+        """Where the demanded drive rates break the input bounds, as readable lines."""
+        names = ("vehicle", "lift", "tilt")
+        out = []
+        for segment, (lo, hi) in self.demanded_rates(kinematics).items():
+            for i, name in enumerate(names):
+                if lo[i] < constraints.u_min[i] - 1e-9:
+                    out.append(f"{segment}: {name} needs {lo[i]:+.3f} m/s < u_min {constraints.u_min[i]:+.3f}")
+                if hi[i] > constraints.u_max[i] + 1e-9:
+                    out.append(f"{segment}: {name} needs {hi[i]:+.3f} m/s > u_max {constraints.u_max[i]:+.3f}")
+        return out
+
     def pile_outline(self) -> np.ndarray:
         """Toe of the pile and a point up its surface at ρ, above position 4 [m], shape (2, 2)."""
         toe, top = self.positions[1], self.positions[4]

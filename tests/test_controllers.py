@@ -1,0 +1,132 @@
+"""PID and SMC computed by hand; a conformance suite over every registered controller."""
+
+from __future__ import annotations
+
+from importlib.metadata import EntryPoint
+
+import numpy as np
+import pytest
+
+from loadersim import controllers
+from loadersim.constraints import SystemConstraints
+from loadersim.controllers import Command, ControlContext, Controller, Reference
+from loadersim.controllers.pid import PID, PIDSettings
+from loadersim.controllers.smc import SMC, SMCSettings
+from loadersim.exceptions import ControllerNotFound
+from loadersim.plant import Measurement
+from loadersim.trajectory import Trajectory, TrajectorySettings
+
+T = 0.05
+TABLE3 = SystemConstraints(u_min=(0, 0, 0), u_max=(0.5, 0.2, 0.2), a_min=(-0.5,) * 3, a_max=(0.5,) * 3)
+
+
+class FixedReference:
+    """A reference whose drive-space target is given directly [m]."""
+
+    def __init__(self, drive_of_t):
+        self._drive = drive_of_t
+
+    def drive(self, t):
+        return np.asarray(self._drive(t), dtype=float)
+
+
+def _meas(t, q, xi=(0.0, 0.0, 0.0)):
+    return Measurement(t=t, xi=np.array(xi), q=np.array(q, float), loop_opening=0.0,
+                       cylinder_force=np.zeros(2), stops=())
+
+
+def test_pid_steps_by_hand(kin):
+    pid = PID(PIDSettings(), ControlContext(kin, SystemConstraints(), T))
+    pid.reset()
+    ref = FixedReference(lambda t: [1.0 + t, 2.0, 3.0])
+    e0 = np.array([0.01, -0.02, 0.005])
+    u0 = pid.compute(_meas(0.0, np.array([1.0, 2.0, 3.0]) - e0), ref, np.zeros(3)).u
+    # Eq. 31 at t = 0: Kp (e + T/Ti e + 0) — no derivative kick on the first step.
+    np.testing.assert_allclose(u0, 10 * (e0 + 0.05 / 100 * e0))
+    e1 = np.array([0.02, -0.01, 0.0])
+    u1 = pid.compute(_meas(0.05, np.array([1.05, 2.0, 3.0]) - e1), ref, u0).u
+    np.testing.assert_allclose(u1, 10 * (e1 + 0.05 / 100 * (e0 + e1) + 0.005 / 0.05 * (e1 - e0)))
+
+
+def test_smc_step_by_hand(kin):
+    smc = SMC(SMCSettings(), ControlContext(kin, SystemConstraints(), T))
+    smc.reset()
+    ref = FixedReference(lambda t: [0.5 * t, 2.0 + 0.1 * t, 3.0])
+    e = np.array([0.01, -0.02, 0.0])
+    u = smc.compute(_meas(1.0, np.array([0.5, 2.1, 3.0]) - e), ref, np.zeros(3)).u
+    c, mu, k = 5.0, 0.15, 7.0
+    s = c * e
+    expected = (mu * np.sign(s) + k * s) / c + np.array([0.5, 0.1, 0.0])  # Eq. 39
+    np.testing.assert_allclose(u, expected)
+
+
+def test_pid_output_is_rate_limited_then_saturated(kin):
+    pid = PID(PIDSettings(), ControlContext(kin, TABLE3, T))
+    pid.reset()
+    ref = FixedReference(lambda t: [1.0, 2.0, 3.0])
+    u = pid.compute(_meas(0.0, [0.0, 2.5, 3.0]), ref, np.array([0.49, 0.1, 0.0])).u
+    # raw = (+10.005, -5.0, 0): rate gives (0.515, 0.075, 0), magnitude (0.5, 0.075, 0).
+    np.testing.assert_allclose(u, [0.5, 0.075, 0.0])
+
+
+def test_unknown_controller_lists_the_valid_ones():
+    with pytest.raises(ControllerNotFound, match="available: nmpc, pid, smc"):
+        controllers.controller_class("lqr")
+
+
+class Hold(Controller):
+    """A trivial outside controller: holds zero."""
+
+    from dataclasses import dataclass as _dc
+
+    @_dc(frozen=True)
+    class Settings:
+        pass
+
+    def reset(self):
+        pass
+
+    def compute(self, measurement, reference, previous):
+        return Command(np.zeros(3))
+
+
+def test_outside_packages_register_through_the_entry_point_group(monkeypatch):
+    ep = EntryPoint(name="hold", value=f"{__name__}:Hold", group=controllers.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(controllers, "entry_points", lambda group: [ep] if group == ep.group else [])
+    monkeypatch.setattr(controllers, "_REGISTERED", {})
+    assert "hold" in controllers.available()
+    assert controllers.controller_class("hold") is Hold
+
+
+# ---- conformance: every registered controller ------------------------------------------------
+
+@pytest.fixture(scope="module")
+def setting(plant):
+    traj = Trajectory(TrajectorySettings(), start=plant.reset().xi[:2])
+    return traj, Reference(traj, plant.kinematics)
+
+
+def _closed_loop(controller, plant, reference, steps=60):
+    meas, prev, out = plant.reset(), np.zeros(3), []
+    for _ in range(steps):
+        cmd = controller.compute(meas, reference, prev)
+        out.append(np.array(cmd.u))
+        meas = plant.step(cmd.u)
+        prev = cmd.u
+    return np.array(out), cmd
+
+
+@pytest.mark.parametrize("name", controllers.available())
+def test_conformance(name, plant, setting):
+    _, reference = setting
+    cls = controllers.controller_class(name)
+    controller = cls(cls.Settings(), ControlContext(plant.kinematics, TABLE3, plant.control_period))
+    controller.reset()
+    first, cmd = _closed_loop(controller, plant, reference)
+    assert first.shape == (60, 3) and np.all(np.isfinite(first))
+    assert isinstance(cmd, Command) and isinstance(dict(cmd.diagnostics), dict)
+    v = TABLE3.violations(first, plant.control_period)
+    assert sum(v["input"].values()) + sum(v["rate"].values()) == 0
+    controller.reset()
+    again, _ = _closed_loop(controller, plant, reference)
+    np.testing.assert_array_equal(first, again)  # deterministic after reset()

@@ -1,0 +1,82 @@
+"""Scenario files: the bundled ones load; bad keys, types and files give clear errors."""
+
+from __future__ import annotations
+
+import pytest
+
+from loadersim.controllers.nmpc import NMPCSettings
+from loadersim.exceptions import ScenarioError
+from loadersim.paths import default_model_path
+from loadersim.scenario import bundled_scenarios, load_scenario
+
+
+def test_bundled_scenarios_load():
+    assert {"group1", "group2", "group3"} <= set(bundled_scenarios())
+    g2 = load_scenario("group2")
+    assert g2.trajectory.s1 == 1.30 and g2.trajectory.theta_p3_deg == 25.0
+    assert g2.constraints.u_max == (0.5, 0.2, 0.2) and g2.constraints.a_min == (-0.5,) * 3
+    assert g2.controllers == ("nmpc", "pid", "smc")
+    assert g2.paper["pid"]["max_e_d"] == 0.184
+    assert not load_scenario("group1").constraints.active
+    g3 = load_scenario("group3")
+    assert (g3.trajectory.s1, g3.trajectory.theta_p3_deg) == (1.0, 35.0)
+
+
+def _write(tmp_path, text, name="s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_unknown_key_names_file_key_and_choices(tmp_path):
+    path = _write(tmp_path, "[trajectory]\ns1 = 1.0\ntheta_p3 = 20\n")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    msg = str(info.value)
+    assert str(path) in msg and "theta_p3" in msg and "theta_p3_deg" in msg
+
+
+def test_unknown_top_level_key(tmp_path):
+    with pytest.raises(ScenarioError, match=r"unknown key\(s\) \['trajectroy'\]"):
+        load_scenario(_write(tmp_path, "[trajectroy]\ns1 = 1.0\n"))
+
+
+def test_wrong_type(tmp_path):
+    with pytest.raises(ScenarioError, match=r"\[trajectory\]\.s1: expected a number, got 'deep'"):
+        load_scenario(_write(tmp_path, '[trajectory]\ns1 = "deep"\n'))
+    with pytest.raises(ScenarioError, match="n_p: expected an integer"):
+        load_scenario(_write(tmp_path, "[controllers.nmpc]\nn_p = 10.5\n"))
+
+
+def test_bad_value_and_infeasible_constraints(tmp_path):
+    with pytest.raises(ScenarioError, match="must be < 1.80"):
+        load_scenario(_write(tmp_path, "[trajectory]\ns1 = 2.5\n"))
+    with pytest.raises(ScenarioError, match="admits no command"):
+        load_scenario(_write(tmp_path, "[constraints]\nu_min = [0.6, 0, 0]\nu_max = [0.5, 0.2, 0.2]\n"))
+
+
+def test_unknown_controller_lists_the_valid_ones(tmp_path):
+    with pytest.raises(ScenarioError, match="no controller named 'lqr'; available: nmpc, pid, smc"):
+        load_scenario(_write(tmp_path, '[controllers]\nrun = ["lqr"]\n'))
+
+
+def test_missing_file_lists_bundled_scenarios(tmp_path):
+    with pytest.raises(ScenarioError, match="group1, group2, group3"):
+        load_scenario(tmp_path / "nope.toml")
+
+
+def test_relative_model_path_resolves_against_the_file(tmp_path):
+    (tmp_path / "machines").mkdir()
+    (tmp_path / "machines" / "mine.xml").write_text(default_model_path().read_text())
+    sub = tmp_path / "exp"
+    sub.mkdir()
+    path = _write(sub, '[simulation]\nmodel = "../machines/mine.xml"\n')
+    assert load_scenario(path).simulation.model == (tmp_path / "machines" / "mine.xml").resolve()
+    with pytest.raises(ScenarioError, match="file not found"):
+        load_scenario(_write(sub, '[simulation]\nmodel = "missing.xml"\n', "t.toml"))
+
+
+def test_controller_settings_are_parsed_into_their_dataclass(tmp_path):
+    s = load_scenario(_write(tmp_path, "[controllers.nmpc]\nn_p = 12\nq2 = [1.0, 2.0, 3.0]\n"))
+    assert s.settings_for("nmpc") == NMPCSettings(n_p=12, q2=(1.0, 2.0, 3.0))
+    assert s.settings_for("pid").kp == 10.0

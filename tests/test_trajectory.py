@@ -1,0 +1,114 @@
+"""The dig trajectory: geometry, time law, nearest points, tracking points, workspace check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from loadersim.constraints import SystemConstraints
+from loadersim.exceptions import SettingsError, UnreachableTrajectoryError
+from loadersim.trajectory import Trajectory, TrajectorySettings
+
+START = (4.5, 0.0)
+
+
+@pytest.fixture
+def traj():
+    return Trajectory(TrajectorySettings(s1=1.3, theta_p3_deg=25.0), start=START)
+
+
+def _shoelace(points):
+    x, y = np.asarray(points).T
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def test_segment_lengths_and_fill_area(traj):
+    st, rho = traj.settings, math.radians(40)
+    assert traj.lengths[0] == pytest.approx(st.run_up)
+    assert traj.lengths[1] == pytest.approx(st.s1)
+    assert traj.lengths[3] == pytest.approx(st.s1 * math.tan(rho))
+    assert traj.lengths[4] == pytest.approx(st.exit_lift)
+    # The fill area between the pile line (from the toe, 1) and the path 1→2→3→4 is V/B.
+    assert _shoelace(traj.positions[1:5]) == pytest.approx(st.fill_area, rel=1e-12)
+    # Position 4 lies on the pile surface rising at rho from the toe.
+    dx, dy = traj.positions[4] - traj.positions[1]
+    assert math.degrees(math.atan2(dy, dx)) == pytest.approx(40.0)
+    # 2→3 runs at the angle of repose.
+    d = traj.positions[3] - traj.positions[2]
+    assert math.degrees(math.atan2(d[1], d[0])) == pytest.approx(40.0)
+
+
+def test_continuity_at_every_corner(traj):
+    for s in traj.arc[1:-1]:
+        before, after = traj.at_arc(s - 1e-9), traj.at_arc(s + 1e-9)
+        np.testing.assert_allclose(before, after, atol=1e-8)
+    np.testing.assert_allclose(np.degrees(traj.angles), [0, 0, 0, 25, 44, 44])
+
+
+def test_arrival_times_follow_the_path_speed(traj):
+    np.testing.assert_allclose(traj.times, traj.arc / 0.5)
+    for i, t in enumerate(traj.times):
+        np.testing.assert_allclose(traj.reference(t)[:2], traj.positions[i], atol=1e-12)
+    np.testing.assert_allclose(traj.reference(traj.times[-1] + 5.0)[:2], traj.positions[-1])
+    # θ_P ramps linearly in time on 2→3: half way, half the angle.
+    t_mid = 0.5 * (traj.times[2] + traj.times[3])
+    assert math.degrees(traj.reference(t_mid)[2]) == pytest.approx(12.5)
+
+
+def test_tracking_points_spaced_along_the_path_and_clamped(traj):
+    pts = traj.tracking_points(traj.positions[1] + [0.1, 0.02], count=10, period=0.05)
+    assert pts.shape == (3, 11)
+    np.testing.assert_allclose(pts[:2, 0], traj.positions[1] + [0.1, 0.0], atol=1e-12)
+    steps = np.linalg.norm(np.diff(pts[:2], axis=1), axis=0)
+    np.testing.assert_allclose(steps, 0.05 * 0.5, atol=1e-12)  # T·v_r, on a straight
+    end = traj.tracking_points(traj.positions[5] - [0.0, 0.05], count=10, period=0.05)
+    np.testing.assert_allclose(end[:2, -1], traj.positions[5])  # clamped at 5
+    assert np.all(np.diff([traj.nearest_arc(p) for p in end[:2].T]) >= -1e-12)
+
+
+def test_nearest_point_on_a_straight_and_on_a_corner(traj):
+    p2 = traj.positions[2]
+    assert traj.nearest_arc(traj.positions[1] + [0.3, 0.1]) == pytest.approx(traj.arc[1] + 0.3)
+    # Outside the corner at 2, between the normals of 1→2 (−90°) and 2→3 (−50°): the vertex.
+    assert traj.nearest_arc(p2 + [0.02, -0.05]) == pytest.approx(traj.arc[2])
+    # Inside the corner at 4 (between 3→4 and 4→5 there is no kink) and at 3:
+    p3 = traj.positions[3]
+    assert traj.nearest_arc(p3 + [0.2, 0.01]) == pytest.approx(traj.arc[3], abs=0.03)
+    assert traj.nearest_position(traj.arc[3] + 0.01) == 3
+
+
+@pytest.mark.parametrize("s1, theta, limit", [(1.7, 40.0, "lift stroke min"),
+                                               (1.3, 60.0, "bucket stop th3 max"),
+                                               (0.3, 10.0, "lift stroke max")])
+def test_unreachable_trajectory_names_segment_limit_and_excess(kin, plant, s1, theta, limit):
+    traj = Trajectory(TrajectorySettings(s1=s1, theta_p3_deg=theta), start=plant.reset().xi[:2])
+    with pytest.raises(UnreachableTrajectoryError, match="segment 2→3 slope") as info:
+        traj.check_reachable(kin)
+    assert info.value.limit == limit and info.value.excess > 0
+    assert "exceeded by" in str(info.value)
+
+
+def test_the_papers_trajectories_are_reachable(kin, plant):
+    start = plant.reset().xi[:2]
+    for s1 in np.arange(0.4, 1.41, 0.1):
+        for theta in (10, 20, 30, 40):
+            Trajectory(TrajectorySettings(s1=float(s1), theta_p3_deg=theta), start).check_reachable(kin)
+
+
+def test_demanded_rates_show_the_structural_vehicle_reversal(kin, plant):
+    traj = Trajectory(TrajectorySettings(s1=1.3, theta_p3_deg=25), plant.reset().xi[:2])
+    rates = traj.demanded_rates(kin)
+    lo, hi = rates["3→4 in-pile rise"]
+    assert lo[0] == pytest.approx(-0.062, abs=0.005)  # GEOMETRY.md §6: veh min -0.062 m/s
+    assert max(h[1] for _, h in rates.values()) == pytest.approx(0.122, abs=0.005)  # in the exit
+    conflicts = traj.rate_conflicts(kin, SystemConstraints(u_min=(0, 0, 0), u_max=(0.5, 0.2, 0.2)))
+    assert any("vehicle needs -0.06" in c for c in conflicts)
+
+
+def test_bad_settings_raise():
+    with pytest.raises(SettingsError, match="must be < 1.80"):
+        TrajectorySettings(s1=1.9)
+    with pytest.raises(SettingsError, match="speed"):
+        TrajectorySettings(speed=0.0)
