@@ -24,6 +24,8 @@ STOP_TOLERANCE_M = 0.5e-3
 STOP_TOLERANCE_RAD = math.radians(0.05)
 """The bucket within this angle of a stop counts as at it [rad]."""
 
+_WARNINGS = [k for k in mujoco.mjtWarning.__members__.values() if k != mujoco.mjtWarning.mjNWARNING]
+
 STOP_NAMES = ("lift_min", "lift_max", "tilt_min", "tilt_max", "bucket_dump", "bucket_rollback")
 
 
@@ -131,9 +133,7 @@ class Plant:
         return self.data.qpos[self._drive_qpos].copy()
 
     def _check_warnings(self) -> None:
-        for kind in mujoco.mjtWarning.__members__.values():
-            if kind == mujoco.mjtWarning.mjNWARNING:
-                continue
+        for kind in _WARNINGS:
             w = self.data.warning[kind]
             if w.number > 0:
                 raise SimulationError(f"MuJoCo warning {kind.name} ({w.number}x, info {w.lastinfo}) "
@@ -145,11 +145,12 @@ class Plant:
         tip, hinge = d.site_xpos[s["P"]][[0, 2]], d.site_xpos[s["O3"]][[0, 2]]
         theta_P = math.atan2(tip[1] - hinge[1], tip[0] - hinge[0]) + beta
         q = self._q()
+        equality_rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
         return Measurement(
             t=float(d.time), xi=np.array([tip[0], tip[1], theta_P]), q=q,
             loop_opening=self._loop_opening(),
-            cylinder_force=np.array([self._axial_force(self._lift_eq, "A0", "A1"),
-                                     self._axial_force(self._tilt_eq, "B0", "B1")]),
+            cylinder_force=np.array([self._axial_force(equality_rows, self._lift_eq, "A0", "A1"),
+                                     self._axial_force(equality_rows, self._tilt_eq, "B0", "B1")]),
             stops=self._stops(q))
 
     def _loop_opening(self) -> float:
@@ -158,10 +159,10 @@ class Plant:
                 for i in self._loops]
         return float(max(gaps, default=0.0))
 
-    def _axial_force(self, eq: int, base: str, eye: str) -> float:
+    def _axial_force(self, equality_rows: np.ndarray, eq: int, base: str, eye: str) -> float:
         """Pushing force of a cylinder [N], from its loop-closure constraint rows."""
         d = self.data
-        rows = np.flatnonzero((d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == eq))
+        rows = np.flatnonzero(equality_rows & (d.efc_id == eq))
         if rows.size < 3:
             return float("nan")
         force_on_obj1 = d.efc_force[rows[:3]]

@@ -78,7 +78,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     reference = Reference(trajectory, plant.kinematics)
     n = int(math.ceil((trajectory.times[-1] + sim.settle_time) / T - 1e-9))
     meas = plant.reset()
-    rows = {k: [] for k in ("t", "xi", "q", "u", "xi_ref", "q_ref", "loop", "force", "stops")}
+    rows = {k: [] for k in ("t", "xi", "q", "u", "loop", "force", "stops")}
     diag: dict[str, list] = {}
     previous = np.zeros(3)
     start = time.perf_counter()
@@ -96,8 +96,6 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         rows["xi"].append(meas.xi)
         rows["q"].append(meas.q)
         rows["u"].append(u)
-        rows["xi_ref"].append(reference.pose(meas.t))
-        rows["q_ref"].append(reference.drive(meas.t))
         rows["loop"].append(meas.loop_opening)
         rows["force"].append(meas.cylinder_force)
         rows["stops"].append(meas.stops)
@@ -107,6 +105,8 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
             progress(k + 1, n)
     wall = time.perf_counter() - start
     arr = {k: np.array(v) for k, v in rows.items() if k != "stops"}
+    arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
+    arr["q_ref"] = plant.kinematics.inverse(arr["xi_ref"].T).T
     diagnostics = {k: np.array(v, dtype=object if any(isinstance(x, str) for x in v) else float)
                    for k, v in diag.items()}
     e_d, e_th, _ = path_errors(trajectory, arr["xi"])

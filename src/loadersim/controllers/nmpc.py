@@ -82,7 +82,7 @@ class NMPC(Controller):
         self._bounds = context.constraints.arrays(context.period)
         self.backend = s.solver
         if s.solver == "ipopt":
-            self._ipopt = self.problem.ipopt()
+            self._ipopt = self.problem.ipopt(tol=1e-6)
             self._solve = self._solve_ipopt
         else:
             from loadersim.controllers import codegen
@@ -99,12 +99,13 @@ class NMPC(Controller):
         self.fallbacks = 0
         self.last_params: np.ndarray | None = None
 
-    def _solve_fast(self, z0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        return self._step(z0, p)
+    def _solve_fast(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+        out = self._step(z0, p)
+        return out[:-1], float(out[-1])
 
-    def _solve_ipopt(self, z0: np.ndarray, p: np.ndarray) -> np.ndarray:
+    def _solve_ipopt(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
         sol = self._ipopt(x0=z0, p=p, **self.problem.ipopt_bounds(p))
-        return np.array(sol["x"]).ravel()
+        return np.array(sol["x"]).ravel(), float(sol["f"])
 
     def _shifted(self, previous: np.ndarray) -> np.ndarray:
         """The previous plan one step on: (u_1, …, u_{Nc−1}, u_{Nc−1}, ε); feasible for the rate
@@ -132,15 +133,16 @@ class NMPC(Controller):
         p = self.problem.params(measurement.q, previous, points, self._bounds)
         z0 = self._shifted(previous)
         start = time.perf_counter()
-        z = np.asarray(self._solve(z0, p), dtype=float).ravel()
+        z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
         status = "ok"
         if not self._feasible(z, previous):
             z, status = z0, "fallback"  # the shifted plan satisfies every hard bound
+            cost = float(self.problem.cost(z, p))
             self.fallbacks += 1
         self._plan = z
         self.last_params = p
         # Remove solver round-off (< FEASIBILITY_TOLERANCE) so no bound is ever exceeded.
         u = self.context.constraints.apply(z[:3], previous, T)
         return Command(u, {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
-                           "cost": float(self.problem.cost(z, p))})
+                           "cost": cost})

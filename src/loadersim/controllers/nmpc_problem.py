@@ -84,10 +84,14 @@ class NMPCProblem:
         self.constraints = ca.Function("nmpc_constraints", [z, p], [g, lba, uba, lbx, ubx])
         self._z, self._p, self._r, self._g = z, p, r, g
         self._bounds = (lba, uba, lbx, ubx)
+        self._ipopt_bounds = ca.Function("ipopt_bounds", [p], [lba, uba, lbx, ubx])
         self.step = self._gauss_newton(gn_iterations)
 
     def _gauss_newton(self, iterations: int) -> ca.Function:
-        """One Function: `iterations` Gauss–Newton steps from z0, each QP solved by DAQP."""
+        """One Function: `iterations` Gauss–Newton steps from z0, each QP solved by DAQP.
+
+        Returns (z, cost(z)) stacked in one vector.
+        """
         z, p, r, g = self._z, self._p, self._r, self._g
         J = ca.jacobian(r, z)
         A = ca.jacobian(g, z)  # constant: g is affine in z
@@ -106,7 +110,8 @@ class NMPCProblem:
             sol = qp(h=ca.densify(H), g=grad, a=ca.densify(Ak), lba=lbak - g0k, uba=ubak - g0k,
                      lbx=lbxk, ubx=ubxk)
             zk = sol["x"]
-        return ca.Function("nmpc_step", [z0, pk], [zk])
+        # The cost at the answer rides along: one call gives the plan and its Eq. 27 value.
+        return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
 
     def params(self, q0, u_prev, tracking, bounds: tuple) -> np.ndarray:
         """Packs the parameter vector: state, previous command, points 1…Np, bounds."""
@@ -114,17 +119,19 @@ class NMPCProblem:
         return np.concatenate([q0, u_prev, np.asarray(tracking, float).T.ravel(),
                                u_min, u_max, du_min, du_max])
 
-    def ipopt(self) -> ca.Function:
-        """The same problem for IPOPT with the exact Hessian, tuned for warm-started re-solves."""
+    def ipopt(self, tol: float = 1e-6) -> ca.Function:
+        """The same problem for IPOPT with the exact Hessian, tuned for warm-started re-solves
+        (PLATFORM_NOTES: primal warm start, adaptive μ from 1e-4); `tol` 1e-6 is the tuned
+        benchmark setting, 1e-10 the tests' tight reference."""
         lba, uba, lbx, ubx = self._bounds
         nlp = {"x": self._z, "p": self._p, "f": ca.sumsqr(self._r), "g": self._g}
         opts = {"print_time": False, "ipopt": {
-            "print_level": 0, "sb": "yes", "tol": 1e-10, "acceptable_tol": 1e-10,
+            "print_level": 0, "sb": "yes", "tol": tol, "acceptable_tol": tol,
             "mu_strategy": "adaptive", "mu_init": 1e-4, "bound_relax_factor": 0.0,
             "warm_start_init_point": "yes", "max_iter": 200}}
-        self._ipopt_bounds = ca.Function("ipopt_bounds", [self._p], [lba, uba, lbx, ubx])
         return ca.nlpsol("nmpc_ipopt", "ipopt", nlp, opts)
 
-    def ipopt_bounds(self, p):
+    def ipopt_bounds(self, p) -> dict:
+        """Bounds of z and of the linear constraints for parameters p, as nlpsol arguments."""
         lba, uba, lbx, ubx = self._ipopt_bounds(p)
         return dict(lbg=lba, ubg=uba, lbx=lbx, ubx=ubx)

@@ -1,0 +1,60 @@
+"""Benchmark: NMPC solve time per step (compiled, interpreted, tuned IPOPT) on the closed-loop
+Group 2 run, and a whole run's wall time against bare MuJoCo stepping of the same simulated time.
+
+    python benchmarks/bench_nmpc.py [--repeats 3]
+
+Run by hand on a quiet machine; all figures come from one process, so ratios are comparable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from loadersim.controllers.nmpc import NMPCSettings
+from loadersim.plant import Plant
+from loadersim.scenario import load_scenario
+from loadersim.simulation import run_controller
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    scenario = load_scenario("group2")
+    plant = Plant()
+    solve, wall = {}, {}
+    for solver in ("compiled", "interpreted", "ipopt"):
+        s = scenario.replace(controller_settings={"nmpc": NMPCSettings(solver=solver)})
+        run_controller(s, "nmpc", plant)  # warm-up: builds and compiles
+        times, walls = [], []
+        for _ in range(args.repeats):
+            r = run_controller(s, "nmpc", plant)
+            times.append(r.diagnostics["solve_time"])
+            walls.append(r.wall_time)
+        solve[solver] = np.concatenate(times) * 1e3
+        wall[solver] = statistics.median(walls)
+    sim_time = float(r.t[-1] + plant.control_period)
+    bare = []
+    for _ in range(args.repeats):
+        plant.reset()
+        start = time.perf_counter()
+        plant.run_bare(sim_time)
+        bare.append(time.perf_counter() - start)
+    bare_wall = statistics.median(bare)
+    print(f"Group 2 closed loop, {len(r.t)} control steps, {args.repeats} runs each\n")
+    print(f"{'solver':12s} {'median ms':>10s} {'p95 ms':>8s} {'max ms':>8s} {'vs IPOPT':>9s} {'run wall s':>11s}")
+    for name, st in solve.items():
+        ratio = np.median(solve["ipopt"]) / np.median(st)
+        print(f"{name:12s} {np.median(st):10.4f} {np.percentile(st, 95):8.4f} {st.max():8.4f} "
+              f"{ratio:8.1f}x {wall[name]:11.3f}")
+    print(f"\nbare MuJoCo stepping of the same {sim_time:.2f} s: {bare_wall:.3f} s wall")
+    for name in ("compiled", "interpreted"):
+        print(f"whole run ({name}) / bare MuJoCo: {wall[name] / bare_wall:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""The NMPC: fast path against a tight IPOPT solution, compiled against interpreted, fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from loadersim.controllers import ControlContext, Reference
+from loadersim.controllers import codegen
+from loadersim.controllers.nmpc import NMPC, NMPCSettings
+from loadersim.exceptions import SettingsError
+from loadersim.scenario import load_scenario
+from loadersim.simulation import build_trajectory, run_controller
+
+
+def _controller(plant, scenario, **settings):
+    ctx = ControlContext(plant.kinematics, scenario.constraints, plant.control_period)
+    nmpc = NMPC(NMPCSettings(**settings), ctx)
+    nmpc.reset()
+    return nmpc
+
+
+def test_fast_path_cost_matches_tight_ipopt_on_the_closed_loop(plant):
+    scenario = load_scenario("group2")
+    trajectory = build_trajectory(scenario, plant)
+    reference = Reference(trajectory, plant.kinematics)
+    fast = _controller(plant, scenario, solver="interpreted")
+    tight = fast.problem.ipopt(tol=1e-10)
+    meas, prev = plant.reset(), np.zeros(3)
+    rel, worst_violation = [], 0.0
+    u_min, u_max, du_min, du_max = scenario.constraints.arrays(plant.control_period)
+    for _ in range(int(trajectory.times[-1] / plant.control_period)):
+        z0 = fast._shifted(prev)
+        cmd = fast.compute(meas, reference, prev)
+        p = fast.last_params
+        z_ref = np.array(tight(x0=z0, p=p, **fast.problem.ipopt_bounds(p))["x"]).ravel()
+        j_fast = float(fast.problem.cost(fast._plan, p))
+        j_ref = float(fast.problem.cost(z_ref, p))
+        rel.append((j_fast - j_ref) / max(j_ref, 1e-12))
+        worst_violation = max(worst_violation, float(np.max(np.r_[u_min - cmd.u, cmd.u - u_max,
+                                                                    du_min - (cmd.u - prev), (cmd.u - prev) - du_max])))
+        meas = plant.step(cmd.u)
+        prev = cmd.u
+    print(f"fast vs IPOPT relative cost: median {np.median(rel):.2e}, max {np.max(rel):.2e}")
+    assert np.median(rel) < 1e-3  # within 0.1 % of the tight reference
+    assert worst_violation <= 1e-12  # never a bound exceeded beyond the subtraction's round-off
+    assert fast.fallbacks == 0
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+def test_compiled_and_interpreted_give_the_same_run(plant):
+    scenario = load_scenario("group3")
+    runs = {}
+    for solver in ("compiled", "interpreted"):
+        s = scenario.replace(controller_settings={"nmpc": NMPCSettings(solver=solver)})
+        runs[solver] = run_controller(s, "nmpc", plant)
+    np.testing.assert_allclose(runs["compiled"].u, runs["interpreted"].u, atol=1e-9)
+    np.testing.assert_allclose(runs["compiled"].xi, runs["interpreted"].xi, atol=1e-9)
+
+
+def test_auto_falls_back_to_the_interpreter_without_a_compiler(plant, monkeypatch):
+    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    nmpc = _controller(plant, load_scenario("group2"), solver="auto")
+    assert nmpc.backend == "interpreted"
+
+
+def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
+    scenario = load_scenario("group2")
+    calls = {"n": 0}
+    base = scenario.replace(controller_settings={"nmpc": NMPCSettings(solver="interpreted")})
+    from loadersim.controllers import nmpc as nmpc_module
+
+    original = nmpc_module.NMPC._solve_fast
+
+    def flaky(self, z0, p):
+        calls["n"] += 1
+        return (np.full_like(z0, np.nan), np.nan) if calls["n"] % 7 == 0 else original(self, z0, p)
+
+    nmpc_module.NMPC._solve_fast = flaky
+    try:
+        result = run_controller(base, "nmpc", plant)
+    finally:
+        nmpc_module.NMPC._solve_fast = original
+    n_fail = calls["n"] // 7
+    assert result.metrics["solver_fallbacks"] == n_fail > 0
+    assert result.metrics["solver_status"]["fallback"] == n_fail
+    assert result.metrics["constraint_violation_count"] == 0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(n_c=3, n_p=2), "1 <= n_c <= n_p"),
+    (dict(q2=(1.0, 0.0, 1.0)), "3 positive weights"),
+    (dict(solver="osqp"), "choose one of"),
+])
+def test_bad_settings(kwargs, message):
+    with pytest.raises(SettingsError, match=message):
+        NMPCSettings(**kwargs)

@@ -1,0 +1,78 @@
+"""The paper's Groups 1–3 × {nmpc, pid, smc} against golden metrics recorded from a real run
+(`python tests/record_golden.py` re-records them), and the paper's claims on our machine."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import PAPER_CONTROLLERS, PAPER_GROUPS
+
+GOLDEN = json.loads((Path(__file__).parent / "golden" / "paper_groups.json").read_text())["runs"]
+
+# Tolerances. Same build, same machine: the runs are bit-for-bit repeatable. Across CPUs and
+# library builds only floating-point round-off differs (~1e-12), but SMC's sgn(s) and the QP's
+# active set turn round-off at a switching point into one different step of μ/c·T = 1.5 mm of
+# drive travel, i.e. a few mm at the tip. So: 3 mm on displacement errors, 0.15° on angles,
+# 0.5 % on completion and 5 % on total variation. Measured: K_P ± 10 % moves PID's Group-2 max
+# by +7.5 to +8.1 mm, which this catches; the NMPC is insensitive to its weights (Q1 ± 10 % moves
+# its max by 0.17 mm), so only a larger NMPC change shows here.
+TOL_E_D = 3e-3
+TOL_E_THETA_DEG = 0.15
+TOL_COMPLETION = 5e-3
+TOL_TV_REL = 0.05
+
+
+@pytest.mark.parametrize("group", PAPER_GROUPS)
+@pytest.mark.parametrize("name", PAPER_CONTROLLERS)
+def test_golden_metrics(paper_runs, group, name):
+    m, golden = paper_runs[(group, name)].metrics, GOLDEN[f"{group}/{name}"]
+    assert m["max_e_d"] == pytest.approx(golden["max_e_d"], abs=TOL_E_D)
+    assert m["rms_e_d"] == pytest.approx(golden["rms_e_d"], abs=TOL_E_D)
+    assert m["max_e_theta_deg"] == pytest.approx(golden["max_e_theta_deg"], abs=TOL_E_THETA_DEG)
+    assert m["rms_e_theta_deg"] == pytest.approx(golden["rms_e_theta_deg"], abs=TOL_E_THETA_DEG)
+    assert m["completion"] == pytest.approx(golden["completion"], abs=TOL_COMPLETION)
+    for drive, tv in golden["total_variation"].items():
+        assert m["total_variation"][drive] == pytest.approx(tv, rel=TOL_TV_REL, abs=1e-3)
+
+
+@pytest.mark.parametrize("group", PAPER_GROUPS)
+@pytest.mark.parametrize("name", PAPER_CONTROLLERS)
+def test_no_constraint_is_violated(paper_runs, group, name):
+    assert paper_runs[(group, name)].metrics["constraint_violation_count"] == 0
+
+
+@pytest.mark.parametrize("group", ["group2", "group3"])
+def test_nmpc_halves_the_max_displacement_error(paper_runs, group):
+    # The paper: at least 71 % (PID) and 68 % (SMC) lower; we ask for at least half.
+    nmpc = paper_runs[(group, "nmpc")].metrics["max_e_d"]
+    for other in ("pid", "smc"):
+        assert nmpc <= 0.5 * paper_runs[(group, other)].metrics["max_e_d"]
+
+
+@pytest.mark.parametrize("group", ["group2", "group3"])
+def test_nmpc_has_the_lowest_max_angle_error(paper_runs, group):
+    nmpc = paper_runs[(group, "nmpc")].metrics["max_e_theta_deg"]
+    for other in ("pid", "smc"):
+        assert nmpc < paper_runs[(group, other)].metrics["max_e_theta_deg"]
+
+
+def _smoothness(metrics):
+    return sum(metrics["total_variation"].values()), sum(metrics["sign_reversals"].values())
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the paper's smoothness claim does not hold on our machine. Measured (sum over the three "
+    "inputs): Group 2 total variation NMPC 1.79 vs PID 1.38 m/s, Δu sign reversals 27 vs 17; "
+    "Group 3: 1.90 vs 1.63 m/s, 27 vs 19. Our plant is kinematic (stiff servos, no hydraulics), "
+    "so PID on the smooth drive-space reference Φk⁻¹(ξr(t)) does not jitter; a 100-fold Δu weight "
+    "still leaves NMPC's total variation above PID's. strict: if this starts to pass, say why."))
+@pytest.mark.parametrize("group", ["group2", "group3"])
+def test_nmpc_inputs_are_smoother_than_pids(paper_runs, group):
+    nmpc_tv, nmpc_rev = _smoothness(paper_runs[(group, "nmpc")].metrics)
+    pid_tv, pid_rev = _smoothness(paper_runs[(group, "pid")].metrics)
+    assert nmpc_tv < pid_tv and nmpc_rev < pid_rev, (
+        f"{group}: total variation NMPC {nmpc_tv:.2f} vs PID {pid_tv:.2f} m/s, "
+        f"sign reversals NMPC {nmpc_rev} vs PID {pid_rev}")
