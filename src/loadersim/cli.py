@@ -45,10 +45,25 @@ def _run(args: argparse.Namespace) -> int:
         write_run(result, out)
         results.append(result)
     if results:
+        from loadersim.figures import write_figures
+
+        write_figures(results, scenario.constraints, out)
+        if not args.no_rerun:
+            from loadersim.recording import record_runs
+
+            rrd = Path(args.rerun) if args.rerun else out / "recording.rrd"
+            record_runs(rrd, results, plant, scenario, spawn=args.spawn)
+            print(f"Rerun recording: {rrd}  (open with: loadersim replay {rrd})", file=sys.stderr)
         print(f"\n{scenario.name}: {scenario.description}")
         print(format_table(results, scenario.paper))
         print(f"\nwritten to {out}/")
     return 1 if failed else 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from loadersim.replay import replay
+
+    return replay(args.file)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,7 +79,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="scenario TOML file, or the name of a bundled one (group2)")
     run.add_argument("--controller", default="all", help="controller name, or 'all' (default)")
     run.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<time>/)")
+    run.add_argument("--rerun", default=None, metavar="FILE.rrd",
+                     help="Rerun recording to write (default <out>/recording.rrd)")
+    run.add_argument("--no-rerun", action="store_true", help="write no Rerun recording")
+    run.add_argument("--spawn", action="store_true", help="also stream to a live viewer on 127.0.0.1")
     run.set_defaults(func=_run)
+    replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
+    replay.add_argument("file", help=".rrd file written by loadersim run")
+    replay.set_defaults(func=_replay)
     return parser
 
 

@@ -139,6 +139,10 @@ class Plant:
                 raise SimulationError(f"MuJoCo warning {kind.name} ({w.number}x, info {w.lastinfo}) "
                                       f"by t = {self.data.time:.3f} s: the state is not trustworthy")
 
+    def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (nbody, 3) [m] and quaternions (nbody, 4) (w, x, y, z) of all bodies."""
+        return self.data.xpos.copy(), self.data.xquat.copy()
+
     def measure(self) -> Measurement:
         """Reads the measurement of the current state (no stepping)."""
         d, s, beta = self.data, self._site, self.geometry.pins.beta

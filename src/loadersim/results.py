@@ -26,7 +26,7 @@ def write_run(result: RunResult, directory: Path) -> Path:
         result.t, result.xi[:, 0], result.xi[:, 1], deg(result.xi[:, 2]), result.q, result.u,
         result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]), result.e_d,
         deg(result.e_theta)])
-    extra = sorted(k for k, v in result.diagnostics.items() if v.dtype != object)
+    extra = sorted(k for k, v in result.diagnostics.items() if v.dtype != object and v.ndim == 1)
     with open(folder / "timeseries.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow([*TIMESERIES_COLUMNS, *extra])

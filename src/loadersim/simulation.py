@@ -78,7 +78,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     reference = Reference(trajectory, plant.kinematics)
     n = int(math.ceil((trajectory.times[-1] + sim.settle_time) / T - 1e-9))
     meas = plant.reset()
-    rows = {k: [] for k in ("t", "xi", "q", "u", "loop", "force", "stops")}
+    rows = {k: [] for k in ("t", "xi", "q", "u", "loop", "force", "stops", "xpos", "xquat")}
     diag: dict[str, list] = {}
     previous = np.zeros(3)
     start = time.perf_counter()
@@ -99,6 +99,9 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         rows["loop"].append(meas.loop_opening)
         rows["force"].append(meas.cylinder_force)
         rows["stops"].append(meas.stops)
+        xpos, xquat = plant.body_poses()  # for the recording: the mechanism as MuJoCo has it
+        rows["xpos"].append(xpos)
+        rows["xquat"].append(xquat)
         meas = plant.step(u)
         previous = u
         if progress:
@@ -107,8 +110,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     arr = {k: np.array(v) for k, v in rows.items() if k != "stops"}
     arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
     arr["q_ref"] = plant.kinematics.inverse(arr["xi_ref"].T).T
-    diagnostics = {k: np.array(v, dtype=object if any(isinstance(x, str) for x in v) else float)
-                   for k, v in diag.items()}
+    diagnostics = {k: _as_array(v) for k, v in diag.items()}
     e_d, e_th, _ = path_errors(trajectory, arr["xi"])
     metrics = compute_metrics(trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T,
                               meas.xi, diagnostics)
@@ -117,4 +119,12 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     metrics["wall_time_s"] = wall
     return RunResult(scenario.name, name, trajectory, arr["t"], arr["xi"], arr["q"], arr["u"],
                      arr["xi_ref"], arr["q_ref"], e_d, e_th, arr["loop"], arr["force"],
-                     rows["stops"], diagnostics, metrics, wall, {"final_xi": meas.xi})
+                     rows["stops"], diagnostics, metrics, wall,
+                     {"final_xi": meas.xi, "body_xpos": arr["xpos"], "body_xquat": arr["xquat"]})
+
+
+def _as_array(values: list) -> np.ndarray:
+    """A diagnostic's per-step values as an array: float (n,) or (n, m), or object for text."""
+    if any(isinstance(v, str) for v in values):
+        return np.array(values, dtype=object)
+    return np.array(values, dtype=float)

@@ -68,6 +68,14 @@ class NMPCSettings:
             raise SettingsError(f"NMPC solver {self.solver!r} unknown; choose one of {SOLVERS}")
 
 
+def predicted_drive(q0, plan, n_p: int, n_c: int, period: float) -> np.ndarray:
+    """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, ε) predicts from q0
+    (Eq. 22, inputs held after Nc), shape (3, Np) [m]."""
+    u = np.asarray(plan)[:-1].reshape(n_c, 3)
+    steps = u[np.minimum(np.arange(n_p), n_c - 1)]
+    return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
+
+
 class NMPC(Controller):
     """Tracks the tracking points of Eqs. 25–26 with the NMPC of Eqs. 20–30; see module doc."""
 
@@ -145,4 +153,5 @@ class NMPC(Controller):
         # Remove solver round-off (< FEASIBILITY_TOLERANCE) so no bound is ever exceeded.
         u = self.context.constraints.apply(z[:3], previous, T)
         return Command(u, {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
-                           "cost": cost})
+                           "cost": cost, "plan": z.copy()})
+

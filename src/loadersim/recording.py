@@ -1,0 +1,255 @@
+"""Rerun recordings of runs: the mechanism in 3D, the target, and every time series.
+
+Everything goes on the `sim_time` timeline. Geometry (the model's geoms and pins, the ground,
+the pile and the target path) is logged once as static; per-step data is sent in columns
+(`send_columns`), in chunks while a live viewer watches, so logging costs little next to a run.
+Layout: `scene/…` (static), `runs/<controller>/…` (mechanism, tip, NMPC prediction),
+`plots/<quantity>/…/<controller>` (time series, controllers overlaid).
+"""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+from typing import Sequence
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from loadersim import __version__
+from loadersim.constraints import DRIVES, SystemConstraints
+from loadersim.exceptions import LoaderSimError
+from loadersim.geometry import PIN_NAMES
+from loadersim.plant import Plant
+from loadersim.simulation import RunResult
+from loadersim.trajectory import Trajectory
+
+APP_ID = "loadersim"
+TIMELINE = "sim_time"
+PALETTE = {"nmpc": (31, 119, 180), "pid": (214, 39, 40), "smc": (44, 160, 44)}
+Y = 0.0  # the mechanism plane is MuJoCo's x-z plane
+
+
+def _xz(points) -> np.ndarray:
+    """Paper (x, y) → Rerun/MuJoCo (x, 0, z) [m]."""
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    return np.column_stack([p[:, 0], np.full(len(p), Y), p[:, 1]])
+
+
+def _xyzw(wxyz) -> np.ndarray:
+    q = np.asarray(wxyz, dtype=float)
+    return q[..., [1, 2, 3, 0]]
+
+
+def color_of(name: str):
+    return PALETTE.get(name, (148, 103, 189))
+
+
+class Recorder:
+    """Writes runs to a Rerun recording (a `.rrd` file, a live viewer, or both).
+
+    Args:
+        path: `.rrd` file to write, or None.
+        spawn: also start a local viewer (bound to 127.0.0.1) and stream to it.
+        scenario: name stored in the recording's properties.
+    """
+
+    def __init__(self, path: str | Path | None, spawn: bool = False, scenario: str = ""):
+        if path is None and not spawn:
+            raise LoaderSimError("a recording needs a file, a live viewer, or both")
+        self.path = Path(path) if path else None
+        self.stream = rr.RecordingStream(APP_ID, recording_id=uuid.uuid4())
+        sinks = []
+        if spawn:
+            sinks.append(rr.GrpcSink(_spawn_local_viewer()))
+        if self.path:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(self.path)))
+        self.stream.set_sinks(*sinks)
+        self.live = spawn
+        self.stream.send_property("loadersim", rr.AnyValues(
+            loadersim_version=__version__, rerun_sdk_version=rr.__version__, scenario=scenario))
+        self.stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._controllers: list[str] = []
+
+    # ---- static -----------------------------------------------------------------------------
+    def log_scene(self, trajectory: Trajectory, constraints: SystemConstraints) -> None:
+        """The ground, the pile outline, the target path with positions 0–5 (static)."""
+        log = self.stream.log
+        x0, x1 = trajectory.positions[:, 0].min() - 6.0, trajectory.positions[:, 0].max() + 1.0
+        log("scene/ground", rr.LineStrips3D([_xz([[x0, 0.0], [x1, 0.0]])], colors=[(120, 100, 80)]), static=True)
+        log("scene/pile", rr.LineStrips3D([_xz(trajectory.pile_outline())], colors=[(160, 130, 90)],
+                                          radii=0.01), static=True)
+        log("scene/target_path", rr.LineStrips3D([_xz(trajectory.positions)], colors=[(0, 0, 0)],
+                                                 radii=0.008), static=True)
+        log("scene/positions", rr.Points3D(_xz(trajectory.positions), radii=0.04,
+                                           labels=[str(i) for i in range(6)], colors=[(0, 0, 0)]), static=True)
+        self._constraints = constraints
+
+    def _log_mechanism_geometry(self, plant: Plant, root: str, rgb) -> list[str]:
+        m = plant.model
+        bodies = []
+        for b in range(1, m.nbody):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+            path = f"{root}/bodies/{name}"
+            bodies.append(path)
+            geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b]
+            caps = [g for g in geoms if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE]
+            boxes = [g for g in geoms if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+            if caps:
+                trans, quats, lengths, radii, colors = [], [], [], [], []
+                for g in caps:
+                    rot = np.zeros(9)
+                    mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+                    half = m.geom_size[g][1]
+                    trans.append(m.geom_pos[g] - rot.reshape(3, 3)[:, 2] * half)  # Rerun: from the end
+                    quats.append(_xyzw(m.geom_quat[g]))
+                    lengths.append(2 * half)
+                    radii.append(m.geom_size[g][0])
+                    colors.append((np.asarray(m.geom_rgba[g][:3]) * 255).astype(int))
+                self.stream.log(f"{path}/capsules", rr.Capsules3D(
+                    lengths=lengths, radii=radii, translations=trans, quaternions=quats,
+                    colors=colors), static=True)
+            if boxes:
+                self.stream.log(f"{path}/boxes", rr.Boxes3D(
+                    half_sizes=[m.geom_size[g] for g in boxes], centers=[m.geom_pos[g] for g in boxes],
+                    quaternions=[_xyzw(m.geom_quat[g]) for g in boxes],
+                    colors=[(np.asarray(m.geom_rgba[g][:3]) * 255).astype(int) for g in boxes]), static=True)
+            sites = [s for s in range(m.nsite) if m.site_bodyid[s] == b]
+            named = [(s, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s)) for s in sites]
+            pins = [(s, n) for s, n in named if n in PIN_NAMES]
+            if pins:
+                self.stream.log(f"{path}/pins", rr.Points3D(
+                    [m.site_pos[s] for s, _ in pins], labels=[n for _, n in pins], radii=0.035,
+                    colors=[rgb]), static=True)
+        return bodies
+
+    # ---- per run ------------------------------------------------------------------------------
+    def log_run(self, result: RunResult, plant: Plant, nmpc_shape: tuple[int, int] | None = None,
+                chunk: int | None = None) -> None:
+        """Logs one controller's run under `runs/<controller>` and `plots/*/<controller>`.
+
+        Args:
+            nmpc_shape: (Np, Nc) to draw the NMPC's predicted tip path at every step.
+            chunk: rows per `send_columns` call (default: all at once; small for a live viewer).
+        """
+        name, rgb = result.controller, color_of(result.controller)
+        self._controllers.append(name)
+        root = f"runs/{name}"
+        bodies = self._log_mechanism_geometry(plant, root, rgb)
+        n = len(result.t)
+        chunk = chunk or n
+        self.stream.log(f"{root}/trail", rr.LineStrips3D([_xz(result.xi[:, :2])], colors=[rgb], radii=0.01),
+                        static=True)
+        for name_plot, label in (("e_d", "displacement error [m]"), ("e_theta", "bucket-angle error [deg]")):
+            self.stream.log(f"plots/{name_plot}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} {label}"]),
+                            static=True)
+        for i, drive in enumerate(DRIVES):
+            self.stream.log(f"plots/u/{drive}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} u [m/s]"]), static=True)
+            self.stream.log(f"plots/q/{drive}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} q [m]"]), static=True)
+            self.stream.log(f"plots/q/{drive}/{name}_ref", rr.SeriesLines(colors=[(90, 90, 90)], names=[f"{name} reference [m]"]),
+                            static=True)
+        prediction = None
+        if nmpc_shape and "plan" in result.diagnostics:
+            from loadersim.controllers.nmpc import predicted_drive
+
+            n_p, n_c = nmpc_shape
+            T = float(result.t[1] - result.t[0]) if n > 1 else 0.05
+            prediction = [plant.kinematics.forward(
+                predicted_drive(result.q[k], result.diagnostics["plan"][k], n_p, n_c, T), check=False)[:2].T
+                for k in range(n)]
+        for start in range(0, n, chunk):
+            self._send_rows(result, slice(start, min(start + chunk, n)), root, bodies, prediction)
+
+    def _send_rows(self, r: RunResult, rows: slice, root: str, bodies: list[str], prediction) -> None:
+        send, name = self.stream.send_columns, r.controller
+        times = [rr.TimeColumn(TIMELINE, duration=r.t[rows])]
+        xpos, xquat = r.extras["body_xpos"][rows], r.extras["body_xquat"][rows]
+        for b, path in enumerate(bodies, start=1):
+            send(path, indexes=times, columns=rr.Transform3D.columns(
+                translation=xpos[:, b], quaternion=_xyzw(xquat[:, b])))
+        count = len(r.t[rows])
+        send(f"{root}/tip", indexes=times, columns=rr.Points3D.columns(
+            positions=_xz(r.xi[rows, :2])).partition([1] * count))
+        scalars = {f"plots/e_d/{name}": r.e_d[rows], f"plots/e_theta/{name}": np.degrees(r.e_theta[rows])}
+        for i, drive in enumerate(DRIVES):
+            scalars[f"plots/u/{drive}/{name}"] = r.u[rows, i]
+            scalars[f"plots/q/{drive}/{name}"] = r.q[rows, i]
+            scalars[f"plots/q/{drive}/{name}_ref"] = r.q_ref[rows, i]
+        for j, cyl in enumerate(("lift", "tilt")):
+            scalars[f"plots/force/{cyl}/{name}"] = r.cylinder_force[rows, j] / 1e3
+        if "solve_time" in r.diagnostics:
+            scalars[f"plots/solve_time_ms/{name}"] = r.diagnostics["solve_time"][rows] * 1e3
+        for path, values in scalars.items():
+            send(path, indexes=times, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+        if prediction is not None:
+            strips = [_xz(p) for p in prediction[rows]]
+            send(f"{root}/prediction", indexes=times, columns=rr.LineStrips3D.columns(
+                strips=strips).partition([1] * count))
+
+    def log_limits(self, t_end: float, period: float) -> None:
+        """Input limits as flat lines across the run (static series styles, two samples)."""
+        c = self._constraints
+        times = [rr.TimeColumn(TIMELINE, duration=[0.0, t_end])]
+        for i, drive in enumerate(DRIVES):
+            for key, value in (("u_min", c.u_min[i]), ("u_max", c.u_max[i])):
+                if np.isfinite(value):
+                    path = f"plots/u/{drive}/{key}"
+                    self.stream.log(path, rr.SeriesLines(colors=[(0, 0, 0)], names=[key]), static=True)
+                    self.stream.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=[value, value]))
+
+    def blueprint(self) -> rrb.Blueprint:
+        """One 3D view with every controller overlaid, error and input plots side by side."""
+        return rrb.Blueprint(rrb.Horizontal(
+            rrb.Spatial3DView(name="mechanism", origin="/", contents=["/scene/**", "/runs/**"]),
+            rrb.Vertical(rrb.TimeSeriesView(name="displacement error [m]", origin="/plots/e_d"),
+                         rrb.TimeSeriesView(name="bucket-angle error [deg]", origin="/plots/e_theta"),
+                         rrb.Tabs(rrb.TimeSeriesView(name="cylinder force [kN]", origin="/plots/force"),
+                                  rrb.TimeSeriesView(name="NMPC solve time [ms]", origin="/plots/solve_time_ms"))),
+            rrb.Vertical(*(rrb.TimeSeriesView(name=f"{d} input [m/s]", origin=f"/plots/u/{d}") for d in DRIVES),
+                         rrb.Tabs(*(rrb.TimeSeriesView(name=f"{d} drive [m]", origin=f"/plots/q/{d}") for d in DRIVES))),
+            column_shares=[2, 1, 1]), collapse_panels=False)
+
+    def close(self) -> None:
+        self.stream.send_blueprint(self.blueprint())
+        self.stream.flush()
+        self.stream.disconnect()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _spawn_local_viewer() -> str:
+    """Starts a Rerun viewer bound to loopback and returns the gRPC address to stream to."""
+    port = _free_port()
+    exe = shutil.which("rerun")
+    cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
+    subprocess.Popen([*cmd, "--bind", "127.0.0.1", "--port", str(port)],
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+def record_runs(path: str | Path | None, results: Sequence[RunResult], plant: Plant, scenario,
+                spawn: bool = False) -> Path | None:
+    """Writes a recording of several runs of one scenario; returns its path."""
+    rec = Recorder(path, spawn=spawn, scenario=scenario.name)
+    rec.log_scene(results[0].trajectory, scenario.constraints)
+    for r in results:
+        shape = None
+        if r.controller == "nmpc":
+            s = scenario.settings_for("nmpc")
+            shape = (s.n_p, s.n_c)
+        rec.log_run(r, plant, shape, chunk=20 if spawn else None)
+    T = scenario.simulation.control_period
+    rec.log_limits(float(max(r.t[-1] for r in results)) + T, T)
+    rec.close()
+    return rec.path

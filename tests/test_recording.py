@@ -1,0 +1,107 @@
+"""Rerun recordings read back without a viewer; figures; replay of a missing file."""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+
+from loadersim.figures import DPI, FIGSIZE, write_figures
+from loadersim.recording import record_runs
+from loadersim.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def recorded(paper_runs, plant, tmp_path_factory):
+    scenario = load_scenario("group2")
+    results = [paper_runs[("group2", c)] for c in scenario.controllers]
+    path = tmp_path_factory.mktemp("rrd") / "g2.rrd"
+    record_runs(path, results, plant, scenario)
+    return path, results
+
+
+def _chunks(path):
+    return list(RrdReader(str(path)).store().stream())
+
+
+def test_expected_entities_exist(recorded):
+    path, _ = recorded
+    entities = set(RrdReader(str(path)).store().schema().entity_paths())
+    for expected in ["/scene/target_path", "/scene/positions", "/scene/pile", "/scene/ground",
+                     "/runs/nmpc/bodies/boom", "/runs/pid/bodies/bucket/capsules",
+                     "/runs/smc/bodies/lift_rod", "/runs/nmpc/tip", "/runs/nmpc/trail",
+                     "/runs/nmpc/prediction", "/plots/e_d/pid", "/plots/e_theta/smc",
+                     "/plots/u/lift/nmpc", "/plots/u/lift/u_max", "/plots/q/tilt/pid_ref",
+                     "/plots/force/lift/nmpc", "/plots/solve_time_ms/nmpc",
+                     "/runs/nmpc/bodies/bucket/pins"]:
+        assert expected in entities, expected
+
+
+def test_each_series_has_one_row_per_control_step_and_spans_the_run(recorded):
+    path, results = recorded
+    rows, span = {}, {}
+    for ch in _chunks(path):
+        if ch.is_static:
+            continue
+        e = str(ch.entity_path)
+        rows[e] = rows.get(e, 0) + ch.num_rows
+        times = ch.to_record_batch().column("sim_time").cast("int64").to_pylist()  # [ns]
+        lo, hi = span.get(e, (times[0], times[0]))
+        span[e] = (min(lo, *times), max(hi, *times))
+    for r in results:
+        n = len(r.t)
+        for e in (f"/plots/e_d/{r.controller}", f"/plots/u/vehicle/{r.controller}",
+                  f"/runs/{r.controller}/bodies/boom", f"/runs/{r.controller}/tip"):
+            assert rows[e] == n, e
+            lo, hi = span[e]
+            assert lo / 1e9 == pytest.approx(0.0) and hi / 1e9 == pytest.approx(r.t[-1])
+    assert rows["/runs/nmpc/prediction"] == len(results[0].t)
+
+
+def test_geometry_is_static_and_version_is_stored(recorded):
+    path, _ = recorded
+    static = {str(ch.entity_path) for ch in _chunks(path) if ch.is_static}
+    assert {"/runs/nmpc/bodies/boom/capsules", "/scene/target_path", "/runs/pid/bodies/chassis/boxes"} <= static
+    props = [ch for ch in _chunks(path) if str(ch.entity_path) == "/__properties/loadersim"]
+    batch = props[0].to_record_batch()
+    version_col = [c for c in batch.schema.names if "rerun_sdk_version" in c][0]
+    assert rr.__version__ in str(batch.column(version_col).to_pylist())
+
+
+def _png_size(path):
+    header = path.read_bytes()[:24]
+    assert header[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", header[16:24])
+
+
+def test_figures_are_written_at_the_expected_size(paper_runs, tmp_path):
+    scenario = load_scenario("group2")
+    results = [paper_runs[("group2", c)] for c in scenario.controllers]
+    paths = write_figures(results, scenario.constraints, tmp_path)
+    assert [p.name for p in paths] == ["tip_paths.png", "errors.png", "inputs.png"]
+    for p in paths:
+        assert _png_size(p) == (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))
+
+
+def test_replay_fails_cleanly_on_missing_or_corrupt_files(tmp_path):
+    missing = subprocess.run([sys.executable, "-m", "loadersim.cli", "replay", str(tmp_path / "x.rrd")],
+                             capture_output=True, text=True)
+    assert missing.returncode == 2 and "recording not found" in missing.stderr
+    bad = tmp_path / "bad.rrd"
+    bad.write_text("not a recording")
+    corrupt = subprocess.run([sys.executable, "-m", "loadersim.cli", "replay", str(bad)],
+                             capture_output=True, text=True)
+    assert corrupt.returncode == 2 and "not a readable Rerun" in corrupt.stderr
+
+
+def test_replay_without_a_display_says_how_to_open_the_file(recorded, monkeypatch, capsys):
+    from loadersim import replay
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert replay.replay(recorded[0]) == 0
+    assert f"rerun-sdk=={rr.__version__}" in capsys.readouterr().out
