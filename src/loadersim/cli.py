@@ -66,6 +66,22 @@ def _replay(args: argparse.Namespace) -> int:
     return replay(args.file)
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from loadersim.sweep import load_sweep, run_sweep
+    from loadersim.sweep_report import summary, write_cells_csv, write_sweep_figures
+
+    sweep = load_sweep(args.sweep)
+    out = Path(args.out) if args.out else Path("runs") / f"{sweep.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    print(f"results in {out}/ (re-run with --out {out} to resume)", file=sys.stderr)
+    records = run_sweep(sweep, out, workers=args.workers, executor=args.executor,
+                        scheduler=args.scheduler, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    write_cells_csv(sweep, records, out)
+    write_sweep_figures(sweep, records, out)
+    print(summary(sweep, records))
+    print(f"\nwritten to {out}/: cells.csv, max_errors.png, heatmap.png, cells/")
+    return 0 if all(r["status"] == "ok" for r in records) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="loadersim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -84,6 +100,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-rerun", action="store_true", help="write no Rerun recording")
     run.add_argument("--spawn", action="store_true", help="also stream to a live viewer on 127.0.0.1")
     run.set_defaults(func=_run)
+    sweep = sub.add_parser("sweep", help="run a grid of scenarios (e.g. the paper's 44 trajectories)")
+    sweep.add_argument("sweep", help="sweep TOML file, e.g. scenarios/sweep_table4.toml")
+    sweep.add_argument("--out", default=None, help="results folder (default runs/<sweep>-<time>/); reuse it to resume")
+    sweep.add_argument("--workers", type=int, default=None, help="worker processes (default: the cores)")
+    sweep.add_argument("--executor", choices=("local", "dask"), default="local")
+    sweep.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
+    sweep.set_defaults(func=_sweep)
     replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
     replay.add_argument("file", help=".rrd file written by loadersim run")
     replay.set_defaults(func=_replay)

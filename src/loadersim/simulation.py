@@ -58,12 +58,20 @@ def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
     return trajectory
 
 
+def build_controller(scenario: Scenario, name: str, plant: Plant):
+    """The scenario's controller `name`, designed with the plant's analytic model."""
+    context = ControlContext(plant.kinematics, scenario.constraints, plant.control_period)
+    return controllers.controller_class(name)(scenario.settings_for(name), context)
+
+
 def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
-                   progress=None) -> RunResult:
+                   progress=None, controller=None) -> RunResult:
     """Runs one controller on the scenario and returns the whole record.
 
     Args:
+        plant: the plant to reuse (default: a new one from the scenario's model).
         progress: optional callable(step, total) for long runs.
+        controller: a controller built for this scenario and plant, to reuse (it is reset).
     Raises:
         UnreachableTrajectoryError: the trajectory leaves the workspace (before any step).
         SimulationError: MuJoCo warned, or the controller gave a non-finite command.
@@ -72,8 +80,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     plant = plant or Plant(sim.model, sim.control_period)
     trajectory = build_trajectory(scenario, plant)
     T = plant.control_period
-    context = ControlContext(plant.kinematics, scenario.constraints, T)
-    controller = controllers.controller_class(name)(scenario.settings_for(name), context)
+    controller = controller or build_controller(scenario, name, plant)
     controller.reset()
     reference = Reference(trajectory, plant.kinematics)
     n = int(math.ceil((trajectory.times[-1] + sim.settle_time) / T - 1e-9))

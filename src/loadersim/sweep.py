@@ -1,0 +1,325 @@
+"""Sweeps: one base scenario, a grid over any of its settings, one stored result per cell.
+
+A sweep file::
+
+    name = "sweep_table4"
+    base = "group2.toml"              # resolved against the sweep file
+    controller = "nmpc"
+    [grid]
+    "trajectory.s1" = { start = 0.4, stop = 1.4, step = 0.1 }   # or a list of values
+    "trajectory.theta_p3_deg" = [10, 20, 30, 40]
+
+Each cell's full settings are hashed into its key; its result is written atomically to
+`<out>/cells/<key>.json`, so a re-run skips finished cells and an interrupted sweep resumes. A
+cell that fails (unreachable trajectory, solver error, crashed worker) is recorded with its error
+and the others go on.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from itertools import product
+from pathlib import Path
+from typing import Any, Callable
+
+from loadersim import __version__, controllers
+from loadersim.constraints import SystemConstraints
+from loadersim.exceptions import ControllerNotFound, ScenarioError
+from loadersim.paths import default_model_path
+from loadersim.scenario import SimulationSettings, resolve_scenario_path, scenario_from_table
+from loadersim.trajectory import TrajectorySettings
+
+SWEEP_KEYS = ("name", "description", "base", "controller", "grid")
+RESULT_METRICS = ("max_e_d", "max_e_d_near_position", "max_e_theta_deg", "max_e_theta_near_position",
+                  "rms_e_d", "rms_e_theta_deg", "completion", "time_to_position_5",
+                  "constraint_violation_count", "solver_fallbacks", "solve_time_ms")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One grid axis: a dotted settings key (`trajectory.s1`) and its values."""
+
+    key: str
+    values: tuple
+
+    @property
+    def column(self) -> str:
+        """Column name in cells.csv: the last key part without a `_deg` suffix (`theta_p3`)."""
+        last = self.key.split(".")[-1]
+        return last[:-4] if last.endswith("_deg") else last
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed sweep file."""
+
+    name: str
+    base_path: Path
+    base_table: dict
+    controller: str
+    axes: tuple[Axis, ...]
+    description: str = ""
+
+    @property
+    def size(self) -> int:
+        return math.prod(len(a.values) for a in self.axes)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One point of the grid: its axis values, the full scenario table and its key."""
+
+    index: int
+    values: dict
+    table: dict
+    key: str
+
+
+def _allowed_axes(controller: str) -> list[str]:
+    names = [f"trajectory.{f.name}" for f in dataclasses.fields(TrajectorySettings)]
+    names += [f"constraints.{f.name}" for f in dataclasses.fields(SystemConstraints)]
+    names += [f"simulation.{f.name}" for f in dataclasses.fields(SimulationSettings) if f.name != "model"]
+    cls = controllers.controller_class(controller)
+    names += [f"controllers.{controller}.{f.name}" for f in dataclasses.fields(cls.Settings)]
+    return names
+
+
+def _axis_values(spec, where: str) -> tuple:
+    if isinstance(spec, list):
+        values = tuple(spec)
+    elif isinstance(spec, dict) and set(spec) == {"start", "stop", "step"}:
+        start, stop, step = (float(spec[k]) for k in ("start", "stop", "step"))
+        if step <= 0 or stop < start:
+            raise ScenarioError(f"{where}: needs step > 0 and stop >= start, got {spec}")
+        n = int(math.floor((stop - start) / step + 1e-9)) + 1
+        values = tuple(round(start + i * step, 10) for i in range(n))
+    else:
+        raise ScenarioError(f"{where}: give a list of values or {{start, stop, step}}, got {spec!r}")
+    if not values:
+        raise ScenarioError(f"{where}: the axis is empty: the grid would have no cell")
+    return values
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Reads and validates a sweep file; see the module docstring."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"sweep file not found: {path}")
+    try:
+        table = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    unknown = sorted(set(table) - set(SWEEP_KEYS))
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key(s) {unknown}; allowed: {list(SWEEP_KEYS)}")
+    for key in ("base", "grid"):
+        if key not in table:
+            raise ScenarioError(f"{path}: missing key '{key}'")
+    base = Path(table["base"])
+    base_path = resolve_scenario_path(base if base.is_absolute() else path.parent / base)
+    base_table = tomllib.loads(base_path.read_text())
+    controller = table.get("controller", "nmpc")
+    try:
+        controllers.controller_class(controller)
+    except ControllerNotFound as exc:
+        raise ScenarioError(f"{path}: controller: {exc}") from exc
+    grid = table["grid"]
+    if not isinstance(grid, dict) or not grid:
+        raise ScenarioError(f"{path}: [grid] is empty: name at least one axis, e.g. \"trajectory.s1\"")
+    allowed = _allowed_axes(controller)
+    axes = []
+    for key, spec in grid.items():
+        if key not in allowed:
+            raise ScenarioError(f"{path}: [grid] unknown axis {key!r}; allowed: {allowed}")
+        axes.append(Axis(key, _axis_values(spec, f"{path}: [grid] {key!r}")))
+    return Sweep(name=table.get("name", path.stem), base_path=base_path, base_table=base_table,
+                 controller=controller, axes=tuple(axes), description=table.get("description", ""))
+
+
+def _model_digest(table: dict, base_path: Path) -> str:
+    model = table.get("simulation", {}).get("model")
+    path = (base_path.parent / model) if model else default_model_path()
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def cells(sweep: Sweep) -> list[Cell]:
+    """Every cell of the grid with its full scenario table and the hash key of its settings."""
+    out = []
+    digest = _model_digest(sweep.base_table, sweep.base_path)
+    for index, combo in enumerate(product(*(a.values for a in sweep.axes))):
+        table = copy.deepcopy(sweep.base_table)
+        table.setdefault("controllers", {})["run"] = [sweep.controller]
+        table.pop("paper", None)
+        values = {}
+        for axis, value in zip(sweep.axes, combo):
+            node = table
+            *parents, leaf = axis.key.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+            values[axis.column] = value
+        table["name"] = f"{sweep.name}[{index}]"
+        identity = {"settings": {k: v for k, v in table.items() if k not in ("name", "description")},
+                    "model_sha256": digest, "loadersim": __version__}
+        key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
+        out.append(Cell(index, values, table, key))
+    return out
+
+
+# ---- running one cell (in a worker) -----------------------------------------------------------
+
+_WORKER_CACHE: dict = {}
+"""Per worker process: plants and controllers built once and reused across cells."""
+
+
+def _cached(key, build: Callable):
+    if key not in _WORKER_CACHE:
+        _WORKER_CACHE[key] = build()
+    return _WORKER_CACHE[key]
+
+
+def run_cell(cell: Cell, base_path: str, controller: str) -> dict:
+    """Runs one cell and returns its record; never raises for a failing cell."""
+    from loadersim.plant import Plant
+    from loadersim.simulation import build_controller, run_controller
+
+    start = time.perf_counter()
+    record = {"key": cell.key, "index": cell.index, "values": cell.values, "controller": controller,
+              "worker": os.getpid()}
+    try:
+        scenario = scenario_from_table(cell.table, Path(base_path))
+        sim = scenario.simulation
+        plant = _cached(("plant", str(sim.model), sim.control_period),
+                        lambda: Plant(sim.model, sim.control_period))
+        settings = scenario.settings_for(controller)
+        ctrl = _cached(("controller", controller, repr(settings), repr(scenario.constraints),
+                        str(sim.model), sim.control_period),
+                       lambda: build_controller(scenario, controller, plant))
+        result = run_controller(scenario, controller, plant, controller=ctrl)
+        record["status"] = "ok"
+        record["metrics"] = {k: result.metrics.get(k) for k in RESULT_METRICS}
+    except Exception as exc:  # a failing cell is a result too: keep it, go on with the others
+        record["status"] = "failed"
+        record["error"] = f"{type(exc).__name__}: {exc}"
+    record["wall_time"] = time.perf_counter() - start
+    return record
+
+
+# ---- the store -----------------------------------------------------------------------------
+
+class ResultStore:
+    """One JSON file per cell under `<folder>/cells/`, written atomically."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder) / "cells"
+        self.folder.mkdir(parents=True, exist_ok=True)
+
+    def get(self, key: str) -> dict | None:
+        path = self.folder / f"{key}.json"
+        if not path.is_file():
+            return None
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError:
+            return None  # a torn file from a crash before the atomic rename: run it again
+
+    def put(self, record: dict) -> None:
+        tmp = self.folder / f".{record['key']}.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps(record, indent=1, default=float))
+        tmp.replace(self.folder / f"{record['key']}.json")
+
+
+# ---- executors ----------------------------------------------------------------------------
+
+def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[dict], None]) -> None:
+    if workers <= 1:
+        for cell in todo:
+            on_done(run_cell(cell, str(sweep.base_path), sweep.controller))
+        return
+    pending = list(todo)
+    while pending:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_cell, c, str(sweep.base_path), sweep.controller): c for c in pending}
+            pending = []
+            for fut in as_completed(futures):
+                try:
+                    on_done(fut.result())
+                except BrokenProcessPool:
+                    pending.append(futures[fut])
+        if pending:  # a worker died: run the unfinished cells alone, so the culprit is isolated
+            for cell in pending:
+                with ProcessPoolExecutor(max_workers=1) as solo:
+                    try:
+                        on_done(solo.submit(run_cell, cell, str(sweep.base_path), sweep.controller).result())
+                    except BrokenProcessPool as exc:
+                        on_done(_crashed(cell, sweep, exc))
+            pending = []
+
+
+def _crashed(cell: Cell, sweep: Sweep, exc: BaseException) -> dict:
+    return {"key": cell.key, "index": cell.index, "values": cell.values, "controller": sweep.controller,
+            "status": "failed", "error": f"worker crashed: {type(exc).__name__}: {exc}", "wall_time": None}
+
+
+def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str, on_done: Callable[[dict], None]) -> None:
+    try:
+        from dask.distributed import Client, as_completed as dask_completed
+    except ImportError as exc:
+        raise ScenarioError("--executor dask needs the optional extra: pip install 'loadersim[dask]'") from exc
+    with Client(scheduler) as client:
+        futures = {client.submit(run_cell, c, str(sweep.base_path), sweep.controller, pure=False): c
+                   for c in todo}
+        for fut in dask_completed(futures):
+            try:
+                on_done(fut.result())
+            except Exception as exc:  # the worker died or the cell could not be sent
+                on_done(_crashed(futures[fut], sweep, exc))
+
+
+def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str = "local",
+              scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Runs every cell not already in the store; returns all records in grid order."""
+    if executor not in ("local", "dask"):
+        raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
+    if executor == "dask" and not scheduler:
+        raise ScenarioError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    store = ResultStore(out)
+    all_cells = cells(sweep)
+    records = {}
+    for c in all_cells:
+        old = store.get(c.key)
+        if old is not None and old.get("status") == "ok":
+            records[c.key] = old
+    todo = [c for c in all_cells if c.key not in records]
+    say = progress or (lambda msg: None)
+    say(f"{sweep.name}: {len(all_cells)} cells, {len(all_cells) - len(todo)} already done, "
+        f"{len(todo)} to run")
+    done = {"n": 0}
+    t0 = time.perf_counter()
+
+    def on_done(record: dict) -> None:
+        store.put(record)
+        records[record["key"]] = record
+        done["n"] += 1
+        vals = ", ".join(f"{k}={v}" for k, v in record["values"].items())
+        elapsed = time.perf_counter() - t0
+        eta = elapsed / done["n"] * (len(todo) - done["n"])
+        say(f"[{done['n']:3d}/{len(todo)}] {vals}: {record['status']}  "
+            f"({elapsed:.0f} s elapsed, ~{eta:.0f} s left)")
+
+    if todo:
+        if executor == "dask":
+            _run_dask(todo, sweep, scheduler, on_done)
+        else:
+            _run_local(todo, sweep, workers or os.cpu_count() or 1, on_done)
+    return [records[c.key] for c in all_cells]
