@@ -1,0 +1,114 @@
+"""Sweeps: local and Dask give identical results, re-runs skip, failures are kept, bad files fail."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from loadersim.exceptions import ScenarioError
+from loadersim.paths import scenarios_dir
+from loadersim.sweep import ResultStore, cells, load_sweep, run_sweep
+from loadersim.sweep_report import write_cells_csv, write_sweep_figures
+
+BASE = scenarios_dir() / "group2.toml"
+
+
+def _sweep_file(tmp_path, grid: str, name="small", controller="nmpc"):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'name = "{name}"\nbase = "{BASE}"\ncontroller = "{controller}"\n[grid]\n{grid}')
+    return path
+
+
+SMALL = '"trajectory.s1" = [0.9, 1.2]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n'
+
+
+def _comparable(records):
+    """Everything a record says about the machine's behaviour (solve times are wall clock)."""
+    return [(r["values"], r["status"], {k: v for k, v in (r.get("metrics") or {}).items()
+                                        if k != "solve_time_ms"}) for r in records]
+
+
+def test_local_and_dask_give_identical_results_and_a_rerun_skips(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    sweep = load_sweep(_sweep_file(tmp_path, SMALL))
+    assert sweep.size == 4
+    local = run_sweep(sweep, tmp_path / "local", workers=2)
+    assert all(r["status"] == "ok" for r in local)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        dask = run_sweep(sweep, tmp_path / "dask", executor="dask", scheduler=cluster.scheduler_address)
+    assert _comparable(local) == _comparable(dask)
+    # each worker built its plant and controller once and reused them: 2 workers, 4 cells
+    assert len({r["worker"] for r in dask}) <= 2
+    messages = []
+    again = run_sweep(sweep, tmp_path / "local", workers=2, progress=messages.append)
+    assert "4 already done, 0 to run" in messages[0] and len(messages) == 1
+    assert _comparable(again) == _comparable(local)
+
+
+def test_a_failing_cell_is_recorded_and_the_others_complete(tmp_path):
+    # s1 = 1.7 at theta_P3 = 40 leaves the workspace (lift stroke min); 1.0 is fine.
+    sweep = load_sweep(_sweep_file(tmp_path, '"trajectory.s1" = [1.0, 1.7]\n"trajectory.theta_p3_deg" = [40.0]\n'))
+    records = run_sweep(sweep, tmp_path / "out", workers=1)
+    ok, bad = records
+    assert ok["status"] == "ok" and bad["status"] == "failed"
+    assert "UnreachableTrajectoryError" in bad["error"] and "lift stroke min" in bad["error"]
+    stored = ResultStore(tmp_path / "out").get(bad["key"])
+    assert stored["status"] == "failed"
+    path = write_cells_csv(sweep, records, tmp_path / "out")
+    rows = list(csv.DictReader(open(path)))
+    assert list(rows[0])[:4] == ["s1", "theta_p3", "max_e_d_mm", "max_e_theta_deg"]
+    assert rows[1]["status"] == "failed" and rows[1]["max_e_d_mm"] == ""
+    assert float(rows[0]["max_e_d_mm"]) == pytest.approx(ok["metrics"]["max_e_d"] * 1e3, rel=1e-5)
+    assert [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")] == ["max_errors.png", "heatmap.png"]
+
+
+def test_an_interrupted_sweep_resumes(tmp_path):
+    sweep = load_sweep(_sweep_file(tmp_path, SMALL))
+    first = run_sweep(sweep, tmp_path / "out", workers=1)
+    store = ResultStore(tmp_path / "out")
+    (store.folder / f"{first[3]['key']}.json").unlink()  # as if stopped before the last cell
+    (store.folder / f"{first[2]['key']}.json").write_text('{"key": "torn')  # and one torn file
+    messages = []
+    resumed = run_sweep(sweep, tmp_path / "out", workers=1, progress=messages.append)
+    assert "2 already done, 2 to run" in messages[0]
+    assert _comparable(resumed) == _comparable(first)
+
+
+def test_keys_follow_the_full_settings(tmp_path):
+    a = cells(load_sweep(_sweep_file(tmp_path, SMALL)))
+    b = cells(load_sweep(_sweep_file(tmp_path, SMALL.replace("[0.9, 1.2]", "[0.9, 1.3]"), name="other")))
+    assert a[0].key == b[0].key  # same cell settings, same key, whatever the sweep is called
+    assert a[2].key != b[2].key and len({c.key for c in a}) == 4
+
+
+@pytest.mark.parametrize("grid, message", [
+    ('"trajectory.depth" = [1.0]\n', "unknown axis 'trajectory.depth'; allowed: .*trajectory.s1"),
+    ('"trajectory.s1" = []\n', "the axis is empty"),
+    ("", r"\[grid\] is empty"),
+    ('"trajectory.s1" = { start = 1.0, stop = 0.5, step = 0.1 }\n', "stop >= start"),
+])
+def test_bad_sweep_files(tmp_path, grid, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_sweep(_sweep_file(tmp_path, grid))
+
+
+def test_the_table4_sweep_file_has_44_cells():
+    sweep = load_sweep(scenarios_dir() / "sweep_table4.toml")
+    assert sweep.size == 44 and sweep.controller == "nmpc"
+    assert sweep.axes[0].values == (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4)
+
+
+def test_cli_sweep(tmp_path):
+    path = _sweep_file(tmp_path, '"trajectory.s1" = [1.0]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n')
+    proc = subprocess.run([sys.executable, "-m", "loadersim.cli", "sweep", str(path), "--out",
+                           str(tmp_path / "o"), "--workers", "1"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "2 of 2 cells ok" in proc.stdout and "[  2/2]" in proc.stderr
+    assert (tmp_path / "o" / "cells.csv").is_file()
+    records = [json.loads(p.read_text()) for p in (tmp_path / "o" / "cells").glob("*.json")]
+    assert len(records) == 2
