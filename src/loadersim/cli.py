@@ -32,7 +32,13 @@ def _run(args: argparse.Namespace) -> int:
         controllers.controller_class(name)  # unknown names fail before anything runs
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
-    build_trajectory(scenario, plant)  # an unreachable path fails before any controller runs
+    trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
+    recording = None
+    if not args.no_rerun:
+        from loadersim.recording import open_recording
+
+        rrd = Path(args.rerun) if args.rerun else out / "recording.rrd"
+        recording = open_recording(rrd, scenario, trajectory, spawn=args.spawn)
     results, failed = [], []
     for name in names:
         print(f"running {name} on {scenario.name} ...", file=sys.stderr, flush=True)
@@ -43,17 +49,16 @@ def _run(args: argparse.Namespace) -> int:
             failed.append(name)
             continue
         write_run(result, out)
+        if recording:
+            recording.add_run(result, plant)  # a live viewer shows each run as it finishes
         results.append(result)
+    if recording:
+        recording.close()
+        print(f"Rerun recording: {rrd}  (open with: loadersim replay {rrd})", file=sys.stderr)
     if results:
         from loadersim.figures import write_figures
 
         write_figures(results, scenario.constraints, out)
-        if not args.no_rerun:
-            from loadersim.recording import record_runs
-
-            rrd = Path(args.rerun) if args.rerun else out / "recording.rrd"
-            record_runs(rrd, results, plant, scenario, spawn=args.spawn)
-            print(f"Rerun recording: {rrd}  (open with: loadersim replay {rrd})", file=sys.stderr)
         print(f"\n{scenario.name}: {scenario.description}")
         print(format_table(results, scenario.paper))
         print(f"\nwritten to {out}/")

@@ -193,6 +193,14 @@ class Recorder:
             send(f"{root}/prediction", indexes=times, columns=rr.LineStrips3D.columns(
                 strips=strips).partition([1] * count))
 
+    def add_run(self, result: RunResult, plant: Plant) -> None:
+        """Logs a run of this recording's scenario (NMPC runs with their predicted tip paths)."""
+        shape = None
+        if result.controller == "nmpc":
+            s = self.scenario.settings_for("nmpc")
+            shape = (s.n_p, s.n_c)
+        self.log_run(result, plant, shape, chunk=20 if self.live else None)
+
     def log_limits(self, t_end: float, period: float) -> None:
         """Input limits as flat lines across the run (static series styles, two samples)."""
         c = self._constraints
@@ -238,18 +246,23 @@ def _spawn_local_viewer() -> str:
     return f"rerun+http://127.0.0.1:{port}/proxy"
 
 
+def open_recording(path: str | Path | None, scenario, trajectory: Trajectory,
+                   spawn: bool = False) -> Recorder:
+    """A recording of one scenario with its static scene and input limits already logged;
+    add each run with `add_run` as it finishes (a live viewer shows it then), then `close()`."""
+    rec = Recorder(path, spawn=spawn, scenario=scenario.name)
+    rec.scenario = scenario
+    rec.log_scene(trajectory, scenario.constraints)
+    T = scenario.simulation.control_period
+    rec.log_limits(float(trajectory.times[-1] + scenario.simulation.settle_time), T)
+    return rec
+
+
 def record_runs(path: str | Path | None, results: Sequence[RunResult], plant: Plant, scenario,
                 spawn: bool = False) -> Path | None:
     """Writes a recording of several runs of one scenario; returns its path."""
-    rec = Recorder(path, spawn=spawn, scenario=scenario.name)
-    rec.log_scene(results[0].trajectory, scenario.constraints)
+    rec = open_recording(path, scenario, results[0].trajectory, spawn)
     for r in results:
-        shape = None
-        if r.controller == "nmpc":
-            s = scenario.settings_for("nmpc")
-            shape = (s.n_p, s.n_c)
-        rec.log_run(r, plant, shape, chunk=20 if spawn else None)
-    T = scenario.simulation.control_period
-    rec.log_limits(float(max(r.t[-1] for r in results)) + T, T)
+        rec.add_run(r, plant)
     rec.close()
     return rec.path
