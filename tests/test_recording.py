@@ -105,3 +105,15 @@ def test_replay_without_a_display_says_how_to_open_the_file(recorded, monkeypatc
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert replay.replay(recorded[0]) == 0
     assert f"rerun-sdk=={rr.__version__}" in capsys.readouterr().out
+
+
+def test_spawn_without_a_display_still_writes_the_recording(tmp_path):
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "loadersim.cli", "run", "group3", "--controller", "pid",
+                           "--out", str(tmp_path), "--spawn"], capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "no live viewer: --spawn needs a display" in proc.stderr
+    assert "/runs/pid/tip" in RrdReader(str(tmp_path / "recording.rrd")).store().schema().entity_paths()

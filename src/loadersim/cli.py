@@ -38,7 +38,11 @@ def _run(args: argparse.Namespace) -> int:
         from loadersim.recording import open_recording
 
         rrd = Path(args.rerun) if args.rerun else out / "recording.rrd"
-        recording = open_recording(rrd, scenario, trajectory, spawn=args.spawn)
+        try:
+            recording = open_recording(rrd, scenario, trajectory, spawn=args.spawn)
+        except LoaderSimError as exc:  # no live viewer: still write the file, lose nothing
+            print(f"loadersim: no live viewer: {exc}; writing {rrd} only", file=sys.stderr)
+            recording = open_recording(rrd, scenario, trajectory)
     results, failed = [], []
     for name in names:
         print(f"running {name} on {scenario.name} ...", file=sys.stderr, flush=True)

@@ -72,6 +72,30 @@ class _Triangle:
     r2: Any
     h2: Any  # squared half-chord; < 0 means the triangle does not close
 
+    def check(self) -> None:
+        h2 = np.atleast_1d(self.h2)
+        if np.all(h2 >= 0):
+            return
+        i = int(np.argmin(np.where(np.isnan(h2), -np.inf, h2)))
+        d = float(np.broadcast_to(self.d, h2.shape)[i])
+        r2 = float(np.broadcast_to(self.r2, h2.shape)[i])
+        gap = max(d - (self.r1 + r2), abs(self.r1 - r2) - d)
+        raise WorkspaceError(f"no assembly: {self.name} does not close by {gap * 1000:.1f} mm",
+                             self.name, gap)
+
+
+@dataclass
+class _Reach:
+    """The boom must reach the bucket hinge: |y_O3 − l1| ≤ l2 (Eq. 6)."""
+
+    name: str
+    ratio: Any  # (y_O3 − l1) / l2
+
+    def check(self) -> None:
+        worst = float(np.max(np.abs(self.ratio)))
+        if worst > 1.0:
+            raise WorkspaceError(f"no assembly: {self.name} = {worst:.4f} > 1", self.name, worst - 1.0)
+
 
 def _intersect(ops: Ops, name: str, c1: Point, r1, c2: Point, r2, side: int, log: list):
     """Point at distance r1 from c1 and r2 from c2, on `side` of c1→c2 (+1 = left) [m]."""
@@ -118,7 +142,7 @@ def task_to_points(geometry: Geometry, xi, ops: Ops = NUMPY, log: list | None = 
     P = (x_P, y_P)
     O3 = _sub(P, _rotate(ops, th_abs, g.P))
     sin_th2 = (O3[1] - g.O2[1]) / g.l2
-    log.append(("boom reach |y_O3 - l1| / l2", sin_th2))
+    log.append(_Reach("boom reach |y_O3 - l1| / l2", sin_th2))
     clipped = np.clip(sin_th2, -1.0, 1.0) if ops is NUMPY else sin_th2
     th2 = ops.asin(clipped)  # Eq. 6, θ2 ∈ (−π/2, π/2)
     s_v = O3[0] - g.O2[0] - g.l2 * ops.cos(th2)
@@ -197,13 +221,8 @@ class Kinematics:
         log: list = []
         with np.errstate(invalid="ignore"):
             p = drive_to_points(self.geometry, q, NUMPY, log)
-        if check:
-            lim = self.geometry.limits
-            _check_interval("lift stroke", q[1], lim.lift, "m")
-            _check_interval("tilt stroke", q[2], lim.tilt, "m")
-            _check_log(log)
-            _check_interval("bucket stop th3", p["th3"], lim.bucket, "rad")
-            _check_interval("rocker range", p["rocker"], lim.rocker, "rad")
+        if check:  # the commanded strokes first: they are what a caller can change
+            self._check(p, log, strokes_first=True)
         return p
 
     def task_points(self, xi, check: bool = True) -> dict:
@@ -212,14 +231,23 @@ class Kinematics:
         log: list = []
         with np.errstate(invalid="ignore"):
             p = task_to_points(self.geometry, xi, NUMPY, log)
-        if check:
-            lim = self.geometry.limits
-            _check_log(log)
-            _check_interval("bucket stop th3", p["th3"], lim.bucket, "rad")
-            _check_interval("rocker range", p["rocker"], lim.rocker, "rad")
-            _check_interval("lift stroke", p["l_l"], lim.lift, "m")
-            _check_interval("tilt stroke", p["l_t"], lim.tilt, "m")
+        if check:  # the pose first: the strokes follow from it
+            self._check(p, log, strokes_first=False)
         return p
+
+    def _check(self, p: dict, log: list, strokes_first: bool) -> None:
+        """Raises WorkspaceError for the first limit the assembled linkage breaks."""
+        lim = self.geometry.limits
+        strokes = [("lift stroke", p["l_l"], lim.lift, "m"), ("tilt stroke", p["l_t"], lim.tilt, "m")]
+        stops = [("bucket stop th3", p["th3"], lim.bucket, "rad"),
+                 ("rocker range", p["rocker"], lim.rocker, "rad")]
+        if strokes_first:
+            for args in strokes:
+                _check_interval(*args)
+        for entry in log:
+            entry.check()
+        for args in stops if strokes_first else stops + strokes:
+            _check_interval(*args)
 
     # ---- numeric, velocity level ----------------------------------------------------------
     def jacobian(self, q) -> np.ndarray:
@@ -252,22 +280,3 @@ def _check_interval(name: str, value, interval: Interval, unit: str) -> None:
             f"{name} min exceeded by {(interval.lo - lo) * scale:.4g} {shown} "
             f"(value {lo * scale:.4f}, limit {interval.lo * scale:.4f})",
             f"{name} min", interval.lo - lo)
-
-
-def _check_log(log: list) -> None:
-    for entry in log:
-        if isinstance(entry, tuple):  # the boom reach of Eq. 6
-            name, ratio = entry
-            worst = float(np.max(np.abs(ratio)))
-            if worst > 1.0:
-                raise WorkspaceError(f"no assembly: {name} = {worst:.4f} > 1", name, worst - 1.0)
-            continue
-        h2 = np.atleast_1d(entry.h2)
-        if np.any(~(h2 >= 0)):
-            i = int(np.argmin(np.where(np.isnan(h2), -np.inf, h2)))
-            d = float(np.atleast_1d(entry.d)[i])
-            r2 = float(np.atleast_1d(entry.r2 * np.ones_like(h2))[i])
-            gap = max(d - (entry.r1 + r2), abs(entry.r1 - r2) - d)
-            raise WorkspaceError(
-                f"no assembly: {entry.name} does not close by {gap * 1000:.1f} mm",
-                entry.name, gap)

@@ -9,10 +9,12 @@ Layout: `scene/…` (static), `runs/<controller>/…` (mechanism, tip, NMPC pred
 
 from __future__ import annotations
 
+import os
 import shutil
 import socket
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 from typing import Sequence
@@ -57,10 +59,11 @@ class Recorder:
     Args:
         path: `.rrd` file to write, or None.
         spawn: also start a local viewer (bound to 127.0.0.1) and stream to it.
-        scenario: name stored in the recording's properties.
+        scenario: the scenario recorded (its name goes into the recording's properties; its
+            NMPC settings size the predicted paths).
     """
 
-    def __init__(self, path: str | Path | None, spawn: bool = False, scenario: str = ""):
+    def __init__(self, path: str | Path | None, spawn: bool = False, scenario=None):
         if path is None and not spawn:
             raise LoaderSimError("a recording needs a file, a live viewer, or both")
         self.path = Path(path) if path else None
@@ -74,7 +77,9 @@ class Recorder:
         self.stream.set_sinks(*sinks)
         self.live = spawn
         self.stream.send_property("loadersim", rr.AnyValues(
-            loadersim_version=__version__, rerun_sdk_version=rr.__version__, scenario=scenario))
+            loadersim_version=__version__, rerun_sdk_version=rr.__version__,
+            scenario=scenario.name if scenario else ""))
+        self.scenario = scenario
         self.stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._controllers: list[str] = []
 
@@ -196,13 +201,13 @@ class Recorder:
     def add_run(self, result: RunResult, plant: Plant) -> None:
         """Logs a run of this recording's scenario (NMPC runs with their predicted tip paths)."""
         shape = None
-        if result.controller == "nmpc":
+        if result.controller == "nmpc" and self.scenario is not None:
             s = self.scenario.settings_for("nmpc")
             shape = (s.n_p, s.n_c)
         self.log_run(result, plant, shape, chunk=20 if self.live else None)
 
-    def log_limits(self, t_end: float, period: float) -> None:
-        """Input limits as flat lines across the run (static series styles, two samples)."""
+    def log_limits(self, t_end: float) -> None:
+        """Input limits as flat lines from 0 to t_end [s] (two samples each)."""
         c = self._constraints
         times = [rr.TimeColumn(TIMELINE, duration=[0.0, t_end])]
         for i, drive in enumerate(DRIVES):
@@ -236,25 +241,53 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _spawn_local_viewer() -> str:
-    """Starts a Rerun viewer bound to loopback and returns the gRPC address to stream to."""
-    port = _free_port()
+def has_display() -> bool:
+    """Whether a native viewer window can open here."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def viewer_command() -> list[str]:
     exe = shutil.which("rerun")
-    cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
-    subprocess.Popen([*cmd, "--bind", "127.0.0.1", "--port", str(port)],
-                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    return f"rerun+http://127.0.0.1:{port}/proxy"
+    return [exe] if exe else [sys.executable, "-m", "rerun"]
+
+
+VIEWER_START_TIMEOUT = 15.0  # [s]
+
+
+def _spawn_local_viewer() -> str:
+    """Starts a Rerun viewer bound to loopback and returns the gRPC address to stream to.
+
+    Raises:
+        LoaderSimError: no display, or the viewer did not come up (the SDK would otherwise wait
+            for it forever).
+    """
+    if not has_display():
+        raise LoaderSimError("--spawn needs a display (none here: DISPLAY and WAYLAND_DISPLAY "
+                             "are unset); open the .rrd file on a machine that has one")
+    port = _free_port()
+    proc = subprocess.Popen([*viewer_command(), "--bind", "127.0.0.1", "--port", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + VIEWER_START_TIMEOUT
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise LoaderSimError(f"the Rerun viewer exited at once (code {proc.returncode})")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return f"rerun+http://127.0.0.1:{port}/proxy"
+        time.sleep(0.1)
+    proc.terminate()
+    raise LoaderSimError(f"the Rerun viewer did not open port {port} within {VIEWER_START_TIMEOUT:.0f} s")
 
 
 def open_recording(path: str | Path | None, scenario, trajectory: Trajectory,
                    spawn: bool = False) -> Recorder:
     """A recording of one scenario with its static scene and input limits already logged;
     add each run with `add_run` as it finishes (a live viewer shows it then), then `close()`."""
-    rec = Recorder(path, spawn=spawn, scenario=scenario.name)
-    rec.scenario = scenario
+    rec = Recorder(path, spawn=spawn, scenario=scenario)
     rec.log_scene(trajectory, scenario.constraints)
-    T = scenario.simulation.control_period
-    rec.log_limits(float(trajectory.times[-1] + scenario.simulation.settle_time), T)
+    rec.log_limits(float(trajectory.times[-1] + scenario.simulation.settle_time))
     return rec
 
 

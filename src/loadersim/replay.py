@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import rerun as rr
 
 from loadersim.exceptions import LoaderSimError
+from loadersim.recording import has_display, viewer_command
 
 
 def check_recording(path: str | Path) -> Path:
@@ -27,12 +25,6 @@ def check_recording(path: str | Path) -> Path:
     return path
 
 
-def has_display() -> bool:
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 def replay(path: str | Path) -> int:
     """Opens the viewer on `path`; without a display, says how to open it elsewhere."""
     path = check_recording(path)
@@ -41,7 +33,5 @@ def replay(path: str | Path) -> int:
               f"    pip install rerun-sdk=={rr.__version__} && rerun {path.name}\n"
               f"(recordings load only in the same or the next Rerun version)")
         return 0
-    exe = shutil.which("rerun")
-    cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
-    subprocess.Popen([*cmd, str(path)], start_new_session=True)
+    subprocess.Popen([*viewer_command(), str(path)], start_new_session=True)
     return 0

@@ -14,6 +14,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -116,7 +117,9 @@ def compiled(fn: ca.Function, required: bool = False):
         return None
     try:
         return CompiledFunction(_build(fn, cc), fn.name(), fn.size1_out(0))
-    except (LoaderSimError, OSError, AttributeError):
+    except (LoaderSimError, OSError, AttributeError) as exc:
         if required:
             raise
+        warnings.warn(f"{fn.name()}: compiled path unavailable ({exc}); using CasADi's interpreter, "
+                      "same results, about 3x slower", RuntimeWarning, stacklevel=2)
         return None
