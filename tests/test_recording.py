@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import struct
 import subprocess
 import sys
@@ -64,6 +66,7 @@ def test_each_series_has_one_row_per_control_step_and_spans_the_run(recorded):
 
 def test_geometry_is_static_and_version_is_stored(recorded):
     path, _ = recorded
+    assert RrdReader(str(path)).blueprints()  # the overlay layout travels with the file
     static = {str(ch.entity_path) for ch in _chunks(path) if ch.is_static}
     assert {"/runs/nmpc/bodies/boom/capsules", "/scene/target_path", "/runs/pid/bodies/chassis/boxes"} <= static
     props = [ch for ch in _chunks(path) if str(ch.entity_path) == "/__properties/loadersim"]
@@ -108,8 +111,6 @@ def test_replay_without_a_display_says_how_to_open_the_file(recorded, monkeypatc
 
 
 def test_spawn_without_a_display_still_writes_the_recording(tmp_path):
-    import os
-
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     proc = subprocess.run([sys.executable, "-m", "loadersim.cli", "run", "group3", "--controller", "pid",
                            "--out", str(tmp_path), "--spawn"], capture_output=True, text=True, env=env,
@@ -117,3 +118,33 @@ def test_spawn_without_a_display_still_writes_the_recording(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "no live viewer: --spawn needs a display" in proc.stderr
     assert "/runs/pid/tip" in RrdReader(str(tmp_path / "recording.rrd")).store().schema().entity_paths()
+
+
+def test_live_streaming_to_a_loopback_grpc_server(paper_runs, plant, tmp_path, monkeypatch, capsys):
+    # A headless stand-in for the viewer: the same rerun binary serving gRPC only (the native
+    # viewer needs a GPU this machine lacks). The stream must reach it and the file be complete.
+    from loadersim import recording
+
+    monkeypatch.setattr(recording, "has_display", lambda: True)
+    monkeypatch.setattr(recording, "viewer_command", _serve_grpc_command)
+    scenario = load_scenario("group3")
+    result = paper_runs[("group3", "pid")]
+    rec = recording.open_recording(tmp_path / "live.rrd", scenario, result.trajectory, spawn=True)
+    try:
+        assert rec.viewer is not None and rec.viewer.poll() is None
+        rec.add_run(result, plant)
+        rec.close()
+    finally:  # the viewer leads its own process group (the rerun wrapper and its binary)
+        os.killpg(rec.viewer.pid, signal.SIGTERM)
+        rec.viewer.wait(timeout=10)
+    assert "went away" not in capsys.readouterr().err
+    rows = sum(ch.num_rows for ch in _chunks(tmp_path / "live.rrd")
+               if str(ch.entity_path) == "/plots/e_d/pid" and not ch.is_static)
+    assert rows == len(result.t)
+
+
+def _serve_grpc_command():
+    import shutil
+
+    exe = shutil.which("rerun")
+    return [exe, "--serve-grpc"] if exe else [sys.executable, "-m", "rerun", "--serve-grpc"]

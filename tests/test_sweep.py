@@ -42,8 +42,9 @@ def test_local_and_dask_give_identical_results_and_a_rerun_skips(tmp_path):
                                   host="127.0.0.1", dashboard_address=None) as cluster:
         dask = run_sweep(sweep, tmp_path / "dask", executor="dask", scheduler=cluster.scheduler_address)
     assert _comparable(local) == _comparable(dask)
-    # each worker built its plant and controller once and reused them: 2 workers, 4 cells
+    # each worker built its plant and solver once and reused them: at most 2 builds for 4 cells
     assert len({r["worker"] for r in dask}) <= 2
+    assert sum(not r["reused_solver"] for r in dask) == len({r["worker"] for r in dask})
     messages = []
     again = run_sweep(sweep, tmp_path / "local", workers=2, progress=messages.append)
     assert "4 already done, 0 to run" in messages[0] and len(messages) == 1

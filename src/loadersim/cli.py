@@ -57,7 +57,10 @@ def _run(args: argparse.Namespace) -> int:
             recording.add_run(result, plant)  # a live viewer shows each run as it finishes
         results.append(result)
     if recording:
+        from loadersim.replay import check_recording
+
         recording.close()
+        check_recording(rrd)  # what we promise is a file that reads back
         print(f"Rerun recording: {rrd}  (open with: loadersim replay {rrd})", file=sys.stderr)
     if results:
         from loadersim.figures import write_figures

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -69,8 +70,10 @@ class Recorder:
         self.path = Path(path) if path else None
         self.stream = rr.RecordingStream(APP_ID, recording_id=uuid.uuid4())
         sinks = []
+        self.viewer: subprocess.Popen | None = None  # the live viewer's process, if any
         if spawn:
-            sinks.append(rr.GrpcSink(_spawn_local_viewer()))
+            url, self.viewer = _spawn_local_viewer()
+            sinks.append(rr.GrpcSink(url))
         if self.path:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(self.path)))
@@ -230,8 +233,17 @@ class Recorder:
             column_shares=[2, 1, 1]), collapse_panels=False)
 
     def close(self) -> None:
+        """Sends the blueprint and flushes every sink. A live viewer that went away (it needs a
+        GPU; without one it exits after opening its port) costs the live view only: the file
+        sink is written all the same, and this warns."""
         self.stream.send_blueprint(self.blueprint())
-        self.stream.flush()
+        try:
+            self.stream.flush()
+        except RuntimeError as exc:
+            if not self.live:
+                raise
+            print(f"loadersim: the live viewer went away ({exc}); the recording file is kept",
+                  file=sys.stderr)
         self.stream.disconnect()
 
 
@@ -256,8 +268,9 @@ def viewer_command() -> list[str]:
 VIEWER_START_TIMEOUT = 15.0  # [s]
 
 
-def _spawn_local_viewer() -> str:
-    """Starts a Rerun viewer bound to loopback and returns the gRPC address to stream to.
+def _spawn_local_viewer() -> tuple[str, subprocess.Popen]:
+    """Starts a Rerun viewer bound to loopback; returns the gRPC address to stream to and the
+    viewer's process (left running for the user when the run ends).
 
     Raises:
         LoaderSimError: no display, or the viewer did not come up (the SDK would otherwise wait
@@ -275,9 +288,9 @@ def _spawn_local_viewer() -> str:
             raise LoaderSimError(f"the Rerun viewer exited at once (code {proc.returncode})")
         with socket.socket() as s:
             if s.connect_ex(("127.0.0.1", port)) == 0:
-                return f"rerun+http://127.0.0.1:{port}/proxy"
+                return f"rerun+http://127.0.0.1:{port}/proxy", proc
         time.sleep(0.1)
-    proc.terminate()
+    os.killpg(proc.pid, signal.SIGTERM)  # the viewer leads its own process group
     raise LoaderSimError(f"the Rerun viewer did not open port {port} within {VIEWER_START_TIMEOUT:.0f} s")
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from loadersim import controllers
 from loadersim.controllers import ControlContext, Reference
-from loadersim.exceptions import SimulationError
+from loadersim.exceptions import SettingsError, SimulationError
 from loadersim.metrics import compute_metrics, path_errors
 from loadersim.plant import Plant
 from loadersim.scenario import Scenario
@@ -78,6 +78,9 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     """
     sim = scenario.simulation
     plant = plant or Plant(sim.model, sim.control_period)
+    if abs(plant.control_period - sim.control_period) > 1e-12:
+        raise SettingsError(f"the plant holds commands for {plant.control_period} s but the scenario "
+                            f"asks for {sim.control_period} s")
     trajectory = build_trajectory(scenario, plant)
     T = plant.control_period
     controller = controller or build_controller(scenario, name, plant)

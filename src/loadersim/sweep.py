@@ -182,10 +182,12 @@ _WORKER_CACHE: dict = {}
 """Per worker process: plants and controllers built once and reused across cells."""
 
 
-def _cached(key, build: Callable):
-    if key not in _WORKER_CACHE:
+def _cached(key, build: Callable) -> tuple[Any, bool]:
+    """(the object, whether it was already built in this worker)."""
+    hit = key in _WORKER_CACHE
+    if not hit:
         _WORKER_CACHE[key] = build()
-    return _WORKER_CACHE[key]
+    return _WORKER_CACHE[key], hit
 
 
 def run_cell(cell: Cell, base_path: str, controller: str) -> dict:
@@ -199,12 +201,12 @@ def run_cell(cell: Cell, base_path: str, controller: str) -> dict:
     try:
         scenario = scenario_from_table(cell.table, Path(base_path))
         sim = scenario.simulation
-        plant = _cached(("plant", str(sim.model), sim.control_period),
-                        lambda: Plant(sim.model, sim.control_period))
+        plant, _ = _cached(("plant", str(sim.model), sim.control_period),
+                           lambda: Plant(sim.model, sim.control_period))
         settings = scenario.settings_for(controller)
-        ctrl = _cached(("controller", controller, repr(settings), repr(scenario.constraints),
-                        str(sim.model), sim.control_period),
-                       lambda: build_controller(scenario, controller, plant))
+        ctrl, record["reused_solver"] = _cached(
+            ("controller", controller, repr(settings), repr(scenario.constraints), str(sim.model),
+             sim.control_period), lambda: build_controller(scenario, controller, plant))
         result = run_controller(scenario, controller, plant, controller=ctrl)
         record["status"] = "ok"
         record["metrics"] = {k: result.metrics.get(k) for k in RESULT_METRICS}
