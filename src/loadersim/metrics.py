@@ -38,14 +38,15 @@ def sign_reversals(u: np.ndarray) -> list[int]:
 
 def compute_metrics(trajectory: Trajectory, t: np.ndarray, xi: np.ndarray, u: np.ndarray,
                     constraints: SystemConstraints, period: float, final_xi: np.ndarray,
-                    diagnostics: dict[str, np.ndarray] | None = None) -> dict:
+                    diagnostics: dict[str, np.ndarray] | None = None, errors=None) -> dict:
     """All metrics of one run as plain JSON-ready values.
 
     Args:
         t: (n,) times of the control steps [s]; xi: (n, 3) measured tip poses there;
         u: (n, 3) commands applied from each step [m/s]; final_xi: the pose after the last step.
+        errors: `path_errors(trajectory, xi)` if the caller has it already.
     """
-    e_d, e_th, arc = path_errors(trajectory, xi)
+    e_d, e_th, arc = errors if errors is not None else path_errors(trajectory, xi)
     i_d, i_th = int(np.argmax(e_d)), int(np.argmax(np.abs(e_th)))
     final_arc = trajectory.nearest_arc(final_xi)
     done = np.flatnonzero(np.append(arc, final_arc) >= trajectory.length - COMPLETION_TOLERANCE)

@@ -82,8 +82,13 @@ class Plant:
             raise ModelError(f"{self.model_path} has no 'home' keyframe")
         self._loops = [i for i in range(m.neq) if m.eq_type[i] == mujoco.mjtEq.mjEQ_CONNECT
                        and m.eq_objtype[i] == mujoco.mjtObj.mjOBJ_SITE]
-        self._lift_eq = self._loop_to(self._site["A1"])
-        self._tilt_eq = self._loop_to(self._site["B1"])
+        # (equality, base pin, moving pin, sign of the constraint force on the rod) per cylinder
+        self._cylinders = []
+        for base, pin in (("A0", "A1"), ("B0", "B1")):
+            eq = self._loop_to(self._site[pin])
+            rod_is_obj1 = m.eq_obj2id[eq] == self._site[pin]  # the pin on the boom/rocker is obj2
+            self._cylinders.append((eq, self._site[base], self._site[pin], 1.0 if rod_is_obj1 else -1.0))
+        self._loop_sites = (m.eq_obj1id[self._loops], m.eq_obj2id[self._loops])
         bucket_jid = name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)
         self._bucket_sign = -float(np.sign(m.jnt_axis[bucket_jid][1]))
         self.reset()
@@ -123,10 +128,13 @@ class Plant:
         self._check_warnings()
         return self.measure()
 
-    def run_bare(self, duration: float) -> None:
-        """Steps with zero command for `duration` [s] with no measurement (benchmark baseline)."""
-        self.data.ctrl[:3] = 0.0
-        mujoco.mj_step(self.model, self.data, int(round(duration / self.timestep)))
+    def replay(self, commands) -> None:
+        """Holds each command of a (n, 3) series [m/s] for one period, from home, with no
+        measurement: bare MuJoCo stepping of a run's motion (the benchmarks' baseline)."""
+        self.reset()
+        for u in np.asarray(commands, dtype=float):
+            self.data.ctrl[:3] = u
+            mujoco.mj_step(self.model, self.data, self._nstep)
         self._check_warnings()
 
     def _q(self) -> np.ndarray:
@@ -149,32 +157,31 @@ class Plant:
         tip, hinge = d.site_xpos[s["P"]][[0, 2]], d.site_xpos[s["O3"]][[0, 2]]
         theta_P = math.atan2(tip[1] - hinge[1], tip[0] - hinge[0]) + beta
         q = self._q()
-        equality_rows = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
         return Measurement(
             t=float(d.time), xi=np.array([tip[0], tip[1], theta_P]), q=q,
-            loop_opening=self._loop_opening(),
-            cylinder_force=np.array([self._axial_force(equality_rows, self._lift_eq, "A0", "A1"),
-                                     self._axial_force(equality_rows, self._tilt_eq, "B0", "B1")]),
+            loop_opening=self._loop_opening(), cylinder_force=self._axial_forces(),
             stops=self._stops(q))
 
     def _loop_opening(self) -> float:
-        m, d = self.model, self.data
-        gaps = [np.linalg.norm(d.site_xpos[m.eq_obj1id[i]] - d.site_xpos[m.eq_obj2id[i]])
-                for i in self._loops]
-        return float(max(gaps, default=0.0))
+        if not self._loops:
+            return 0.0
+        a, b = self._loop_sites
+        gaps = self.data.site_xpos[a] - self.data.site_xpos[b]  # (n_loops, 3)
+        return float(np.sqrt(np.max(np.einsum("ij,ij->i", gaps, gaps))))
 
-    def _axial_force(self, equality_rows: np.ndarray, eq: int, base: str, eye: str) -> float:
-        """Pushing force of a cylinder [N], from its loop-closure constraint rows."""
+    def _axial_forces(self) -> np.ndarray:
+        """Pushing force of the lift and tilt cylinders [N], from their loop-closure rows."""
         d = self.data
-        rows = np.flatnonzero(equality_rows & (d.efc_id == eq))
-        if rows.size < 3:
-            return float("nan")
-        force_on_obj1 = d.efc_force[rows[:3]]
-        axis = d.site_xpos[self._site[eye]] - d.site_xpos[self._site[base]]
-        axis /= np.linalg.norm(axis)
-        rod_is_obj1 = self.model.eq_obj2id[eq] == self._site[eye]
-        on_rod = force_on_obj1 if rod_is_obj1 else -force_on_obj1
-        return float(-on_rod @ axis)  # the load presses the rod back into the barrel
+        rows = np.flatnonzero(d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        ids = d.efc_id[rows]
+        out = np.full(2, np.nan)
+        for i, (eq, base, pin, sign) in enumerate(self._cylinders):
+            mine = rows[ids == eq]
+            if mine.size >= 3:
+                axis = d.site_xpos[pin] - d.site_xpos[base]
+                on_rod = sign * d.efc_force[mine[:3]]
+                out[i] = -(on_rod @ axis) / np.sqrt(axis @ axis)  # the load presses the rod in
+        return out
 
     def _stops(self, q: np.ndarray) -> tuple[str, ...]:
         lim = self.geometry.limits

@@ -121,9 +121,10 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
     arr["q_ref"] = plant.kinematics.inverse(arr["xi_ref"].T).T
     diagnostics = {k: _as_array(v) for k, v in diag.items()}
-    e_d, e_th, _ = path_errors(trajectory, arr["xi"])
+    errors = path_errors(trajectory, arr["xi"])
+    e_d, e_th, _ = errors
     metrics = compute_metrics(trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T,
-                              meas.xi, diagnostics)
+                              meas.xi, diagnostics, errors)
     metrics["max_loop_opening_mm"] = float(arr["loop"].max() * 1e3)
     metrics["steps_at_a_stop"] = int(sum(bool(s) for s in rows["stops"]))
     metrics["wall_time_s"] = wall

@@ -106,9 +106,9 @@ class Trajectory:
         """Arc length [m] of the point of the path nearest to a tip position (x, y) [m]."""
         p = np.asarray(point, dtype=float)[:2]
         rel = p - self._seg_start  # (n, 2)
-        along = np.clip(np.sum(rel * self._seg_dir, axis=1), 0.0, self._seg_len)
-        dist = np.linalg.norm(rel - along[:, None] * self._seg_dir, axis=1)
-        i = int(np.argmin(dist))
+        along = np.clip(np.einsum("ij,ij->i", rel, self._seg_dir), 0.0, self._seg_len)
+        off = rel - along[:, None] * self._seg_dir
+        i = int(np.argmin(np.einsum("ij,ij->i", off, off)))
         return float(self._seg_arc[i] + along[i])
 
     def tracking_points(self, point, count: int, period: float) -> np.ndarray:

@@ -125,14 +125,12 @@ class NMPC(Controller):
         return np.concatenate([u[1:].ravel(), u[-1], self._plan[-1:]])
 
     def _feasible(self, z: np.ndarray, previous: np.ndarray) -> bool:
-        if not np.all(np.isfinite(z)):
-            return False
-        u_min, u_max, du_min, du_max = self._bounds
+        """Whether a QP answer is finite and inside every hard bound (within round-off)."""
         u = z[:-1].reshape(self.settings.n_c, 3)
         du = np.diff(np.vstack([previous, u]), axis=0)
-        tol = FEASIBILITY_TOLERANCE
-        return bool(np.all(u >= u_min - tol) and np.all(u <= u_max + tol)
-                    and np.all(du >= du_min - tol) and np.all(du <= du_max + tol) and z[-1] >= -tol)
+        u_min, u_max, du_min, du_max = self._bounds
+        worst = max((u_min - u).max(), (u - u_max).max(), (du_min - du).max(), (du - du_max).max(), -z[-1])
+        return bool(np.isfinite(z).all() and worst <= FEASIBILITY_TOLERANCE)
 
     def compute(self, measurement, reference, previous) -> Command:
         s, T = self.settings, self.context.period
