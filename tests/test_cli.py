@@ -19,6 +19,7 @@ def test_run_writes_timeseries_and_metrics(tmp_path):
     proc = _cli("run", "group2", "--controller", "pid", "--out", str(tmp_path / "out"))
     assert proc.returncode == 0, proc.stderr
     assert "max |e_d| [m]" in proc.stdout and "0.184" in proc.stdout  # the paper's PID value
+    assert "3→4 in-pile rise: vehicle needs -0.06" in proc.stderr  # the structural conflict
     with open(tmp_path / "out" / "pid" / "timeseries.csv") as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0][:len(TIMESERIES_COLUMNS)]) == TIMESERIES_COLUMNS

@@ -33,6 +33,10 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
     trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
+    conflicts = trajectory.rate_conflicts(plant.kinematics, scenario.constraints)
+    if conflicts:  # part of every controller's error there is structural (SPEC §6)
+        print("note: the target path demands drive rates the constraints forbid:\n  "
+              + "\n  ".join(conflicts), file=sys.stderr)
     recording = None
     if not args.no_rerun:
         from loadersim.recording import open_recording

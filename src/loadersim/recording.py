@@ -84,7 +84,6 @@ class Recorder:
             scenario=scenario.name if scenario else ""))
         self.scenario = scenario
         self.stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self._controllers: list[str] = []
 
     # ---- static -----------------------------------------------------------------------------
     def log_scene(self, trajectory: Trajectory, constraints: SystemConstraints) -> None:
@@ -139,16 +138,15 @@ class Recorder:
         return bodies
 
     # ---- per run ------------------------------------------------------------------------------
-    def log_run(self, result: RunResult, plant: Plant, nmpc_shape: tuple[int, int] | None = None,
-                chunk: int | None = None) -> None:
+    def log_run(self, result: RunResult, plant: Plant,
+                nmpc_shape: tuple[int, int, float] | None = None, chunk: int | None = None) -> None:
         """Logs one controller's run under `runs/<controller>` and `plots/*/<controller>`.
 
         Args:
-            nmpc_shape: (Np, Nc) to draw the NMPC's predicted tip path at every step.
+            nmpc_shape: (Np, Nc, T [s]) to draw the NMPC's predicted tip path at every step.
             chunk: rows per `send_columns` call (default: all at once; small for a live viewer).
         """
         name, rgb = result.controller, color_of(result.controller)
-        self._controllers.append(name)
         root = f"runs/{name}"
         bodies = self._log_mechanism_geometry(plant, root, rgb)
         n = len(result.t)
@@ -158,7 +156,7 @@ class Recorder:
         for name_plot, label in (("e_d", "displacement error [m]"), ("e_theta", "bucket-angle error [deg]")):
             self.stream.log(f"plots/{name_plot}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} {label}"]),
                             static=True)
-        for i, drive in enumerate(DRIVES):
+        for drive in DRIVES:
             self.stream.log(f"plots/u/{drive}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} u [m/s]"]), static=True)
             self.stream.log(f"plots/q/{drive}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} q [m]"]), static=True)
             self.stream.log(f"plots/q/{drive}/{name}_ref", rr.SeriesLines(colors=[(90, 90, 90)], names=[f"{name} reference [m]"]),
@@ -167,8 +165,7 @@ class Recorder:
         if nmpc_shape and "plan" in result.diagnostics:
             from loadersim.controllers.nmpc import predicted_drive
 
-            n_p, n_c = nmpc_shape
-            T = float(result.t[1] - result.t[0]) if n > 1 else 0.05
+            n_p, n_c, T = nmpc_shape
             prediction = [plant.kinematics.forward(
                 predicted_drive(result.q[k], result.diagnostics["plan"][k], n_p, n_c, T), check=False)[:2].T
                 for k in range(n)]
@@ -206,7 +203,7 @@ class Recorder:
         shape = None
         if result.controller == "nmpc" and self.scenario is not None:
             s = self.scenario.settings_for("nmpc")
-            shape = (s.n_p, s.n_c)
+            shape = (s.n_p, s.n_c, self.scenario.simulation.control_period)
         self.log_run(result, plant, shape, chunk=20 if self.live else None)
 
     def log_limits(self, t_end: float) -> None:
