@@ -41,21 +41,22 @@ class CheckReport:
         return not self.failures
 
 
-def grid_targets(plant: Plant, n: int = 5, margin_deg: float = 3.0) -> list[np.ndarray]:
-    """Drive coordinates of an n × n serpentine grid over (θ2, θ3) inside the stops and strokes."""
+def grid_targets(plant: Plant, n: int = 5, margin_deg: float = 3.0,
+                 stroke_margin: float = 0.01) -> list[np.ndarray]:
+    """Drive coordinates of an n × n serpentine grid over (θ2, θ3), `margin_deg` [deg] inside
+    the bucket stops and `stroke_margin` [m] inside the strokes."""
     kin, lim = plant.kinematics, plant.geometry.limits
     m = math.radians(margin_deg)
     home = plant.reset().q
-    th2_lo = kin.drive_points(np.array([0.0, lim.lift.lo + 0.02, home[2]]), check=False)["th2"]
-    th2_hi = kin.drive_points(np.array([0.0, lim.lift.hi - 0.02, home[2]]), check=False)["th2"]
+    th2_lo = kin.drive_points(np.array([0.0, lim.lift.lo + 2 * stroke_margin, home[2]]), check=False)["th2"]
+    th2_hi = kin.drive_points(np.array([0.0, lim.lift.hi - 2 * stroke_margin, home[2]]), check=False)["th2"]
     targets = []
     for i, th2 in enumerate(np.linspace(th2_lo, th2_hi, n)):
         row = np.linspace(lim.bucket.lo + m, lim.bucket.hi - m, n)
         for th3 in (row if i % 2 == 0 else row[::-1]):
             try:
                 q = kin.joint_to_drive((0.0, th2, th3))
-                margin = 0.01
-                if (lim.tilt.lo + margin < q[2] < lim.tilt.hi - margin):
+                if lim.tilt.lo + stroke_margin < q[2] < lim.tilt.hi - stroke_margin:
                     targets.append(q)
             except WorkspaceError:
                 continue
