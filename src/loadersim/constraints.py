@@ -10,12 +10,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim.exceptions import InfeasibleConstraintsError
+from loadersim.geometry import ACTUATOR_NAMES
 
 INF3 = (float("inf"),) * 3
 NEG_INF3 = (-float("inf"),) * 3
 VIOLATION_TOLERANCE = 1e-9  # [m/s]; solver round-off below this is not a violation
 
-DRIVES = ("vehicle", "lift", "tilt")
+DRIVES = ACTUATOR_NAMES  # drive-space order: vehicle, lift, tilt
 
 
 @dataclass(frozen=True)

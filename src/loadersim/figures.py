@@ -13,16 +13,10 @@ import numpy as np  # noqa: E402
 
 from loadersim.constraints import DRIVES, SystemConstraints  # noqa: E402
 from loadersim.simulation import RunResult  # noqa: E402
+from loadersim.style import controller_color as _color  # noqa: E402
 
 FIGSIZE = (8.0, 6.0)  # [in]
 DPI = 100  # so every figure is 800 × 600 px
-COLORS = {"nmpc": "tab:blue", "pid": "tab:red", "smc": "tab:green"}
-
-
-def _color(name: str) -> str:
-    return COLORS.get(name, "tab:purple")
-
-
 def _mark_positions(ax, results: Sequence[RunResult]) -> None:
     for t_i in results[0].trajectory.times:
         ax.axvline(t_i, color="0.8", lw=0.8, zorder=0)

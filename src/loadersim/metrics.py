@@ -53,7 +53,8 @@ def compute_metrics(trajectory: Trajectory, t: np.ndarray, xi: np.ndarray, u: np
     t_all = np.append(t, t[-1] + period)
     t3 = trajectory.times[3]
     after3 = t >= t3
-    du = np.diff(np.vstack([np.zeros(3), u]), axis=0)
+    u_from_rest = np.vstack([np.zeros(3), u])  # the machine starts at rest, u = 0
+    du = np.diff(u_from_rest, axis=0)
     growing = None
     if after3.sum() >= 3:
         growing = bool(np.polyfit(t[after3], e_d[after3], 1)[0] > 0)  # trend of e_d after 3
@@ -72,7 +73,7 @@ def compute_metrics(trajectory: Trajectory, t: np.ndarray, xi: np.ndarray, u: np
         "completion": float(final_arc / trajectory.length),
         "time_to_position_5": float(t_all[done[0]]) if done.size else None,
         "total_variation": {d: float(np.abs(du[:, i]).sum()) for i, d in enumerate(DRIVES)},
-        "sign_reversals": dict(zip(DRIVES, sign_reversals(np.vstack([np.zeros(3), u])))),
+        "sign_reversals": dict(zip(DRIVES, sign_reversals(u_from_rest))),
         "max_rate": {d: float(np.abs(du[:, i]).max() / period) for i, d in enumerate(DRIVES)},
         "constraint_violations": constraints.violations(u, period),
     }

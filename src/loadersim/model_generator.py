@@ -32,6 +32,8 @@ STIFF_SOLREF = "0.0005 1"
 STIFF_SOLIMP = "0.99 0.9999 0.001"
 # [PLACEHOLDER] masses of the parts the table does not give [kg]
 CHASSIS_MASS = 12000.0
+CHASSIS_COM = (-1.5, 1.0)  # [m] behind and above the ground point under O2
+CHASSIS_LENGTH = 3.0  # [m], for a slender-body I_yy = m L² / 12
 CYLINDER_MASSES = {"lift": (150.0, 60.0), "tilt": (120.0, 50.0)}  # (barrel, rod)
 
 
@@ -144,7 +146,7 @@ def generate(table_path: str | Path) -> str:
     <geom name="ground" class="visual" type="plane" size="20 4 0.1" pos="0 0 0" rgba="0.55 0.5 0.45 1"/>
     <body name="chassis">
       <joint name="vehicle" type="slide" axis="1 0 0"/>
-      {_inertial((-1.5, 1.0), CHASSIS_MASS, CHASSIS_MASS * 3.0 ** 2 / 12)}
+      {_inertial(CHASSIS_COM, CHASSIS_MASS, CHASSIS_MASS * CHASSIS_LENGTH ** 2 / 12)}
       <geom class="visual" type="box" size="1.6 1.0 0.45" pos="-1.6 0 0.95" rgba="0.9 0.7 0.1 1"/>
       <site name="O2" class="pin" pos="{_xz(g.O2)}"/>
       <site name="A0" class="pin" pos="{_xz(g.A0)}"/>
@@ -171,7 +173,7 @@ def generate(table_path: str | Path) -> str:
           </body>
         </body>
         <body name="bucket" pos="{_xz(g.O3)}" euler="0 {_f(-_deg(th3))} 0">
-          <joint name="{"bucket"}" type="hinge" axis="0 -1 0" ref="{_f(_deg(th3))}" range="{_f(_deg(lim.bucket.lo), _deg(lim.bucket.hi))}"/>
+          <joint name="bucket" type="hinge" axis="0 -1 0" ref="{_f(_deg(th3))}" range="{_f(_deg(lim.bucket.lo), _deg(lim.bucket.hi))}"/>
           {_inertial(bucket_com, m["bucket"], inertia["bucket"])}
 {outline_geoms}
           <site name="O6" class="pin" pos="{_xz(g.O6)}"/>

@@ -31,11 +31,12 @@ from loadersim.exceptions import LoaderSimError
 from loadersim.geometry import PIN_NAMES
 from loadersim.plant import Plant
 from loadersim.simulation import RunResult
+from loadersim.style import controller_rgb
 from loadersim.trajectory import Trajectory
 
 APP_ID = "loadersim"
 TIMELINE = "sim_time"
-PALETTE = {"nmpc": (31, 119, 180), "pid": (214, 39, 40), "smc": (44, 160, 44)}
+REFERENCE_RGB = (90, 90, 90)  # grey: drive-space references
 Y = 0.0  # the mechanism plane is MuJoCo's x-z plane
 
 
@@ -48,10 +49,6 @@ def _xz(points) -> np.ndarray:
 def _xyzw(wxyz) -> np.ndarray:
     q = np.asarray(wxyz, dtype=float)
     return q[..., [1, 2, 3, 0]]
-
-
-def color_of(name: str):
-    return PALETTE.get(name, (148, 103, 189))
 
 
 class Recorder:
@@ -86,7 +83,7 @@ class Recorder:
         self.stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
     # ---- static -----------------------------------------------------------------------------
-    def log_scene(self, trajectory: Trajectory, constraints: SystemConstraints) -> None:
+    def log_scene(self, trajectory: Trajectory) -> None:
         """The ground, the pile outline, the target path with positions 0–5 (static)."""
         log = self.stream.log
         x0, x1 = trajectory.positions[:, 0].min() - 6.0, trajectory.positions[:, 0].max() + 1.0
@@ -97,7 +94,6 @@ class Recorder:
                                                  radii=0.008), static=True)
         log("scene/positions", rr.Points3D(_xz(trajectory.positions), radii=0.04,
                                            labels=[str(i) for i in range(6)], colors=[(0, 0, 0)]), static=True)
-        self._constraints = constraints
 
     def _log_mechanism_geometry(self, plant: Plant, root: str, rgb) -> list[str]:
         m = plant.model
@@ -146,21 +142,20 @@ class Recorder:
             nmpc_shape: (Np, Nc, T [s]) to draw the NMPC's predicted tip path at every step.
             chunk: rows per `send_columns` call (default: all at once; small for a live viewer).
         """
-        name, rgb = result.controller, color_of(result.controller)
+        name, rgb = result.controller, controller_rgb(result.controller)
         root = f"runs/{name}"
         bodies = self._log_mechanism_geometry(plant, root, rgb)
         n = len(result.t)
         chunk = chunk or n
         self.stream.log(f"{root}/trail", rr.LineStrips3D([_xz(result.xi[:, :2])], colors=[rgb], radii=0.01),
                         static=True)
-        for name_plot, label in (("e_d", "displacement error [m]"), ("e_theta", "bucket-angle error [deg]")):
-            self.stream.log(f"plots/{name_plot}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} {label}"]),
-                            static=True)
+        styles = [(f"plots/e_d/{name}", rgb, "displacement error [m]"),
+                  (f"plots/e_theta/{name}", rgb, "bucket-angle error [deg]")]
         for drive in DRIVES:
-            self.stream.log(f"plots/u/{drive}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} u [m/s]"]), static=True)
-            self.stream.log(f"plots/q/{drive}/{name}", rr.SeriesLines(colors=[rgb], names=[f"{name} q [m]"]), static=True)
-            self.stream.log(f"plots/q/{drive}/{name}_ref", rr.SeriesLines(colors=[(90, 90, 90)], names=[f"{name} reference [m]"]),
-                            static=True)
+            styles += [(f"plots/u/{drive}/{name}", rgb, "u [m/s]"), (f"plots/q/{drive}/{name}", rgb, "q [m]"),
+                       (f"plots/q/{drive}/{name}_ref", REFERENCE_RGB, "reference [m]")]
+        for path, color, label in styles:  # series styles, once per run
+            self.stream.log(path, rr.SeriesLines(colors=[color], names=[f"{name} {label}"]), static=True)
         prediction = None
         if nmpc_shape and "plan" in result.diagnostics:
             from loadersim.controllers.nmpc import predicted_drive
@@ -175,7 +170,7 @@ class Recorder:
     def _send_rows(self, r: RunResult, rows: slice, root: str, bodies: list[str], prediction) -> None:
         send, name = self.stream.send_columns, r.controller
         times = [rr.TimeColumn(TIMELINE, duration=r.t[rows])]
-        xpos, xquat = r.extras["body_xpos"][rows], r.extras["body_xquat"][rows]
+        xpos, xquat = r.body_xpos[rows], r.body_xquat[rows]
         for b, path in enumerate(bodies, start=1):
             send(path, indexes=times, columns=rr.Transform3D.columns(
                 translation=xpos[:, b], quaternion=_xyzw(xquat[:, b])))
@@ -206,9 +201,8 @@ class Recorder:
             shape = (s.n_p, s.n_c, self.scenario.simulation.control_period)
         self.log_run(result, plant, shape, chunk=20 if self.live else None)
 
-    def log_limits(self, t_end: float) -> None:
+    def log_limits(self, c: SystemConstraints, t_end: float) -> None:
         """Input limits as flat lines from 0 to t_end [s] (two samples each)."""
-        c = self._constraints
         times = [rr.TimeColumn(TIMELINE, duration=[0.0, t_end])]
         for i, drive in enumerate(DRIVES):
             for key, value in (("u_min", c.u_min[i]), ("u_max", c.u_max[i])):
@@ -296,8 +290,8 @@ def open_recording(path: str | Path | None, scenario, trajectory: Trajectory,
     """A recording of one scenario with its static scene and input limits already logged;
     add each run with `add_run` as it finishes (a live viewer shows it then), then `close()`."""
     rec = Recorder(path, spawn=spawn, scenario=scenario)
-    rec.log_scene(trajectory, scenario.constraints)
-    rec.log_limits(float(trajectory.times[-1] + scenario.simulation.settle_time))
+    rec.log_scene(trajectory)
+    rec.log_limits(scenario.constraints, float(trajectory.times[-1] + scenario.simulation.settle_time))
     return rec
 
 

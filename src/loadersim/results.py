@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from pathlib import Path
@@ -10,6 +11,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from loadersim.files import write_atomic
 from loadersim.simulation import RunResult
 
 TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", "u_l", "u_t",
@@ -27,17 +29,16 @@ def write_run(result: RunResult, directory: Path) -> Path:
         result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]), result.e_d,
         deg(result.e_theta)])
     extra = sorted(k for k, v in result.diagnostics.items() if v.dtype != object and v.ndim == 1)
-    with open(folder / "timeseries.csv", "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow([*TIMESERIES_COLUMNS, *extra])
-        for i, row in enumerate(table):
-            writer.writerow([f"{v:.9g}" for v in row] + [f"{result.diagnostics[k][i]:.6g}" for k in extra])
+    text = io.StringIO(newline="")
+    writer = csv.writer(text)
+    writer.writerow([*TIMESERIES_COLUMNS, *extra])
+    for i, row in enumerate(table):
+        writer.writerow([f"{v:.9g}" for v in row] + [f"{result.diagnostics[k][i]:.6g}" for k in extra])
+    write_atomic(folder / "timeseries.csv", text.getvalue())
     payload = {"scenario": result.scenario, "controller": result.controller, "metrics": result.metrics,
                "positions": result.trajectory.positions.tolist(),
                "position_times": result.trajectory.times.tolist()}
-    tmp = folder / "metrics.json.tmp"
-    tmp.write_text(json.dumps(payload, indent=2, default=_json_default))
-    tmp.replace(folder / "metrics.json")  # atomic: a reader never sees half a file
+    write_atomic(folder / "metrics.json", json.dumps(payload, indent=2, default=_json_default))
     return folder
 
 

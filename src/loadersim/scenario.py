@@ -21,7 +21,7 @@ from typing import Any, Mapping
 
 from loadersim import controllers
 from loadersim.constraints import SystemConstraints
-from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError
+from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, SettingsError
 from loadersim.paths import scenarios_dir
 from loadersim.trajectory import TrajectorySettings
 
@@ -45,9 +45,9 @@ class SimulationSettings:
 
     def __post_init__(self) -> None:
         if not self.control_period > 0:
-            raise ScenarioError(f"control_period must be > 0 s, got {self.control_period}")
+            raise SettingsError(f"control_period must be > 0 s, got {self.control_period}")
         if not self.settle_time >= 0:
-            raise ScenarioError(f"settle_time must be >= 0 s, got {self.settle_time}")
+            raise SettingsError(f"settle_time must be >= 0 s, got {self.settle_time}")
 
 
 @dataclass(frozen=True)
@@ -91,9 +91,7 @@ def build_settings(cls, table: Mapping[str, Any], where: str):
         values[key] = _coerce(str(fields[key].type), value, f"{where}.{key}")
     try:
         return cls(**values)
-    except LoaderSimError as exc:
-        raise ScenarioError(f"{where}: {exc}") from exc
-    except (TypeError, ValueError) as exc:
+    except (LoaderSimError, TypeError, ValueError) as exc:
         raise ScenarioError(f"{where}: {exc}") from exc
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,7 +27,9 @@ class RunResult:
 
     Row k holds the measurement at t_k and the command computed from it, held over
     [t_k, t_k + T). Arrays: t (n,) [s]; xi, xi_ref (n, 3) [m, m, rad]; q, q_ref (n, 3) [m];
-    u (n, 3) [m/s]; e_d (n,) [m]; e_theta (n,) [rad]; cylinder_force (n, 2) [N].
+    u (n, 3) [m/s]; e_d (n,) [m]; e_theta (n,) [rad]; cylinder_force (n, 2) [N];
+    body_xpos (n, nbody, 3) [m] and body_xquat (n, nbody, 4) (w, x, y, z) as MuJoCo has them;
+    final_xi, the tip pose after the last step.
     """
 
     scenario: str
@@ -47,7 +49,9 @@ class RunResult:
     diagnostics: dict[str, np.ndarray]
     metrics: dict
     wall_time: float
-    extras: dict = field(default_factory=dict)
+    final_xi: np.ndarray
+    body_xpos: np.ndarray
+    body_xquat: np.ndarray
 
 
 def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
@@ -130,8 +134,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     metrics["wall_time_s"] = wall
     return RunResult(scenario.name, name, trajectory, arr["t"], arr["xi"], arr["q"], arr["u"],
                      arr["xi_ref"], arr["q_ref"], e_d, e_th, arr["loop"], arr["force"],
-                     rows["stops"], diagnostics, metrics, wall,
-                     {"final_xi": meas.xi, "body_xpos": arr["xpos"], "body_xquat": arr["xquat"]})
+                     rows["stops"], diagnostics, metrics, wall, meas.xi, arr["xpos"], arr["xquat"])
 
 
 def _as_array(values: list) -> np.ndarray:

@@ -35,6 +35,7 @@ from typing import Any, Callable
 from loadersim import __version__, controllers
 from loadersim.constraints import SystemConstraints
 from loadersim.exceptions import ControllerNotFound, ScenarioError
+from loadersim.files import write_atomic
 from loadersim.paths import default_model_path
 from loadersim.scenario import SimulationSettings, resolve_scenario_path, scenario_from_table
 from loadersim.trajectory import TrajectorySettings
@@ -233,12 +234,10 @@ class ResultStore:
         try:
             return json.loads(path.read_text())
         except json.JSONDecodeError:
-            return None  # a torn file from a crash before the atomic rename: run it again
+            return None  # unreadable (e.g. edited by hand): run the cell again
 
     def put(self, record: dict) -> None:
-        tmp = self.folder / f".{record['key']}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps(record, indent=1, default=float))
-        tmp.replace(self.folder / f"{record['key']}.json")
+        write_atomic(self.folder / f"{record['key']}.json", json.dumps(record, indent=1, default=float))
 
 
 # ---- executors ----------------------------------------------------------------------------

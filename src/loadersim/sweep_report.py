@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
 
+from loadersim.files import write_atomic
 from loadersim.sweep import Sweep
 
 FIXED_COLUMNS = ("max_e_d_mm", "max_e_theta_deg", "max_e_d_near_position", "max_e_theta_near_position",
@@ -34,15 +36,12 @@ def _row(sweep: Sweep, record: dict) -> list:
 
 def write_cells_csv(sweep: Sweep, records: list[dict], folder: Path) -> Path:
     """cells.csv: the axis columns (e.g. s1, theta_p3), then max_e_d_mm, max_e_theta_deg, …"""
-    path = Path(folder) / "cells.csv"
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow([*(a.column for a in sweep.axes), *FIXED_COLUMNS])
-        for r in records:
-            writer.writerow(_row(sweep, r))
-    tmp.replace(path)
-    return path
+    text = io.StringIO(newline="")
+    writer = csv.writer(text)
+    writer.writerow([*(a.column for a in sweep.axes), *FIXED_COLUMNS])
+    for r in records:
+        writer.writerow(_row(sweep, r))
+    return write_atomic(Path(folder) / "cells.csv", text.getvalue())
 
 
 def _grid(sweep: Sweep, records: list[dict], metric: str, scale: float = 1.0) -> np.ndarray:

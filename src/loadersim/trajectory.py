@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from loadersim.constraints import DRIVES
 from loadersim.exceptions import SettingsError, UnreachableTrajectoryError, WorkspaceError
 
 SEGMENT_NAMES = ("0→1 run-up", "1→2 insertion", "2→3 slope", "3→4 in-pile rise", "4→5 exit lift")
@@ -77,16 +78,15 @@ class Trajectory:
         steps = [(st.run_up, 0.0), (st.s1, 0.0), (slope * math.cos(rho), slope * math.sin(rho)),
                  (0.0, rise), (0.0, st.exit_lift)]
         self.positions = np.vstack([p0, p0 + np.cumsum(steps, axis=0)])  # (6, 2) [m]
-        deg = np.radians
-        self.angles = deg([st.theta_p0_deg, st.theta_p0_deg, st.theta_p0_deg, st.theta_p3_deg,
-                           st.theta_p5_deg, st.theta_p5_deg])  # θ_P at positions 0-5 [rad]
+        self.angles = np.radians([st.theta_p0_deg, st.theta_p0_deg, st.theta_p0_deg, st.theta_p3_deg,
+                                  st.theta_p5_deg, st.theta_p5_deg])  # θ_P at positions 0-5 [rad]
         self.lengths = np.linalg.norm(np.diff(self.positions, axis=0), axis=1)  # (5,) [m]
         self.arc = np.concatenate([[0.0], np.cumsum(self.lengths)])  # arc length at 0-5 [m]
         self.length = float(self.arc[-1])
         self.times = self.arc / st.speed  # t_0 … t_5 [s]
         keep = self.lengths > 0
-        self._seg_start, self._seg_dir = self.positions[:-1][keep], np.zeros((int(keep.sum()), 2))
-        self._seg_dir = (np.diff(self.positions, axis=0)[keep] / self.lengths[keep, None])
+        self._seg_start = self.positions[:-1][keep]  # segments of non-zero length only
+        self._seg_dir = np.diff(self.positions, axis=0)[keep] / self.lengths[keep, None]
         self._seg_arc, self._seg_len = self.arc[:-1][keep], self.lengths[keep]
 
     # ---- along the path --------------------------------------------------------------------
@@ -168,10 +168,9 @@ class Trajectory:
 
     def rate_conflicts(self, kinematics, constraints) -> list[str]:
         """Where the demanded drive rates break the input bounds, as readable lines."""
-        names = ("vehicle", "lift", "tilt")
         out = []
         for segment, (lo, hi) in self.demanded_rates(kinematics).items():
-            for i, name in enumerate(names):
+            for i, name in enumerate(DRIVES):
                 if lo[i] < constraints.u_min[i] - 1e-9:
                     out.append(f"{segment}: {name} needs {lo[i]:+.3f} m/s < u_min {constraints.u_min[i]:+.3f}")
                 if hi[i] > constraints.u_max[i] + 1e-9:

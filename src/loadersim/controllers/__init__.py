@@ -6,6 +6,7 @@ Outside packages register a `Controller` subclass in the entry-point group
 
 from __future__ import annotations
 
+from importlib import import_module
 from importlib.metadata import entry_points
 
 from loadersim.controllers.base import Command, ControlContext, Controller, Reference
@@ -30,7 +31,7 @@ def register(name: str, cls: type[Controller]) -> None:
 
 def _load(target: str) -> type[Controller]:
     module, _, attr = target.partition(":")
-    return getattr(__import__(module, fromlist=[attr]), attr)
+    return getattr(import_module(module), attr)
 
 
 def _entry_points() -> dict:

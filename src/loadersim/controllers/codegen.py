@@ -50,12 +50,7 @@ def _build(fn: ca.Function, cc: str) -> Path:
         source = Path(tmp) / f"{fn.name()}.c"
         cg = ca.CodeGenerator(source.name, {"with_header": False})
         cg.add(fn)
-        cwd = os.getcwd()
-        os.chdir(tmp)
-        try:
-            cg.generate()
-        finally:
-            os.chdir(cwd)
+        cg.generate(f"{tmp}/")  # the prefix is the folder: no chdir, safe in threads
         text = source.read_bytes()
         key = hashlib.sha256(text + ca.__version__.encode()).hexdigest()[:16]
         lib = cache_dir() / f"{fn.name()}-{key}.so"

@@ -149,7 +149,7 @@ class NMPC(Controller):
         self._plan = z
         self.last_params = p
         # Remove solver round-off (< FEASIBILITY_TOLERANCE) so no bound is ever exceeded.
-        u = self.context.constraints.apply(z[:3], previous, T)
+        u = self.context.constraints.apply(z[:3], previous, T)  # the first move is applied
         return Command(u, {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
                            "cost": cost, "plan": z.copy()})
 

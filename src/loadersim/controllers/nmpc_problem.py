@@ -21,7 +21,8 @@ import numpy as np
 from loadersim.kinematics import Kinematics
 
 BIG = 1e6
-"""Stand-in for an infinite bound [m/s] in the QP (DAQP and generated C dislike inf)."""
+"""Stand-in for an infinite bound in the QP, in the bound's unit ([m/s] for inputs, [m] for the
+strokes and ε): DAQP and the generated C dislike inf."""
 
 
 @dataclass(frozen=True)
@@ -74,14 +75,12 @@ class NMPCProblem:
         residuals.append(ca.sqrt(q3) * eps)
         r = ca.vertcat(*residuals)
         g = ca.vertcat(*deltas, *strokes)
-        n_d = 3 * s.n_c
+        # Eq. 29: hard rate rows, then soft stroke rows; hard input bounds and ε >= 0 on z itself
         lba = ca.vertcat(*([bounds[6:9]] * s.n_c), *([lim.lift.lo, -BIG, lim.tilt.lo, -BIG] * s.n_p))
         uba = ca.vertcat(*([bounds[9:12]] * s.n_c), *([BIG, lim.lift.hi, BIG, lim.tilt.hi] * s.n_p))
         lbx = ca.vertcat(*([bounds[0:3]] * s.n_c), 0)
         ubx = ca.vertcat(*([bounds[3:6]] * s.n_c), BIG)
-        self.n_rate_rows = n_d
-        self.cost = ca.Function("nmpc_cost", [z, p], [ca.sumsqr(r)])
-        self.constraints = ca.Function("nmpc_constraints", [z, p], [g, lba, uba, lbx, ubx])
+        self.cost = ca.Function("nmpc_cost", [z, p], [ca.sumsqr(r)])  # Eq. 27
         self._z, self._p, self._r, self._g = z, p, r, g
         self._bounds = (lba, uba, lbx, ubx)
         self._ipopt_bounds = ca.Function("ipopt_bounds", [p], [lba, uba, lbx, ubx])
@@ -93,22 +92,23 @@ class NMPCProblem:
         Returns (z, cost(z)) stacked in one vector.
         """
         z, p, r, g = self._z, self._p, self._r, self._g
-        J = ca.jacobian(r, z)
-        A = ca.jacobian(g, z)  # constant: g is affine in z
-        g0 = ca.substitute(g, z, ca.DM.zeros(z.shape))
-        lba, uba, lbx, ubx = self._bounds
-        lin = ca.Function("lin", [z, p], [r, J, A, g0, lba, uba, lbx, ubx])
-        H_sp = ca.Sparsity.dense(z.numel(), z.numel())
-        qp = ca.conic("nmpc_qp", "daqp", {"h": H_sp, "a": ca.Sparsity.dense(*A.shape)},
-                      {"error_on_fail": False})
+        residual = ca.Function("residual", [z, p], [r, ca.jacobian(r, z)])
+        # g is affine in z: g = A z + g0, so A, g0 and the bounds are evaluated once, not per step.
+        zero = ca.DM.zeros(z.shape)
+        A = ca.jacobian(g, z)
+        linear = ca.Function("linear", [p], [ca.substitute(A, z, zero), ca.substitute(g, z, zero),
+                                             *self._bounds])
+        qp = ca.conic("nmpc_qp", "daqp", {"h": ca.Sparsity.dense(z.numel(), z.numel()),
+                                          "a": ca.Sparsity.dense(*A.shape)}, {"error_on_fail": False})
         z0, pk = ca.MX.sym("z0", z.numel()), ca.MX.sym("p", p.numel())
+        Ak, g0k, lbak, ubak, lbxk, ubxk = linear(pk)
+        Ak, lbak, ubak = ca.densify(Ak), lbak - g0k, ubak - g0k  # bounds on A z
         zk = z0
         for _ in range(iterations):
-            rk, Jk, Ak, g0k, lbak, ubak, lbxk, ubxk = lin(zk, pk)
-            H = ca.mtimes(Jk.T, Jk)
+            rk, Jk = residual(zk, pk)
+            H = ca.mtimes(Jk.T, Jk)  # Gauss–Newton Hessian of Eq. 27
             grad = ca.mtimes(Jk.T, rk - ca.mtimes(Jk, zk))  # QP in z itself, not the step
-            sol = qp(h=ca.densify(H), g=grad, a=ca.densify(Ak), lba=lbak - g0k, uba=ubak - g0k,
-                     lbx=lbxk, ubx=ubxk)
+            sol = qp(h=ca.densify(H), g=grad, a=Ak, lba=lbak, uba=ubak, lbx=lbxk, ubx=ubxk)
             zk = sol["x"]
         # The cost at the answer rides along: one call gives the plan and its Eq. 27 value.
         return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
@@ -123,7 +123,6 @@ class NMPCProblem:
         """The same problem for IPOPT with the exact Hessian, tuned for warm-started re-solves
         (PLATFORM_NOTES: primal warm start, adaptive μ from 1e-4); `tol` 1e-6 is the tuned
         benchmark setting, 1e-10 the tests' tight reference."""
-        lba, uba, lbx, ubx = self._bounds
         nlp = {"x": self._z, "p": self._p, "f": ca.sumsqr(self._r), "g": self._g}
         opts = {"print_time": False, "ipopt": {
             "print_level": 0, "sb": "yes", "tol": tol, "acceptable_tol": tol,

@@ -15,8 +15,9 @@ class SMCSettings:
     """Parameters of Eqs. 34 and 37 (Table 2).
 
     Attributes:
-        c: sliding-surface slope of s = c·e [-].
-        mu: switching gain μ of the exponential reaching law [m/s · c].
+        c: sliding-surface slope of s = c·e [-] (so s is in [m]).
+        mu: switching gain μ of the exponential reaching law [m/s]; μ/c is the chattering
+            command amplitude.
         k: exponential gain k of the reaching law [1/s].
     """
 
