@@ -28,9 +28,9 @@ def record() -> dict:
     for group in ("group1", "group2", "group3"):
         for name in ("nmpc", "pid", "smc"):
             m = run_controller(load_scenario(group), name, plant).metrics
-            runs[f"{group}/{name}"] = {k: m[k] for k in KEYS} | {
-                "max_e_d_near_position": m["max_e_d_near_position"],
-                "total_variation": m["total_variation"]}
+            runs[f"{group}/{name}"] = {k: getattr(m, k) for k in KEYS} | {
+                "max_e_d_near_position": m.max_e_d_near_position,
+                "total_variation": m.total_variation}
     return {"recorded_with": {"mujoco": mujoco.__version__, "casadi": casadi.__version__,
                               "python": platform.python_version(), "machine": platform.machine()},
             "runs": runs}

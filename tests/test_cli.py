@@ -18,16 +18,21 @@ def _cli(*args, cwd=None):
 def test_run_writes_timeseries_and_metrics(tmp_path):
     proc = _cli("run", "group2", "--controller", "pid", "--out", str(tmp_path / "out"))
     assert proc.returncode == 0, proc.stderr
-    assert "max |e_d| [m]" in proc.stdout and "0.184" in proc.stdout  # the paper's PID value
+    table = {line[:35].strip(): line[35:].split() for line in proc.stdout.splitlines()}
     assert "3→4 in-pile rise: vehicle needs -0.06" in proc.stderr  # the structural conflict
     with open(tmp_path / "out" / "pid" / "timeseries.csv") as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0][:len(TIMESERIES_COLUMNS)]) == TIMESERIES_COLUMNS
     metrics = json.loads((tmp_path / "out" / "pid" / "metrics.json").read_text())
-    assert metrics["controller"] == "pid" and metrics["metrics"]["constraint_violation_count"] == 0
-    # one row per control step: until t5 + 1 s of settling, at T = 0.05 s
-    t5 = metrics["position_times"][-1]
-    assert len(rows) - 1 == round((t5 + 1.0) / 0.05 + 0.4999)
+    m = metrics["metrics"]
+    assert metrics["controller"] == "pid" and m["constraint_violation_count"] == 0
+    assert metrics["status"] == "complete" and m["completed"]
+    # the printed table shows the run's own numbers beside the paper's (0.184 m for PID)
+    assert table["max |e_d| [m]"] == [f"{m['max_e_d']:.4f}"] and table["paper [m]"] == ["0.184"]
+    assert table["status"] == ["complete"] and table["lateness vs t5 [s]"] == [f"{m['lateness']:+.2f}"]
+    # one row per control step: the run ends 1 s (settle time) after the tip reached position 5
+    assert len(rows) - 1 == round((m["time_to_position_5"] + 1.0) / 0.05)
+    assert m["lateness"] == m["time_to_position_5"] - metrics["position_times"][-1]
 
 
 def test_wrong_scenario_and_controller_names(tmp_path):

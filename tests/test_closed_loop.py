@@ -21,9 +21,9 @@ GROUP1_MAX_E_THETA_DEG = 1.0
 @pytest.mark.parametrize("name", ["pid", "smc"])
 def test_group1_tracks_accurately(plant, name):
     result = run_controller(load_scenario("group1"), name, plant)
-    assert result.metrics["max_e_d"] < GROUP1_MAX_E_D
-    assert result.metrics["max_e_theta_deg"] < GROUP1_MAX_E_THETA_DEG
-    assert result.metrics["completion"] > 0.999
+    assert result.metrics.max_e_d < GROUP1_MAX_E_D
+    assert result.metrics.max_e_theta_deg < GROUP1_MAX_E_THETA_DEG
+    assert result.metrics.completion > 0.999
 
 
 @pytest.mark.parametrize("group", ["group2", "group3"])
@@ -33,4 +33,4 @@ def test_constraints_are_never_exceeded(plant, group, name):
     result = run_controller(scenario, name, plant)
     v = scenario.constraints.violations(result.u, plant.control_period)
     assert sum(v["input"].values()) == 0 and sum(v["rate"].values()) == 0
-    assert result.metrics["max_loop_opening_mm"] < 0.05
+    assert result.metrics.max_loop_opening_mm < 0.05

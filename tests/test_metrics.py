@@ -25,12 +25,12 @@ def test_errors_maxima_and_where_they_occur(traj):
     xi[i + 5, 2] += math.radians(2.0)  # 2° over the reference angle, on the same straight
     u = np.tile([0.1, 0.05, 0.02], (len(t), 1))
     m = compute_metrics(traj, t, xi, u, SystemConstraints(), 0.05, final_xi=traj.reference(t[-1] + 0.05))
-    assert m["max_e_d"] == pytest.approx(0.03, abs=1e-9)
-    assert m["max_e_d_near_position"] == 1 and m["max_e_d_t"] == pytest.approx(t[i])
-    assert m["max_e_theta_deg"] == pytest.approx(2.0, abs=1e-9)
-    assert m["rms_e_d"] == pytest.approx(0.03 / math.sqrt(len(t)), rel=1e-6)
-    assert m["completion"] == pytest.approx(1.0, abs=1e-3)
-    assert m["constraint_violation_count"] == 0
+    assert m.max_e_d == pytest.approx(0.03, abs=1e-9)
+    assert m.max_e_d_near_position == 1 and m.max_e_d_t == pytest.approx(t[i])
+    assert m.max_e_theta_deg == pytest.approx(2.0, abs=1e-9)
+    assert m.rms_e_d == pytest.approx(0.03 / math.sqrt(len(t)), rel=1e-6)
+    assert m.completion == pytest.approx(1.0, abs=1e-3)
+    assert m.constraint_violation_count == 0
 
 
 def test_smoothness_on_a_known_sequence():
@@ -40,9 +40,9 @@ def test_smoothness_on_a_known_sequence():
     t = np.arange(len(u)) * 0.05
     xi = traj.reference(t).T
     m = compute_metrics(traj, t, xi, u, SystemConstraints(), 0.05, xi[-1])
-    assert m["total_variation"]["vehicle"] == pytest.approx(3.0)  # 0→1→0→1→1
-    assert m["max_rate"]["vehicle"] == pytest.approx(20.0)  # 1 m/s in 0.05 s
-    assert m["completion"] < 0.2 and m["time_to_position_5"] is None
+    assert m.total_variation["vehicle"] == pytest.approx(3.0)  # 0→1→0→1→1
+    assert m.max_rate["vehicle"] == pytest.approx(20.0)  # 1 m/s in 0.05 s
+    assert m.completion < 0.2 and m.time_to_position_5 is None
 
 
 def test_constraint_violations_are_counted(traj):
@@ -51,5 +51,5 @@ def test_constraint_violations_are_counted(traj):
     u = np.array([[0.6, 0.0, 0.0], [0.6, 0.0, 0.0], [0.0, -0.1, 0.0]])
     box = SystemConstraints(u_min=(0, 0, 0), u_max=(0.5, 0.2, 0.2), a_min=(-0.5,) * 3, a_max=(0.5,) * 3)
     m = compute_metrics(traj, t, xi, u, box, 0.05, xi[-1])
-    assert m["constraint_violations"]["input"] == {"vehicle": 2, "lift": 1, "tilt": 0}
-    assert m["constraint_violations"]["rate"] == {"vehicle": 2, "lift": 1, "tilt": 0}
+    assert m.constraint_violations["input"] == {"vehicle": 2, "lift": 1, "tilt": 0}
+    assert m.constraint_violations["rate"] == {"vehicle": 2, "lift": 1, "tilt": 0}

@@ -82,9 +82,9 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     finally:
         nmpc_module.NMPC._solve_fast = original
     n_fail = calls["n"] // 7
-    assert result.metrics["solver_fallbacks"] == n_fail > 0
-    assert result.metrics["solver_status"]["fallback"] == n_fail
-    assert result.metrics["constraint_violation_count"] == 0
+    assert result.metrics.solver_fallbacks == n_fail > 0
+    assert result.metrics.solver_status["fallback"] == n_fail
+    assert result.metrics.constraint_violation_count == 0
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -29,38 +29,38 @@ TOL_TV_REL = 0.05
 @pytest.mark.parametrize("name", PAPER_CONTROLLERS)
 def test_golden_metrics(paper_runs, group, name):
     m, golden = paper_runs[(group, name)].metrics, GOLDEN[f"{group}/{name}"]
-    assert m["max_e_d"] == pytest.approx(golden["max_e_d"], abs=TOL_E_D)
-    assert m["rms_e_d"] == pytest.approx(golden["rms_e_d"], abs=TOL_E_D)
-    assert m["max_e_theta_deg"] == pytest.approx(golden["max_e_theta_deg"], abs=TOL_E_THETA_DEG)
-    assert m["rms_e_theta_deg"] == pytest.approx(golden["rms_e_theta_deg"], abs=TOL_E_THETA_DEG)
-    assert m["completion"] == pytest.approx(golden["completion"], abs=TOL_COMPLETION)
+    assert m.max_e_d == pytest.approx(golden["max_e_d"], abs=TOL_E_D)
+    assert m.rms_e_d == pytest.approx(golden["rms_e_d"], abs=TOL_E_D)
+    assert m.max_e_theta_deg == pytest.approx(golden["max_e_theta_deg"], abs=TOL_E_THETA_DEG)
+    assert m.rms_e_theta_deg == pytest.approx(golden["rms_e_theta_deg"], abs=TOL_E_THETA_DEG)
+    assert m.completion == pytest.approx(golden["completion"], abs=TOL_COMPLETION)
     for drive, tv in golden["total_variation"].items():
-        assert m["total_variation"][drive] == pytest.approx(tv, rel=TOL_TV_REL, abs=1e-3)
+        assert m.total_variation[drive] == pytest.approx(tv, rel=TOL_TV_REL, abs=1e-3)
 
 
 @pytest.mark.parametrize("group", PAPER_GROUPS)
 @pytest.mark.parametrize("name", PAPER_CONTROLLERS)
 def test_no_constraint_is_violated(paper_runs, group, name):
-    assert paper_runs[(group, name)].metrics["constraint_violation_count"] == 0
+    assert paper_runs[(group, name)].metrics.constraint_violation_count == 0
 
 
 @pytest.mark.parametrize("group", ["group2", "group3"])
 def test_nmpc_halves_the_max_displacement_error(paper_runs, group):
     # The paper: at least 71 % (PID) and 68 % (SMC) lower; we ask for at least half.
-    nmpc = paper_runs[(group, "nmpc")].metrics["max_e_d"]
+    nmpc = paper_runs[(group, "nmpc")].metrics.max_e_d
     for other in ("pid", "smc"):
-        assert nmpc <= 0.5 * paper_runs[(group, other)].metrics["max_e_d"]
+        assert nmpc <= 0.5 * paper_runs[(group, other)].metrics.max_e_d
 
 
 @pytest.mark.parametrize("group", ["group2", "group3"])
 def test_nmpc_has_the_lowest_max_angle_error(paper_runs, group):
-    nmpc = paper_runs[(group, "nmpc")].metrics["max_e_theta_deg"]
+    nmpc = paper_runs[(group, "nmpc")].metrics.max_e_theta_deg
     for other in ("pid", "smc"):
-        assert nmpc < paper_runs[(group, other)].metrics["max_e_theta_deg"]
+        assert nmpc < paper_runs[(group, other)].metrics.max_e_theta_deg
 
 
 def _smoothness(metrics):
-    return sum(metrics["total_variation"].values()), sum(metrics["sign_reversals"].values())
+    return sum(metrics.total_variation.values()), sum(metrics.sign_reversals.values())
 
 
 @pytest.mark.xfail(strict=True, reason=(

@@ -29,7 +29,7 @@ SMALL = '"trajectory.s1" = [0.9, 1.2]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\
 def _comparable(records):
     """Everything a record says about the machine's behaviour (solve times are wall clock)."""
     return [(r["values"], r["status"], {k: v for k, v in (r.get("metrics") or {}).items()
-                                        if k != "solve_time_ms"}) for r in records]
+                                        if k not in ("solve_time_ms", "wall_time_s")}) for r in records]
 
 
 def test_local_and_dask_give_identical_results_and_a_rerun_skips(tmp_path):

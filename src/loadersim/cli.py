@@ -22,7 +22,7 @@ def _model_check(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from loadersim import controllers
     from loadersim.plant import Plant
-    from loadersim.results import format_table, write_run
+    from loadersim.results import comparison, format_table, write_run
     from loadersim.scenario import load_scenario
     from loadersim.simulation import build_trajectory, run_controller
 
@@ -51,7 +51,7 @@ def _run(args: argparse.Namespace) -> int:
     for name in names:
         print(f"running {name} on {scenario.name} ...", file=sys.stderr, flush=True)
         try:
-            result = run_controller(scenario, name, plant)
+            result = run_controller(scenario, name, plant, trajectory=trajectory)
         except LoaderSimError as exc:  # keep the other controllers' results
             print(f"loadersim: {name} failed: {exc}", file=sys.stderr)
             failed.append(name)
@@ -72,6 +72,9 @@ def _run(args: argparse.Namespace) -> int:
         write_figures(results, scenario.constraints, out)
         print(f"\n{scenario.name}: {scenario.description}")
         print(format_table(results, scenario.paper))
+        sentence = comparison(results)
+        if sentence:
+            print(sentence)
         print(f"\nwritten to {out}/")
     return 1 if failed else 0
 

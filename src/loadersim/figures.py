@@ -17,6 +17,11 @@ from loadersim.style import controller_color as _color  # noqa: E402
 
 FIGSIZE = (8.0, 6.0)  # [in]
 DPI = 100  # so every figure is 800 × 600 px
+def _label(r: RunResult) -> str:
+    """A run's legend entry: its controller, flagged when it did not reach position 5."""
+    return r.controller if r.metrics.completed else f"{r.controller} (INCOMPLETE)"
+
+
 def _mark_positions(ax, results: Sequence[RunResult]) -> None:
     for t_i in results[0].trajectory.times:
         ax.axvline(t_i, color="0.8", lw=0.8, zorder=0)
@@ -32,7 +37,7 @@ def tip_paths(results: Sequence[RunResult], path: Path) -> Path:
         ax.plot(*p, "ko", ms=4)
         ax.annotate(str(i), p, textcoords="offset points", xytext=(-12, 4))
     for r in results:
-        ax.plot(r.xi[:, 0], r.xi[:, 1], color=_color(r.controller), lw=1.5, label=r.controller)
+        ax.plot(r.xi[:, 0], r.xi[:, 1], color=_color(r.controller), lw=1.5, label=_label(r))
     ax.set(xlabel="x_P [m]", ylabel="y_P [m]", title=f"{results[0].scenario}: bucket-tip paths")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
@@ -44,8 +49,8 @@ def errors(results: Sequence[RunResult], path: Path) -> Path:
     """Displacement and bucket-angle errors against time."""
     fig, (a1, a2) = plt.subplots(2, 1, figsize=FIGSIZE, dpi=DPI, sharex=True)
     for r in results:
-        a1.plot(r.t, r.e_d, color=_color(r.controller), label=r.controller)
-        a2.plot(r.t, np.degrees(r.e_theta), color=_color(r.controller), label=r.controller)
+        a1.plot(r.t, r.e_d, color=_color(r.controller), label=_label(r))
+        a2.plot(r.t, np.degrees(r.e_theta), color=_color(r.controller), label=_label(r))
     for ax in (a1, a2):
         _mark_positions(ax, results)
         ax.grid(alpha=0.3)
@@ -61,7 +66,7 @@ def inputs(results: Sequence[RunResult], constraints: SystemConstraints, path: P
     fig, axes = plt.subplots(3, 1, figsize=FIGSIZE, dpi=DPI, sharex=True)
     for i, (ax, drive) in enumerate(zip(axes, DRIVES)):
         for r in results:
-            ax.step(r.t, r.u[:, i], where="post", color=_color(r.controller), label=r.controller)
+            ax.step(r.t, r.u[:, i], where="post", color=_color(r.controller), label=_label(r))
         for bound, label in ((constraints.u_min[i], "u_min"), (constraints.u_max[i], "u_max")):
             if np.isfinite(bound):
                 ax.axhline(bound, color="k", ls=":", lw=1.2, label=label)

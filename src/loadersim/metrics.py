@@ -1,22 +1,105 @@
-"""Metrics of a run (SPEC §7), the same for every controller.
+"""Metrics of a run, the same for every controller: a typed, frozen record.
 
-e_d(t) is the distance of the measured tip to the nearest point of the target path (position
-only); e_θ(t) = θ_P − θ_Pr at that nearest point.
+The paper's (docs/metrics.md): e_d(t), the distance of the measured tip to the nearest point of
+the target path (position only), and e_θ(t) = θ_P − θ_Pr at that nearest point. They do not see
+lateness: a tip that stops on the path scores zero. So beside them: whether and when the tip
+reached position 5 (completion, lateness against the nominal time t5) and the time-indexed error
+e_t(t) = |tip(t) − ξr(t)| against the reference of Eq. 18 (held at position 5 after t5).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
 
 from loadersim.constraints import DRIVES, SystemConstraints
 from loadersim.trajectory import Trajectory
 
-COMPLETION_TOLERANCE = 0.02
-"""The tip counts as at position 5 once its nearest path point is this close to it [m]."""
+COMPLETION_TOLERANCE = 0.005
+"""The tip has reached position 5 once its nearest path point is this close to it, in arc
+length [m]."""
 REVERSAL_THRESHOLD = 1e-6
 """|Δu| below this [m/s] is no change of direction (solver round-off, holds)."""
+STILL_COMMAND = 1e-6
+"""A command with every |u_i| below this [m/s] holds the machine still."""
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Every metric of one run. Lengths [m], angles [deg], times [s], inputs [m/s].
+
+    Attributes:
+        max_e_d, rms_e_d: the paper's displacement error to the nearest path point [m].
+        max_e_d_t, max_e_d_near_position: when the maximum occurs [s], near which position 0–5.
+        max_e_theta_deg, rms_e_theta_deg, max_e_theta_t, max_e_theta_near_position: the same for
+            the bucket-angle error at the nearest path point.
+        max_e_d_before_p3, max_e_d_after_p3: max e_d before and after the nominal t3 [m].
+        e_d_growing_after_p3: whether e_d trends upward after t3 (the paper's "diverges").
+        completed: the tip reached position 5 before the timeout.
+        completion: path progress at the end of the run, nearest arc length / path length [-].
+        time_to_position_5: when the tip reached position 5 [s]; None if it never did.
+        nominal_time_to_position_5: t5 of the time law, path length / v_r [s].
+        lateness: time_to_position_5 − t5 [s] (negative: early); None if never reached.
+        max_e_t, rms_e_t: time-indexed position error |tip(t) − ξr(t)| [m].
+        longest_still_before_completion: the longest stretch with every command still
+            (|u_i| < STILL_COMMAND) while the path was unfinished [s]: a stalled controller.
+        total_variation, sign_reversals, max_rate: per drive, Σ|Δu| [m/s], sign changes of Δu,
+            max |Δu|/T [m/s²].
+        constraint_violations, constraint_violation_count: commands outside Eq. 19's boxes.
+        max_loop_opening_mm: largest gap of a closed loop in the plant [mm].
+        steps_at_a_stop: control steps with a stroke end or bucket stop engaged.
+        wall_time_s: the run's wall-clock time [s].
+        solve_time_ms: median, p95 and max of the controller's solve time [ms], if it reports one.
+        solver_status, solver_fallbacks: counts of the controller's solver statuses, if reported.
+    """
+
+    max_e_d: float
+    max_e_d_t: float
+    max_e_d_near_position: int
+    rms_e_d: float
+    max_e_theta_deg: float
+    max_e_theta_t: float
+    max_e_theta_near_position: int
+    rms_e_theta_deg: float
+    max_e_d_before_p3: float | None
+    max_e_d_after_p3: float | None
+    e_d_growing_after_p3: bool | None
+    completed: bool
+    completion: float
+    time_to_position_5: float | None
+    nominal_time_to_position_5: float
+    lateness: float | None
+    max_e_t: float
+    rms_e_t: float
+    longest_still_before_completion: float
+    total_variation: dict[str, float]
+    sign_reversals: dict[str, int]
+    max_rate: dict[str, float]
+    constraint_violations: dict[str, dict[str, int]]
+    constraint_violation_count: int
+    max_loop_opening_mm: float = 0.0
+    steps_at_a_stop: int = 0
+    wall_time_s: float = 0.0
+    solve_time_ms: dict[str, float] | None = None
+    solver_status: dict[str, int] | None = None
+    solver_fallbacks: int | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> "RunMetrics":
+        """The record back from `as_dict()` output (e.g. a metrics.json); unknown keys raise."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"unknown metric(s) {unknown}")
+        return cls(**values)
 
 
 def path_errors(trajectory: Trajectory, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -25,6 +108,11 @@ def path_errors(trajectory: Trajectory, xi: np.ndarray) -> tuple[np.ndarray, np.
     ref = trajectory.at_arc(arc).T  # (n, 3)
     e_d = np.hypot(xi[:, 0] - ref[:, 0], xi[:, 1] - ref[:, 1])
     return e_d, xi[:, 2] - ref[:, 2], arc
+
+
+def reached_end(trajectory: Trajectory, tip) -> bool:
+    """Whether a tip position (x, y) [m] has reached position 5 (COMPLETION_TOLERANCE)."""
+    return trajectory.nearest_arc(tip) >= trajectory.length - COMPLETION_TOLERANCE
 
 
 def sign_reversals(u: np.ndarray) -> list[int]:
@@ -36,21 +124,36 @@ def sign_reversals(u: np.ndarray) -> list[int]:
     return out
 
 
+def longest_run(flags: np.ndarray) -> int:
+    """Length of the longest run of True in a boolean sequence."""
+    best = current = 0
+    for f in flags:
+        current = current + 1 if f else 0
+        best = max(best, current)
+    return best
+
+
 def compute_metrics(trajectory: Trajectory, t: np.ndarray, xi: np.ndarray, u: np.ndarray,
                     constraints: SystemConstraints, period: float, final_xi: np.ndarray,
-                    diagnostics: dict[str, np.ndarray] | None = None, errors=None) -> dict:
-    """All metrics of one run as plain JSON-ready values.
+                    diagnostics: Mapping[str, np.ndarray] | None = None, errors=None,
+                    **run_facts) -> RunMetrics:
+    """All metrics of one run.
 
     Args:
         t: (n,) times of the control steps [s]; xi: (n, 3) measured tip poses there;
         u: (n, 3) commands applied from each step [m/s]; final_xi: the pose after the last step.
         errors: `path_errors(trajectory, xi)` if the caller has it already.
+        run_facts: plant-side fields of RunMetrics (max_loop_opening_mm, steps_at_a_stop,
+            wall_time_s).
     """
     e_d, e_th, arc = errors if errors is not None else path_errors(trajectory, xi)
     i_d, i_th = int(np.argmax(e_d)), int(np.argmax(np.abs(e_th)))
     final_arc = trajectory.nearest_arc(final_xi)
-    done = np.flatnonzero(np.append(arc, final_arc) >= trajectory.length - COMPLETION_TOLERANCE)
+    arc_all = np.append(arc, final_arc)  # progress at t_0 … t_n (the state after the last step)
     t_all = np.append(t, t[-1] + period)
+    done = np.flatnonzero(arc_all >= trajectory.length - COMPLETION_TOLERANCE)
+    t5 = float(trajectory.times[-1])
+    reached = float(t_all[done[0]]) if done.size else None
     t3 = trajectory.times[3]
     after3 = t >= t3
     u_from_rest = np.vstack([np.zeros(3), u])  # the machine starts at rest, u = 0
@@ -58,35 +161,40 @@ def compute_metrics(trajectory: Trajectory, t: np.ndarray, xi: np.ndarray, u: np
     growing = None
     if after3.sum() >= 3:
         growing = bool(np.polyfit(t[after3], e_d[after3], 1)[0] > 0)  # trend of e_d after 3
-    metrics = {
-        "max_e_d": float(e_d[i_d]),
-        "max_e_d_t": float(t[i_d]),
-        "max_e_d_near_position": trajectory.nearest_position(arc[i_d]),
-        "rms_e_d": float(np.sqrt(np.mean(e_d ** 2))),
-        "max_e_theta_deg": float(math.degrees(abs(e_th[i_th]))),
-        "max_e_theta_t": float(t[i_th]),
-        "max_e_theta_near_position": trajectory.nearest_position(arc[i_th]),
-        "rms_e_theta_deg": float(math.degrees(np.sqrt(np.mean(e_th ** 2)))),
-        "max_e_d_before_p3": float(e_d[~after3].max()) if (~after3).any() else None,
-        "max_e_d_after_p3": float(e_d[after3].max()) if after3.any() else None,
-        "e_d_growing_after_p3": growing,
-        "completion": float(final_arc / trajectory.length),
-        "time_to_position_5": float(t_all[done[0]]) if done.size else None,
-        "total_variation": {d: float(np.abs(du[:, i]).sum()) for i, d in enumerate(DRIVES)},
-        "sign_reversals": dict(zip(DRIVES, sign_reversals(u_from_rest))),
-        "max_rate": {d: float(np.abs(du[:, i]).max() / period) for i, d in enumerate(DRIVES)},
-        "constraint_violations": constraints.violations(u, period),
-    }
-    v = metrics["constraint_violations"]
-    metrics["constraint_violation_count"] = sum(v["input"].values()) + sum(v["rate"].values())
+    ref = trajectory.reference(t).T  # Eq. 18, (n, 3)
+    e_t = np.hypot(xi[:, 0] - ref[:, 0], xi[:, 1] - ref[:, 1])
+    unfinished = np.ones(len(t), bool) if not done.size else np.arange(len(t)) < done[0]
+    still = np.all(np.abs(u) < STILL_COMMAND, axis=1) & unfinished
+    violations = constraints.violations(u, period)
     diagnostics = diagnostics or {}
+    solve_time = status = fallbacks = None
     if "solve_time" in diagnostics:
         st = np.asarray(diagnostics["solve_time"], dtype=float)
-        metrics["solve_time_ms"] = {"median": float(np.median(st) * 1e3),
-                                    "p95": float(np.percentile(st, 95) * 1e3),
-                                    "max": float(st.max() * 1e3)}
+        solve_time = {"median": float(np.median(st) * 1e3), "p95": float(np.percentile(st, 95) * 1e3),
+                      "max": float(st.max() * 1e3)}
     if "status" in diagnostics:
         names, counts = np.unique(np.asarray(diagnostics["status"]).astype(str), return_counts=True)
-        metrics["solver_status"] = {str(n): int(c) for n, c in zip(names, counts)}
-        metrics["solver_fallbacks"] = metrics["solver_status"].get("fallback", 0)
-    return metrics
+        status = {str(n): int(c) for n, c in zip(names, counts)}
+        fallbacks = status.get("fallback", 0)
+    return RunMetrics(
+        max_e_d=float(e_d[i_d]), max_e_d_t=float(t[i_d]),
+        max_e_d_near_position=trajectory.nearest_position(arc[i_d]),
+        rms_e_d=float(np.sqrt(np.mean(e_d ** 2))),
+        max_e_theta_deg=float(math.degrees(abs(e_th[i_th]))), max_e_theta_t=float(t[i_th]),
+        max_e_theta_near_position=trajectory.nearest_position(arc[i_th]),
+        rms_e_theta_deg=float(math.degrees(np.sqrt(np.mean(e_th ** 2)))),
+        max_e_d_before_p3=float(e_d[~after3].max()) if (~after3).any() else None,
+        max_e_d_after_p3=float(e_d[after3].max()) if after3.any() else None,
+        e_d_growing_after_p3=growing,
+        completed=reached is not None,
+        completion=float(min(final_arc / trajectory.length, 1.0)),
+        time_to_position_5=reached, nominal_time_to_position_5=t5,
+        lateness=None if reached is None else reached - t5,
+        max_e_t=float(e_t.max()), rms_e_t=float(np.sqrt(np.mean(e_t ** 2))),
+        longest_still_before_completion=longest_run(still) * period,
+        total_variation={d: float(np.abs(du[:, i]).sum()) for i, d in enumerate(DRIVES)},
+        sign_reversals=dict(zip(DRIVES, sign_reversals(u_from_rest))),
+        max_rate={d: float(np.abs(du[:, i]).max() / period) for i, d in enumerate(DRIVES)},
+        constraint_violations=violations,
+        constraint_violation_count=sum(violations["input"].values()) + sum(violations["rate"].values()),
+        solve_time_ms=solve_time, solver_status=status, solver_fallbacks=fallbacks, **run_facts)

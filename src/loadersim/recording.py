@@ -30,7 +30,7 @@ from loadersim.constraints import DRIVES, SystemConstraints
 from loadersim.exceptions import LoaderSimError
 from loadersim.geometry import PIN_NAMES
 from loadersim.plant import Plant
-from loadersim.simulation import RunResult
+from loadersim.simulation import RunResult, run_length_limit
 from loadersim.style import controller_rgb
 from loadersim.trajectory import Trajectory
 
@@ -154,8 +154,15 @@ class Recorder:
         for drive in DRIVES:
             styles += [(f"plots/u/{drive}/{name}", rgb, "u [m/s]"), (f"plots/q/{drive}/{name}", rgb, "q [m]"),
                        (f"plots/q/{drive}/{name}_ref", REFERENCE_RGB, "reference [m]")]
+        flag = "" if result.metrics.completed else " (INCOMPLETE)"
         for path, color, label in styles:  # series styles, once per run
-            self.stream.log(path, rr.SeriesLines(colors=[color], names=[f"{name} {label}"]), static=True)
+            self.stream.log(path, rr.SeriesLines(colors=[color], names=[f"{name}{flag} {label}"]), static=True)
+        m = result.metrics
+        self.stream.log(f"{root}/status", rr.TextDocument(
+            f"{name}: {'complete' if m.completed else 'INCOMPLETE (did not reach position 5)'}; "
+            f"completion {100 * m.completion:.1f} %, time to position 5 "
+            f"{'never' if m.time_to_position_5 is None else f'{m.time_to_position_5:.2f} s'}, "
+            f"max e_d {m.max_e_d * 1e3:.1f} mm"), static=True)
         prediction = None
         if nmpc_shape and "plan" in result.diagnostics:
             from loadersim.controllers.nmpc import predicted_drive
@@ -291,7 +298,7 @@ def open_recording(path: str | Path | None, scenario, trajectory: Trajectory,
     add each run with `add_run` as it finishes (a live viewer shows it then), then `close()`."""
     rec = Recorder(path, spawn=spawn, scenario=scenario)
     rec.log_scene(trajectory)
-    rec.log_limits(scenario.constraints, float(trajectory.times[-1] + scenario.simulation.settle_time))
+    rec.log_limits(scenario.constraints, run_length_limit(scenario, trajectory))
     return rec
 
 

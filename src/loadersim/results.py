@@ -35,7 +35,8 @@ def write_run(result: RunResult, directory: Path) -> Path:
     for i, row in enumerate(table):
         writer.writerow([f"{v:.9g}" for v in row] + [f"{result.diagnostics[k][i]:.6g}" for k in extra])
     write_atomic(folder / "timeseries.csv", text.getvalue())
-    payload = {"scenario": result.scenario, "controller": result.controller, "metrics": result.metrics,
+    payload = {"scenario": result.scenario, "controller": result.controller,
+               "status": status_word(result).lower(), "metrics": result.metrics.as_dict(),
                "positions": result.trajectory.positions.tolist(),
                "position_times": result.trajectory.times.tolist()}
     write_atomic(folder / "metrics.json", json.dumps(payload, indent=2, default=_json_default))
@@ -54,32 +55,45 @@ def _fmt(value, spec: str, missing: str = "-") -> str:
     return format(value, spec)
 
 
+def status_word(result: RunResult) -> str:
+    """"complete", or "INCOMPLETE" for a run that timed out before position 5."""
+    return "complete" if result.metrics.completed else "INCOMPLETE"
+
+
 def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | None = None) -> str:
-    """The side-by-side table of the controllers' metrics, with the paper's maxima if known."""
+    """The side-by-side table of the controllers' metrics, with the paper's maxima if known.
+
+    Completion and lateness stand beside the paper's columns: an error maximum of a run that
+    did not finish is not comparable with one that did, and the table says so per column.
+    """
     paper = paper or {}
     rows = [
-        ("max |e_d| [m]", lambda r: _fmt(r.metrics["max_e_d"], ".4f")),
+        ("status", status_word),
+        ("completion [%]", lambda r: _fmt(100 * r.metrics.completion, ".1f")),
+        ("time to position 5 [s]", lambda r: _fmt(r.metrics.time_to_position_5, ".2f", "never")),
+        ("  lateness vs t5 [s]", lambda r: _fmt(r.metrics.lateness, "+.2f", "never")),
+        ("max |e_d| [m]", lambda r: _fmt(r.metrics.max_e_d, ".4f")),
         ("  paper [m]", lambda r: _fmt(paper.get(r.controller, {}).get("max_e_d"), ".3f")),
-        ("  near position", lambda r: str(r.metrics["max_e_d_near_position"])),
-        ("  at t [s]", lambda r: _fmt(r.metrics["max_e_d_t"], ".2f")),
-        ("RMS e_d [m]", lambda r: _fmt(r.metrics["rms_e_d"], ".4f")),
-        ("max |e_theta| [deg]", lambda r: _fmt(r.metrics["max_e_theta_deg"], ".2f")),
+        ("  near position", lambda r: str(r.metrics.max_e_d_near_position)),
+        ("  at t [s]", lambda r: _fmt(r.metrics.max_e_d_t, ".2f")),
+        ("RMS e_d [m]", lambda r: _fmt(r.metrics.rms_e_d, ".4f")),
+        ("max |e_theta| [deg]", lambda r: _fmt(r.metrics.max_e_theta_deg, ".2f")),
         ("  paper [deg]", lambda r: _fmt(paper.get(r.controller, {}).get("max_e_theta_deg"), ".2f")),
-        ("  near position", lambda r: str(r.metrics["max_e_theta_near_position"])),
-        ("RMS e_theta [deg]", lambda r: _fmt(r.metrics["rms_e_theta_deg"], ".2f")),
-        ("max e_d before/after 3 [m]", lambda r: _fmt(r.metrics["max_e_d_before_p3"], ".3f") + " / "
-         + _fmt(r.metrics["max_e_d_after_p3"], ".3f")),
-        ("e_d grows after 3", lambda r: {True: "yes", False: "no", None: "-"}[r.metrics["e_d_growing_after_p3"]]),
-        ("completion [%]", lambda r: _fmt(100 * r.metrics["completion"], ".1f")),
-        ("time to position 5 [s]", lambda r: _fmt(r.metrics["time_to_position_5"], ".2f", "never")),
-        ("total variation v/l/t [m/s]", lambda r: "/".join(f"{v:.2f}" for v in r.metrics["total_variation"].values())),
-        ("du sign reversals v/l/t", lambda r: "/".join(str(v) for v in r.metrics["sign_reversals"].values())),
-        ("max |du|/T v/l/t [m/s2]", lambda r: "/".join(f"{v:.2f}" for v in r.metrics["max_rate"].values())),
-        ("constraint violations", lambda r: str(r.metrics["constraint_violation_count"])),
-        ("steps at a stop", lambda r: str(r.metrics["steps_at_a_stop"])),
-        ("solve time med/p95/max [ms]", lambda r: "/".join(f"{v:.3f}" for v in r.metrics["solve_time_ms"].values())
-         if "solve_time_ms" in r.metrics else "-"),
-        ("solver fallbacks", lambda r: str(r.metrics.get("solver_fallbacks", "-"))),
+        ("  near position", lambda r: str(r.metrics.max_e_theta_near_position)),
+        ("RMS e_theta [deg]", lambda r: _fmt(r.metrics.rms_e_theta_deg, ".2f")),
+        ("max/RMS |tip - xi_r(t)| [m]", lambda r: _fmt(r.metrics.max_e_t, ".3f") + " / "
+         + _fmt(r.metrics.rms_e_t, ".3f")),
+        ("max e_d before/after 3 [m]", lambda r: _fmt(r.metrics.max_e_d_before_p3, ".3f") + " / "
+         + _fmt(r.metrics.max_e_d_after_p3, ".3f")),
+        ("e_d grows after 3", lambda r: {True: "yes", False: "no", None: "-"}[r.metrics.e_d_growing_after_p3]),
+        ("total variation v/l/t [m/s]", lambda r: "/".join(f"{v:.2f}" for v in r.metrics.total_variation.values())),
+        ("du sign reversals v/l/t", lambda r: "/".join(str(v) for v in r.metrics.sign_reversals.values())),
+        ("max |du|/T v/l/t [m/s2]", lambda r: "/".join(f"{v:.2f}" for v in r.metrics.max_rate.values())),
+        ("constraint violations", lambda r: str(r.metrics.constraint_violation_count)),
+        ("steps at a stop", lambda r: str(r.metrics.steps_at_a_stop)),
+        ("solve time med/p95/max [ms]", lambda r: "/".join(f"{v:.3f}" for v in r.metrics.solve_time_ms.values())
+         if r.metrics.solve_time_ms else "-"),
+        ("solver fallbacks", lambda r: _fmt(r.metrics.solver_fallbacks, "d")),
         ("run wall time [s]", lambda r: _fmt(r.wall_time, ".2f")),
     ]
     width = max(len(label) for label, _ in rows) + 2
@@ -89,4 +103,20 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
     header = "".ljust(width) + "".join(r.controller.rjust(col) for r in results)
     lines = [header, "-" * len(header)]
     lines += [label.ljust(width) + "".join(c.rjust(col) for c in line) for (label, _), line in zip(rows, cells)]
+    incomplete = [r.controller for r in results if not r.metrics.completed]
+    if incomplete:
+        lines.append(f"\nINCOMPLETE: {', '.join(incomplete)} did not reach position 5 before the timeout; "
+                     "their error maxima cover only the part of the path they ran and rank nothing.")
     return "\n".join(lines)
+
+
+def comparison(results: Sequence[RunResult], best_of: str = "nmpc") -> str | None:
+    """One sentence on how `best_of`'s max e_d compares with the others', or None when a
+    run is incomplete (a controller that did not finish is not ranked) or `best_of` is absent."""
+    by_name = {r.controller: r for r in results}
+    if best_of not in by_name or len(by_name) < 2 or not all(r.metrics.completed for r in results):
+        return None
+    ref = by_name[best_of].metrics.max_e_d
+    parts = [f"{(ref / r.metrics.max_e_d - 1) * 100:+.0f} % vs {r.controller}"
+             for r in results if r.controller != best_of and r.metrics.max_e_d > 0]
+    return f"all runs complete; {best_of}'s max |e_d|: " + ", ".join(parts)

@@ -35,12 +35,15 @@ class SimulationSettings:
 
     Attributes:
         control_period: T, the zero-order-hold period [s] (Table 2: 0.05).
-        settle_time: how long every controller runs past t5 [s].
+        settle_time: how long a run goes on after the tip reached position 5 [s].
+        timeout: the longest a run may last [s]; a run that has not reached position 5 by then
+            is incomplete. None = 2·t5 + settle_time (twice the nominal trajectory time).
         model: MJCF file of the machine; None = the bundled reference loader.
     """
 
     control_period: float = 0.05
     settle_time: float = 1.0
+    timeout: float | None = None
     model: Path | None = None
 
     def __post_init__(self) -> None:
@@ -48,6 +51,8 @@ class SimulationSettings:
             raise SettingsError(f"control_period must be > 0 s, got {self.control_period}")
         if not self.settle_time >= 0:
             raise SettingsError(f"settle_time must be >= 0 s, got {self.settle_time}")
+        if self.timeout is not None and not self.timeout > 0:
+            raise SettingsError(f"timeout must be > 0 s, got {self.timeout}")
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,8 @@ def _coerce(type_name: str, value: Any, where: str) -> Any:
             raise ScenarioError(f"{where}: expected a number, got {v!r}")
         return float(v)
 
+    if type_name.endswith(" | None"):  # optional: TOML has no null, so a given value is set
+        type_name = type_name[: -len(" | None")]
     if type_name == "float":
         return number(value)
     if type_name == "int":

@@ -1,7 +1,9 @@
 """The co-simulation loop: controller and plant exchange command and measurement every T.
 
-The machine starts at rest on position 0 (its home pose); every controller runs the same
-duration, until t5 plus the scenario's settle time. The command is held over each period (ZOH).
+The machine starts at rest on position 0 (its home pose). A run ends at the task: once the tip
+has reached position 5 (`metrics.reached_end`) and the scenario's settle time has passed, or at
+the timeout (default 2·t5 + settle time), when the run is incomplete. The command is held over
+each period (ZOH).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 from loadersim import controllers
 from loadersim.controllers import ControlContext, Reference
 from loadersim.exceptions import SettingsError, SimulationError
-from loadersim.metrics import compute_metrics, path_errors
+from loadersim.metrics import RunMetrics, compute_metrics, path_errors, reached_end
 from loadersim.plant import Plant
 from loadersim.scenario import Scenario
 from loadersim.trajectory import Trajectory
@@ -47,11 +49,16 @@ class RunResult:
     cylinder_force: np.ndarray
     stops: list[tuple[str, ...]]
     diagnostics: dict[str, np.ndarray]
-    metrics: dict
+    metrics: RunMetrics
     wall_time: float
     final_xi: np.ndarray
     body_xpos: np.ndarray
     body_xquat: np.ndarray
+
+    @property
+    def completed(self) -> bool:
+        """Whether the tip reached position 5 before the timeout."""
+        return self.metrics.completed
 
 
 def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
@@ -68,14 +75,23 @@ def build_controller(scenario: Scenario, name: str, plant: Plant):
     return controllers.controller_class(name)(scenario.settings_for(name), context)
 
 
+def run_length_limit(scenario: Scenario, trajectory: Trajectory) -> float:
+    """The timeout of a run [s]: the scenario's, or 2·t5 + the settle time."""
+    sim = scenario.simulation
+    if sim.timeout is not None:
+        return sim.timeout
+    return 2.0 * float(trajectory.times[-1]) + sim.settle_time
+
+
 def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
-                   progress=None, controller=None) -> RunResult:
+                   progress=None, controller=None, trajectory: Trajectory | None = None) -> RunResult:
     """Runs one controller on the scenario and returns the whole record.
 
     Args:
         plant: the plant to reuse (default: a new one from the scenario's model).
         progress: optional callable(step, total) for long runs.
         controller: a controller built for this scenario and plant, to reuse (it is reset).
+        trajectory: the scenario's trajectory from `build_trajectory`, if the caller has it.
     Raises:
         UnreachableTrajectoryError: the trajectory leaves the workspace (before any step).
         SimulationError: MuJoCo warned, or the controller gave a non-finite command.
@@ -85,12 +101,14 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     if abs(plant.control_period - sim.control_period) > 1e-12:
         raise SettingsError(f"the plant holds commands for {plant.control_period} s but the scenario "
                             f"asks for {sim.control_period} s")
-    trajectory = build_trajectory(scenario, plant)
+    trajectory = trajectory or build_trajectory(scenario, plant)
     T = plant.control_period
     controller = controller or build_controller(scenario, name, plant)
     controller.reset()
     reference = Reference(trajectory, plant.kinematics)
-    n = int(math.ceil((trajectory.times[-1] + sim.settle_time) / T - 1e-9))
+    n = int(math.ceil(run_length_limit(scenario, trajectory) / T - 1e-9))  # at most
+    settle_steps = int(math.ceil(sim.settle_time / T - 1e-9))
+    reached_at: int | None = None  # the step after which the tip was at position 5
     meas = plant.reset()
     rows = {k: [] for k in ("t", "xi", "q", "u", "loop", "force", "stops", "xpos", "xquat")}
     diag: dict[str, list] = {}
@@ -120,6 +138,10 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         previous = u
         if progress:
             progress(k + 1, n)
+        if reached_at is None and reached_end(trajectory, meas.xi):
+            reached_at = k + 1
+        if reached_at is not None and k + 1 >= reached_at + settle_steps:
+            break  # the task is done and the machine has settled
     wall = time.perf_counter() - start
     arr = {k: np.array(v) for k, v in rows.items() if k != "stops"}
     arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
@@ -127,14 +149,16 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     diagnostics = {k: _as_array(v) for k, v in diag.items()}
     errors = path_errors(trajectory, arr["xi"])
     e_d, e_th, _ = errors
-    metrics = compute_metrics(trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T,
-                              meas.xi, diagnostics, errors)
-    metrics["max_loop_opening_mm"] = float(arr["loop"].max() * 1e3)
-    metrics["steps_at_a_stop"] = int(sum(bool(s) for s in rows["stops"]))
-    metrics["wall_time_s"] = wall
-    return RunResult(scenario.name, name, trajectory, arr["t"], arr["xi"], arr["q"], arr["u"],
-                     arr["xi_ref"], arr["q_ref"], e_d, e_th, arr["loop"], arr["force"],
-                     rows["stops"], diagnostics, metrics, wall, meas.xi, arr["xpos"], arr["xquat"])
+    metrics = compute_metrics(
+        trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, meas.xi, diagnostics,
+        errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
+        steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall)
+    return RunResult(
+        scenario=scenario.name, controller=name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
+        q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,
+        loop_opening=arr["loop"], cylinder_force=arr["force"], stops=rows["stops"],
+        diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=meas.xi,
+        body_xpos=arr["xpos"], body_xquat=arr["xquat"])
 
 
 def _as_array(values: list) -> np.ndarray:

@@ -41,9 +41,6 @@ from loadersim.scenario import SimulationSettings, resolve_scenario_path, scenar
 from loadersim.trajectory import TrajectorySettings
 
 SWEEP_KEYS = ("name", "description", "base", "controller", "grid")
-RESULT_METRICS = ("max_e_d", "max_e_d_near_position", "max_e_theta_deg", "max_e_theta_near_position",
-                  "rms_e_d", "rms_e_theta_deg", "completion", "time_to_position_5",
-                  "constraint_violation_count", "solver_fallbacks", "solve_time_ms")
 
 
 @dataclass(frozen=True)
@@ -210,7 +207,7 @@ def run_cell(cell: Cell, base_path: str, controller: str) -> dict:
              sim.control_period), lambda: build_controller(scenario, controller, plant))
         result = run_controller(scenario, controller, plant, controller=ctrl)
         record["status"] = "ok"
-        record["metrics"] = {k: result.metrics.get(k) for k in RESULT_METRICS}
+        record["metrics"] = result.metrics.as_dict()
     except Exception as exc:  # a failing cell is a result too: keep it, go on with the others
         record["status"] = "failed"
         record["error"] = f"{type(exc).__name__}: {exc}"

@@ -98,6 +98,17 @@ class Trajectory:
         th = np.interp(s, self.arc, self.angles)  # θ_P linear in arc length = in time
         return np.stack([x, y, th])
 
+    def segment_table(self) -> np.ndarray:
+        """The path as data, (5, 5): per segment its start arc a_i [m], length ℓ_i [m] and slope
+        dξ/ds (x, y [-], θ_P [rad/m]); zero slope on an empty segment. With ξ_0 the pose at
+        position 0, ξ(s) = ξ_0 + Σ_i slope_i · clip(s − a_i, 0, ℓ_i), which is `at_arc` and
+        what the NMPC evaluates symbolically."""
+        poses = np.column_stack([self.positions, self.angles])  # (6, 3)
+        slopes = np.zeros((5, 3))
+        keep = self.lengths > 0
+        slopes[keep] = np.diff(poses, axis=0)[keep] / self.lengths[keep, None]
+        return np.column_stack([self.arc[:-1], self.lengths, slopes])
+
     def reference(self, t) -> np.ndarray:
         """The time-indexed reference ξr(t) (Eq. 18) [m, m, rad]; held at position 5 after t5."""
         return self.at_arc(np.asarray(t, dtype=float) * self.settings.speed)

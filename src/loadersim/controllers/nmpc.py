@@ -13,12 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim.controllers.base import Command, Controller
-from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape
+from loadersim.controllers.nmpc_problem import TRACKING_MODES, NMPCProblem, ProblemShape
 from loadersim.exceptions import SettingsError
 
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
-FEASIBILITY_TOLERANCE = 1e-7
-"""A QP answer outside a hard bound by more than this [m/s] counts as a failure."""
+FEASIBILITY_TOLERANCE = 1e-5
+"""A QP answer outside a hard bound by more than this [m/s] counts as a failure. DAQP meets
+bounds to about 1e-6; the applied command is clipped to the bounds exactly afterwards."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,18 @@ class NMPCSettings:
         gn_iterations: Gauss–Newton steps per control period (each one exact QP).
         solver: "auto" (compiled C if a compiler is found, else interpreted), "compiled",
             "interpreted", or "ipopt" (the tight-tolerance reference, slow).
+        tracking: "contouring" (default): the path progress is a decision of the NMPC and
+            never moves back, so the tip cannot stall on the path; "paper": the tracking
+            points of Eqs. 25–26, anchored at the path point nearest to the tip (stalls where
+            the constraints forbid following the path, see docs/nmpc.md).
+        q_v: contouring only, weight of the progress-speed deficit (v − v_r)² per step
+            [s²/m²]: 1e3 ≈ 1/(3 cm/s)², so running 3 cm/s slow costs as much as a 1 cm miss.
+            Larger: later never, but corners cut harder; smaller: closer to the path, later
+            (docs/nmpc.md has the trade-off measured).
+        progress_max: contouring only, the largest progress speed as a multiple of v_r [-].
+        progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
+            the reference moves on at least this fast whatever the tip does, so the NMPC cannot
+            stall; 0.5 matches the default timeout (twice the nominal time).
     """
 
     n_p: int = 10
@@ -51,6 +64,10 @@ class NMPCSettings:
     q3: float = 1e8
     gn_iterations: int = 2
     solver: str = "auto"
+    tracking: str = "contouring"
+    q_v: float = 1e3
+    progress_max: float = 2.0
+    progress_min: float = 0.5
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -66,12 +83,19 @@ class NMPCSettings:
             raise SettingsError(f"NMPC gn_iterations must be an integer >= 1, got {self.gn_iterations}")
         if self.solver not in SOLVERS:
             raise SettingsError(f"NMPC solver {self.solver!r} unknown; choose one of {SOLVERS}")
+        if self.tracking not in TRACKING_MODES:
+            raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
+        if not self.q_v > 0:
+            raise SettingsError(f"NMPC q_v must be > 0, got {self.q_v}")
+        if not 0 <= self.progress_min <= 1 <= self.progress_max < float("inf"):
+            raise SettingsError("NMPC needs 0 <= progress_min <= 1 <= progress_max < inf (multiples "
+                                f"of v_r), got {self.progress_min} and {self.progress_max}")
 
 
 def predicted_drive(q0, plan, n_p: int, n_c: int, period: float) -> np.ndarray:
-    """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, ε) predicts from q0
+    """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, …) predicts from q0
     (Eq. 22, inputs held after Nc), shape (3, Np) [m]."""
-    u = np.asarray(plan)[:-1].reshape(n_c, 3)
+    u = np.asarray(plan)[:3 * n_c].reshape(n_c, 3)
     steps = u[np.minimum(np.arange(n_p), n_c - 1)]
     return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
 
@@ -85,8 +109,8 @@ class NMPC(Controller):
     def __init__(self, settings: NMPCSettings, context):
         super().__init__(settings, context)
         s = settings
-        self.problem = NMPCProblem(context.kinematics, ProblemShape(s.n_p, s.n_c, context.period),
-                                   s.q1, s.q2, s.q3, s.gn_iterations)
+        shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring")
+        self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v)
         self._bounds = context.constraints.arrays(context.period)
         self.backend = s.solver
         if s.solver == "ipopt":
@@ -104,6 +128,7 @@ class NMPC(Controller):
 
     def reset(self) -> None:
         self._plan: np.ndarray | None = None  # z of the previous step
+        self._progress: float | None = None  # contouring: the path progress s_0 [m]
         self.fallbacks = 0
         self.last_params: np.ndarray | None = None
 
@@ -115,41 +140,61 @@ class NMPC(Controller):
         sol = self._ipopt(x0=z0, p=p, **self.problem.ipopt_bounds(p))
         return np.array(sol["x"]).ravel(), float(sol["f"])
 
-    def _shifted(self, previous: np.ndarray) -> np.ndarray:
-        """The previous plan one step on: (u_1, …, u_{Nc−1}, u_{Nc−1}, ε); feasible for the rate
-        bounds against the command just applied, since it was the previous solution."""
-        n_c = self.settings.n_c
+    def _shifted(self, previous: np.ndarray, v_ref: float = 0.0) -> np.ndarray:
+        """The previous plan one step on: (u_1, …, u_{Nc−1}, u_{Nc−1}, [v likewise], ε);
+        feasible for the rate bounds against the command just applied, since it was the
+        previous solution. The first plan holds `previous` and progresses at v_ref [m/s]."""
+        shape = self.problem.shape
         if self._plan is None:
-            return np.concatenate([np.tile(previous, n_c), [0.0]])
-        u = self._plan[:-1].reshape(n_c, 3)
-        return np.concatenate([u[1:].ravel(), u[-1], self._plan[-1:]])
+            return np.concatenate([np.tile(previous, shape.n_c), np.full(shape.n_v, v_ref), [0.0]])
+        u = self._plan[:shape.n_u].reshape(shape.n_c, 3)
+        v = self._plan[shape.n_u:shape.n_u + shape.n_v]
+        return np.concatenate([u[1:].ravel(), u[-1], v[1:], v[-1:], self._plan[-1:]])
 
-    def _feasible(self, z: np.ndarray, previous: np.ndarray) -> bool:
+    def _feasible(self, z: np.ndarray, previous: np.ndarray, p: np.ndarray) -> bool:
         """Whether a QP answer is finite and inside every hard bound (within round-off)."""
-        u = z[:-1].reshape(self.settings.n_c, 3)
+        u = z[:self.problem.shape.n_u].reshape(self.settings.n_c, 3)
         du = np.diff(np.vstack([previous, u]), axis=0)
-        u_min, u_max, du_min, du_max = self._bounds
-        worst = max((u_min - u).max(), (u - u_max).max(), (du_min - du).max(), (du - du_max).max(), -z[-1])
+        _, _, du_min, du_max = self._bounds
+        lo, hi = self.problem.z_bounds(p)
+        worst = max((lo - z).max(), (z - hi).max(), (du_min - du).max(), (du - du_max).max())
         return bool(np.isfinite(z).all() and worst <= FEASIBILITY_TOLERANCE)
+
+    def _start_of_horizon(self, measurement, trajectory) -> float:
+        """s_0 [m]: the nearest path point to the tip (Eqs. 25–26), or in contouring the
+        controller's own progress, which only moves forward."""
+        nearest = trajectory.nearest_arc(measurement.xi[:2])
+        if self.settings.tracking == "paper" or self._progress is None:
+            return nearest
+        return self._progress
 
     def compute(self, measurement, reference, previous) -> Command:
         s, T = self.settings, self.context.period
         previous = np.asarray(previous, dtype=float)
-        points = reference.tracking_points(measurement.xi[:2], s.n_p, T)[:, 1:]  # Eqs. 25-26
-        p = self.problem.params(measurement.q, previous, points, self._bounds)
-        z0 = self._shifted(previous)
+        trajectory = reference.trajectory
+        v_ref = trajectory.settings.speed
+        s0 = self._start_of_horizon(measurement, trajectory)
+        p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
+                                trajectory.at_arc(0.0), trajectory.segment_table(), self._bounds)
+        z0 = self._shifted(previous, v_ref)
         start = time.perf_counter()
         z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
         status = "ok"
-        if not self._feasible(z, previous):
+        if not self._feasible(z, previous, p):
             z, status = z0, "fallback"  # the shifted plan satisfies every hard bound
             cost = float(self.problem.cost(z, p))
             self.fallbacks += 1
         self._plan = z
         self.last_params = p
+        shape = self.problem.shape
+        diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
+                       "cost": cost, "progress": s0, "plan": z.copy()}
+        if shape.contouring:
+            v0 = float(z[shape.n_u])
+            self._progress = s0 + T * v0  # the reference never moves back
+            diagnostics["progress_speed"] = v0
         # Remove solver round-off (< FEASIBILITY_TOLERANCE) so no bound is ever exceeded.
         u = self.context.constraints.apply(z[:3], previous, T)  # the first move is applied
-        return Command(u, {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
-                           "cost": cost, "plan": z.copy()})
+        return Command(u, diagnostics)
 

@@ -1,14 +1,29 @@
 """The NMPC's optimisation problem (Eqs. 20–30), built once as CasADi functions.
 
 Prediction model: the drive coordinates are the state, q_{k+1} = q_k + T·u_k, ξ_k = Φk(q_k) — the
-paper's kinematic model discretised exactly. Inputs u_0 … u_{Nc−1} are free, then held. Unknowns
-z = (u_0, …, u_{Nc−1}, ε). Because q_k is affine in z, every constraint is linear in z:
+paper's kinematic model discretised exactly. Inputs u_0 … u_{Nc−1} are free, then held.
+
+Reference: the path ξ(s) of arc length s, passed as data (`Trajectory.segment_table`) and
+evaluated symbolically, so one compiled function serves every trajectory. Where on the path the
+k-th reference lies, s_k, depends on the tracking mode:
+
+- ``paper`` (Eqs. 25–26): s_k = s_0 + k·T·v_r, s_0 the path point nearest to the tip;
+- ``contouring``: the path progress is decided with the inputs: s_{k+1} = s_k + T·v_k with
+  v_min ≤ v_k ≤ v_max, the progress speeds v_0 … v_{Nc−1} free then held like the inputs, and a cost
+  q_v·(v_k − v_r)² per step that asks for the nominal speed. s_0 is the controller's own
+  progress state, so the reference never moves back (model predictive contouring control);
+  v_min > 0 keeps it moving whatever the tip does, so the controller cannot stall.
+
+Unknowns z = (u_0, …, u_{Nc−1}, [v_0, …, v_{Nc−1}], ε). Because q_k is affine in z, every
+constraint is linear in z:
 
     u_min ≤ u_i ≤ u_max,  Δu_min ≤ u_i − u_{i−1} ≤ Δu_max  (u_{−1} = previous command; hard)
+    v_min ≤ v_i ≤ v_max                                      (contouring only; hard)
     L_min − ε ≤ l_{·,k} ≤ L_max + ε,  ε ≥ 0                 (cylinder strokes; soft)
 
-Cost (Eq. 27): Σ_k ‖ξ_k − ξr_k‖²_Q1 + Σ_i ‖Δu_i‖²_Q2 + Q3·ε². The fast path takes a fixed number
-of Gauss–Newton steps, each a dense QP solved exactly by DAQP; all of it is one CasADi Function.
+Cost (Eq. 27, plus the progress term): Σ_k ‖ξ_k − ξ(s_k)‖²_Q1 + Σ_i ‖Δu_i‖²_Q2
++ Σ_k q_v (v_k − v_r)² + Q3·ε². The fast path takes a fixed number of Gauss–Newton steps, each a
+dense QP solved exactly by DAQP; all of it is one CasADi Function.
 """
 
 from __future__ import annotations
@@ -23,67 +38,110 @@ from loadersim.kinematics import Kinematics
 BIG = 1e6
 """Stand-in for an infinite bound in the QP, in the bound's unit ([m/s] for inputs, [m] for the
 strokes and ε): DAQP and the generated C dislike inf."""
+TRACKING_MODES = ("contouring", "paper")
+SEGMENTS = 5  # the dig path's segments 0→1 … 4→5
 
 
 @dataclass(frozen=True)
 class ProblemShape:
+    """Horizons [steps], period T [s] and whether the path progress is a decision."""
+
     n_p: int
     n_c: int
     period: float
+    contouring: bool = False
+
+    @property
+    def n_u(self) -> int:
+        return 3 * self.n_c
+
+    @property
+    def n_v(self) -> int:
+        return self.n_c if self.contouring else 0
 
     @property
     def n_z(self) -> int:
-        return 3 * self.n_c + 1
+        return self.n_u + self.n_v + 1
 
-    @property
-    def n_param(self) -> int:
-        # q0 (3), u_prev (3), tracking points (3 Np), u_min, u_max, du_min, du_max (12)
-        return 6 + 3 * self.n_p + 12
+
+PARAMETER_BLOCKS = (("q0", 3), ("u_prev", 3), ("s0", 1), ("v_ref", 1), ("v_min", 1), ("v_max", 1), ("xi0", 3),
+                    ("path", 5 * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3))
+"""The parameter vector's named blocks, in order: state q0 [m], previous command [m/s], progress
+s_0 [m], nominal, smallest and largest progress speed [m/s], the pose at position 0 and the path table
+(`Trajectory.segment_table`, row-major), then the Eq. 19 bounds [m/s]."""
+
+
+def _offsets() -> dict[str, slice]:
+    out, start = {}, 0
+    for name, size in PARAMETER_BLOCKS:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+PARAMETER_SLICES = _offsets()
+N_PARAM = sum(size for _, size in PARAMETER_BLOCKS)
+
+
+def path_expr(s, xi0, table) -> ca.SX:
+    """ξ(s) of a path table (5, 5) as a CasADi expression: ξ_0 + Σ slope_i·clip(s − a_i, 0, ℓ_i)."""
+    xi = xi0
+    for i in range(SEGMENTS):
+        a, length, slope = table[i, 0], table[i, 1], table[i, 2:5].T
+        xi = xi + slope * ca.fmin(ca.fmax(s - a, 0), length)
+    return xi
 
 
 class NMPCProblem:
-    """Symbolic NMPC problem for one machine, weights and horizon.
+    """Symbolic NMPC problem for one machine, weights, horizon and tracking mode.
 
     Args:
         kinematics: Φk of the machine (its CasADi expression is used).
-        shape: horizons and period.
+        shape: horizons, period and tracking mode.
         q1, q2: diagonal weights of the tip error (x, y [1/m²], θ [1/rad²]) and of Δu [s²/m²].
         q3: weight of the stroke slack ε [1/m²].
         gn_iterations: Gauss–Newton steps in the fast path.
+        q_v: weight of the progress-speed deficit (v_k − v_r)² [s²/m²] (contouring only).
     """
 
     def __init__(self, kinematics: Kinematics, shape: ProblemShape, q1, q2, q3: float,
-                 gn_iterations: int):
+                 gn_iterations: int, q_v: float = 0.0):
         self.shape = s = shape
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
-        p = ca.SX.sym("p", s.n_param)
-        q0, u_prev = p[0:3], p[3:6]
-        xr = ca.reshape(p[6:6 + 3 * s.n_p], 3, s.n_p)
-        bounds = p[6 + 3 * s.n_p:]
+        p = ca.SX.sym("p", N_PARAM)
+        par = {name: p[sl] for name, sl in PARAMETER_SLICES.items()}
+        table = ca.reshape(par["path"], 5, SEGMENTS).T  # row-major (segment, column)
         u = [z[3 * i:3 * i + 3] for i in range(s.n_c)]
+        v = [z[s.n_u + i] for i in range(s.n_v)]
         eps = z[-1]
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
-        residuals, strokes = [], []
-        q = q0
+        residuals, strokes, progress = [], [], []
+        q, arc = par["q0"], par["s0"]
         for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k
-            q = q + s.period * u[min(k, s.n_c - 1)]
-            residuals.append(w1 * (kinematics.forward_expr(q) - xr[:, k]))  # Eq. 27, 1st term
+            i = min(k, s.n_c - 1)  # inputs (and progress speeds) held after Nc
+            q = q + s.period * u[i]
+            arc = arc + s.period * (v[i] if s.contouring else par["v_ref"])  # Eqs. 25-26 if paper
+            target = path_expr(arc, par["xi0"], table)
+            residuals.append(w1 * (kinematics.forward_expr(q) - target))  # Eq. 27, 1st term
             strokes += [q[1] + eps, q[1] - eps, q[2] + eps, q[2] - eps]
-        deltas = [u[0] - u_prev] + [u[i] - u[i - 1] for i in range(1, s.n_c)]  # Eq. 28
-        residuals += [w2 * d for d in deltas]
+            if s.contouring:
+                progress.append(np.sqrt(q_v) * (v[i] - par["v_ref"]))
+        deltas = [u[0] - par["u_prev"]] + [u[i] - u[i - 1] for i in range(1, s.n_c)]  # Eq. 28
+        residuals += [w2 * d for d in deltas] + progress
         residuals.append(ca.sqrt(q3) * eps)
         r = ca.vertcat(*residuals)
         g = ca.vertcat(*deltas, *strokes)
         # Eq. 29: hard rate rows, then soft stroke rows; hard input bounds and ε >= 0 on z itself
-        lba = ca.vertcat(*([bounds[6:9]] * s.n_c), *([lim.lift.lo, -BIG, lim.tilt.lo, -BIG] * s.n_p))
-        uba = ca.vertcat(*([bounds[9:12]] * s.n_c), *([BIG, lim.lift.hi, BIG, lim.tilt.hi] * s.n_p))
-        lbx = ca.vertcat(*([bounds[0:3]] * s.n_c), 0)
-        ubx = ca.vertcat(*([bounds[3:6]] * s.n_c), BIG)
+        lba = ca.vertcat(*([par["du_min"]] * s.n_c), *([lim.lift.lo, -BIG, lim.tilt.lo, -BIG] * s.n_p))
+        uba = ca.vertcat(*([par["du_max"]] * s.n_c), *([BIG, lim.lift.hi, BIG, lim.tilt.hi] * s.n_p))
+        lbx = ca.vertcat(*([par["u_min"]] * s.n_c), *([par["v_min"]] * s.n_v), 0)
+        ubx = ca.vertcat(*([par["u_max"]] * s.n_c), *([par["v_max"]] * s.n_v), BIG)
         self.cost = ca.Function("nmpc_cost", [z, p], [ca.sumsqr(r)])  # Eq. 27
         self._z, self._p, self._r, self._g = z, p, r, g
         self._bounds = (lba, uba, lbx, ubx)
         self._ipopt_bounds = ca.Function("ipopt_bounds", [p], [lba, uba, lbx, ubx])
+        self._z_bounds = ca.Function("z_bounds", [p], [lbx, ubx])
         self.step = self._gauss_newton(gn_iterations)
 
     def _gauss_newton(self, iterations: int) -> ca.Function:
@@ -113,15 +171,25 @@ class NMPCProblem:
         # The cost at the answer rides along: one call gives the plan and its Eq. 27 value.
         return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
 
-    def params(self, q0, u_prev, tracking, bounds: tuple) -> np.ndarray:
-        """Packs the parameter vector: state, previous command, points 1…Np, bounds."""
+    @staticmethod
+    def params(q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
+               bounds: tuple) -> np.ndarray:
+        """Packs the parameter vector in the order of PARAMETER_BLOCKS (units there)."""
         u_min, u_max, du_min, du_max = (np.clip(b, -BIG, BIG) for b in bounds)
-        return np.concatenate([q0, u_prev, np.asarray(tracking, float).T.ravel(),
-                               u_min, u_max, du_min, du_max])
+        parts = [q0, u_prev, [s0], [v_ref], [v_min], [min(v_max, BIG)], xi0, np.asarray(table, float).ravel(),
+                 u_min, u_max, du_min, du_max]
+        out = np.concatenate([np.asarray(x, float).ravel() for x in parts])
+        assert out.size == N_PARAM
+        return out
+
+    def z_bounds(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) bounds of z for parameters p."""
+        lo, hi = self._z_bounds(p)
+        return np.array(lo).ravel(), np.array(hi).ravel()
 
     def ipopt(self, tol: float = 1e-6) -> ca.Function:
         """The same problem for IPOPT with the exact Hessian, tuned for warm-started re-solves
-        (PLATFORM_NOTES: primal warm start, adaptive μ from 1e-4); `tol` 1e-6 is the tuned
+        (primal warm start, adaptive μ from 1e-4; docs/platform.md); `tol` 1e-6 is the tuned
         benchmark setting, 1e-10 the tests' tight reference."""
         nlp = {"x": self._z, "p": self._p, "f": ca.sumsqr(self._r), "g": self._g}
         opts = {"print_time": False, "ipopt": {
