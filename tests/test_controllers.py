@@ -130,3 +130,14 @@ def test_conformance(name, plant, setting):
     controller.reset()
     again, _ = _closed_loop(controller, plant, reference)
     np.testing.assert_array_equal(first, again)  # deterministic after reset()
+
+
+@pytest.mark.parametrize("group", ["group1", "group2", "group3"])
+@pytest.mark.parametrize("name", controllers.available())
+def test_every_controller_finishes_the_bundled_groups(name, group, plant):
+    from loadersim.scenario import load_scenario
+    from loadersim.simulation import run_controller
+
+    m = run_controller(load_scenario(group), name, plant).metrics
+    assert m.completed, f"{name} reached {100 * m.completion:.1f} % of {group}"
+    assert m.lateness < 0.5 * m.nominal_time_to_position_5  # well within the timeout

@@ -29,7 +29,7 @@ def _workspace_grid(kin, n=25):
 
 
 def test_grid_covers_most_of_the_workspace(kin):
-    # GEOMETRY.md: 307 of 961 stroke-box pairs do not assemble; the stops cut a little more.
+    # The reference machine: 307 of 961 stroke-box pairs do not assemble; the stops cut a little more.
     assert len(_workspace_grid(kin, 31)) > 500
 
 

@@ -15,12 +15,16 @@ GOLDEN = json.loads((Path(__file__).parent / "golden" / "paper_groups.json").rea
 # Tolerances. Same build, same machine: the runs are bit-for-bit repeatable. Across CPUs and
 # library builds only floating-point round-off differs (~1e-12), but SMC's sgn(s) and the QP's
 # active set turn round-off at a switching point into one different step of μ/c·T = 1.5 mm of
-# drive travel, i.e. a few mm at the tip. So: 3 mm on displacement errors, 0.15° on angles,
-# 0.5 % on completion and 5 % on total variation. Measured: K_P ± 10 % moves PID's Group-2 max
+# drive travel, i.e. a few mm at the tip. So: 3 mm on displacement maxima, 0.15° on angle
+# maxima, 0.5 % on completion and 5 % on total variation. An RMS over n ≈ 190 steps moves by one
+# step's difference / sqrt(n): 3 mm → 0.2 mm and 0.15° → 0.011°, so 0.5 mm and 0.02° on RMS
+# (each below the smallest RMS it checks: 1.8 mm and 0.039°). Measured: K_P ± 10 % moves PID's Group-2 max
 # by +7.5 to +8.1 mm, which this catches; the NMPC is insensitive to its weights (Q1 ± 10 % moves
 # its max by 0.17 mm), so only a larger NMPC change shows here.
 TOL_E_D = 3e-3
 TOL_E_THETA_DEG = 0.15
+TOL_RMS_E_D = 0.5e-3
+TOL_RMS_E_THETA_DEG = 0.02
 TOL_COMPLETION = 5e-3
 TOL_TV_REL = 0.05
 
@@ -30,9 +34,9 @@ TOL_TV_REL = 0.05
 def test_golden_metrics(paper_runs, group, name):
     m, golden = paper_runs[(group, name)].metrics, GOLDEN[f"{group}/{name}"]
     assert m.max_e_d == pytest.approx(golden["max_e_d"], abs=TOL_E_D)
-    assert m.rms_e_d == pytest.approx(golden["rms_e_d"], abs=TOL_E_D)
+    assert m.rms_e_d == pytest.approx(golden["rms_e_d"], abs=TOL_RMS_E_D)
     assert m.max_e_theta_deg == pytest.approx(golden["max_e_theta_deg"], abs=TOL_E_THETA_DEG)
-    assert m.rms_e_theta_deg == pytest.approx(golden["rms_e_theta_deg"], abs=TOL_E_THETA_DEG)
+    assert m.rms_e_theta_deg == pytest.approx(golden["rms_e_theta_deg"], abs=TOL_RMS_E_THETA_DEG)
     assert m.completion == pytest.approx(golden["completion"], abs=TOL_COMPLETION)
     for drive, tv in golden["total_variation"].items():
         assert m.total_variation[drive] == pytest.approx(tv, rel=TOL_TV_REL, abs=1e-3)
@@ -65,8 +69,9 @@ def _smoothness(metrics):
 
 @pytest.mark.xfail(strict=True, reason=(
     "the paper's smoothness claim does not hold on our machine. Measured (sum over the three "
-    "inputs): Group 2 total variation NMPC 1.79 vs PID 1.38 m/s, Δu sign reversals 27 vs 17; "
-    "Group 3: 1.90 vs 1.63 m/s, 27 vs 19. Our plant is kinematic (stiff servos, no hydraulics), "
+    "inputs, default contouring NMPC): Group 2 total variation NMPC 1.67 vs PID 1.38 m/s, Δu sign "
+    "reversals 23 vs 17; Group 3: 1.76 vs 1.63 m/s, 33 vs 19 (the paper's tracking points: 1.82 vs "
+    "1.38 and 27 vs 17 in Group 2). Our plant is kinematic (stiff servos, no hydraulics), "
     "so PID on the smooth drive-space reference Φk⁻¹(ξr(t)) does not jitter; a 100-fold Δu weight "
     "still leaves NMPC's total variation above PID's. strict: if this starts to pass, say why."))
 @pytest.mark.parametrize("group", ["group2", "group3"])

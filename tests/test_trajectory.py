@@ -101,7 +101,7 @@ def test_demanded_rates_show_the_structural_vehicle_reversal(kin, plant):
     traj = Trajectory(TrajectorySettings(s1=1.3, theta_p3_deg=25), plant.reset().xi[:2])
     rates = traj.demanded_rates(kin)
     lo, hi = rates["3→4 in-pile rise"]
-    assert lo[0] == pytest.approx(-0.062, abs=0.005)  # GEOMETRY.md §6: veh min -0.062 m/s
+    assert lo[0] == pytest.approx(-0.062, abs=0.005)  # docs/trajectory.md: the vehicle must reverse at -0.062 m/s
     assert max(h[1] for _, h in rates.values()) == pytest.approx(0.122, abs=0.005)  # in the exit
     conflicts = traj.rate_conflicts(kin, SystemConstraints(u_min=(0, 0, 0), u_max=(0.5, 0.2, 0.2)))
     assert any("vehicle needs -0.06" in c for c in conflicts)

@@ -34,7 +34,7 @@ def _run(args: argparse.Namespace) -> int:
     plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
     trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
     conflicts = trajectory.rate_conflicts(plant.kinematics, scenario.constraints)
-    if conflicts:  # part of every controller's error there is structural (SPEC §6)
+    if conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
         print("note: the target path demands drive rates the constraints forbid:\n  "
               + "\n  ".join(conflicts), file=sys.stderr)
     recording = None

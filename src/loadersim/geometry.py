@@ -1,6 +1,6 @@
 """The loader's geometry: pins in body frames, assembly branches and limits.
 
-Conventions (SPEC §1, GEOMETRY.md): the paper's x forward, y up; MuJoCo's x-z plane. Body frames:
+Conventions (docs/conventions.md): the paper's x forward, y up; MuJoCo's x-z plane. Body frames:
 front frame at s_v = 0 with origin on the ground under O2; boom = origin O2, x along O2→O3;
 rocker = origin O4, x along O4→O5; bucket = origin O3, x along O3→P; local y = x turned +90°.
 
@@ -173,7 +173,7 @@ class Geometry:
         """Reads the pins from a compiled `mujoco.MjModel` at its reference pose.
 
         The reference pose is the `home` keyframe (qpos0 when there is none). Pins are taken
-        from the world positions of the named sites and expressed in the body frames of SPEC §1,
+        from the world positions of the named sites and expressed in the body frames of docs/conventions.md,
         so the MJCF may orient its bodies any way it likes. Branches are the sides the pins lie
         on at the reference pose; limits are the joint ranges of the named joints.
         """

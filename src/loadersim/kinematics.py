@@ -1,4 +1,4 @@
-"""Analytic kinematics of the Z-bar loader: drive ↔ joint ↔ task space (SPEC §2, Eqs. 4–16).
+"""Analytic kinematics of the Z-bar loader: drive ↔ joint ↔ task space (Eqs. 4–16; docs/paper_map.md).
 
 One implementation serves numeric and CasADi symbolic use: the maths is written once against a
 small table of operations (`NUMPY`, `CASADI`). Each triangle of Eqs. 11–15 is one circle

@@ -23,11 +23,11 @@ from loadersim.geometry import BETA_NUMERIC, Geometry
 from loadersim.kinematics import task_to_points
 
 # Servo gains of the velocity-command drives [N/m] and [N s/m]: stiff enough that each drive
-# follows the integral of its command like an ADAMS motion driver (PLATFORM_NOTES: kp >= 2e9
+# follows the integral of its command like an ADAMS motion driver (docs/platform.md: kp >= 2e9
 # behaves kinematically, 5e7 like oil compliance).
 SERVO_KP = 2e9
 SERVO_KV = 2e5
-# Stiff loop closures and stops (PLATFORM_NOTES: loop opening ~0.005 mm with `discrete`).
+# Stiff loop closures and stops (docs/platform.md: loop opening ~0.005 mm with `discrete`).
 STIFF_SOLREF = "0.0005 1"
 STIFF_SOLIMP = "0.99 0.9999 0.001"
 # [PLACEHOLDER] masses of the parts the table does not give [kg]

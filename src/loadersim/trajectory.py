@@ -1,4 +1,4 @@
-"""The three-stage dig trajectory of the bucket tip (SPEC §3, Eq. 18, Fig. 4).
+"""The three-stage dig trajectory of the bucket tip (Eq. 18, Fig. 4; docs/trajectory.md).
 
 Positions 0–5: 0→1 run-up and 1→2 insertion (horizontal, at ground level, bucket flat), 2→3 along
 the pile slope at the angle of repose ρ (θ_P ramps θ_P0 → θ_P3), 3→4 vertical in the pile

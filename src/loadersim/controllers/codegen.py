@@ -3,7 +3,7 @@
 The generated source is compiled once and cached under `LOADERSIM_CACHE` (default
 `~/.cache/loadersim`), keyed by a hash of the source, so a second run loads the library at once.
 The compiled function is called through ctypes: a `casadi.Function` call from Python costs more
-than the compiled solve itself (PLATFORM_NOTES: ≈ 32 µs against ≈ 10 µs).
+than the compiled solve itself (≈ 32 µs against ≈ 10 µs; docs/platform.md).
 """
 
 from __future__ import annotations
