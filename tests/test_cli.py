@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 
+from loadersim import controllers
 from loadersim.results import TIMESERIES_COLUMNS
 
 
@@ -39,7 +40,8 @@ def test_wrong_scenario_and_controller_names(tmp_path):
     bad = _cli("run", "group9", cwd=tmp_path)
     assert bad.returncode != 0 and "group1, group2, group3" in bad.stderr
     bad = _cli("run", "group2", "--controller", "lqr", cwd=tmp_path)
-    assert bad.returncode != 0 and "available: nmpc, pid, smc" in bad.stderr
+    listed = ", ".join(controllers.available())  # with any third-party controller installed
+    assert bad.returncode == 2 and f"available: {listed}" in bad.stderr and "nmpc, pid, smc" in listed
 
 
 def test_unreachable_trajectory_fails_before_running(tmp_path):

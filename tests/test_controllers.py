@@ -70,7 +70,7 @@ def test_pid_output_is_rate_limited_then_saturated(kin):
 
 
 def test_unknown_controller_lists_the_valid_ones():
-    with pytest.raises(ControllerNotFound, match="available: nmpc, pid, smc"):
+    with pytest.raises(ControllerNotFound, match=f"available: {', '.join(controllers.available())}"):
         controllers.controller_class("lqr")
 
 
@@ -124,7 +124,9 @@ def test_conformance(name, plant, setting):
     controller.reset()
     first, cmd = _closed_loop(controller, plant, reference)
     assert first.shape == (60, 3) and np.all(np.isfinite(first))
-    assert isinstance(cmd, Command) and isinstance(dict(cmd.diagnostics), dict)
+    assert isinstance(cmd, Command)
+    for key, value in cmd.diagnostics.items():  # what the runner records as time series
+        assert isinstance(key, str) and (isinstance(value, (str, int, float, np.ndarray)) or np.isscalar(value)), key
     v = TABLE3.violations(first, plant.control_period)
     assert sum(v["input"].values()) + sum(v["rate"].values()) == 0
     controller.reset()

@@ -89,7 +89,10 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
 
 @pytest.mark.parametrize("kwargs, message", [
     (dict(n_c=3, n_p=2), "1 <= n_c <= n_p"),
-    (dict(q2=(1.0, 0.0, 1.0)), "3 positive weights"),
+    (dict(q2=(1.0, 0.0, 1.0)), "3 positive finite weights"),
+    (dict(q1=(float("inf"), 1.0, 1.0)), "3 positive finite weights"),
+    (dict(q3=float("inf")), "q3 must be > 0 and finite"),
+    (dict(tracking="nearest"), "choose one of"),
     (dict(solver="osqp"), "choose one of"),
 ])
 def test_bad_settings(kwargs, message):

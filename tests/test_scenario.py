@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from loadersim import controllers
+
 from loadersim.controllers.nmpc import NMPCSettings
 from loadersim.exceptions import ScenarioError
 from loadersim.paths import default_model_path
@@ -56,7 +58,7 @@ def test_bad_value_and_infeasible_constraints(tmp_path):
 
 
 def test_unknown_controller_lists_the_valid_ones(tmp_path):
-    with pytest.raises(ScenarioError, match="no controller named 'lqr'; available: nmpc, pid, smc"):
+    with pytest.raises(ScenarioError, match=f"no controller named 'lqr'; available: {', '.join(controllers.available())}"):
         load_scenario(_write(tmp_path, '[controllers]\nrun = ["lqr"]\n'))
 
 

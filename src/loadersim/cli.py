@@ -1,13 +1,35 @@
-"""The `loadersim` command line: a thin layer over the library's functions."""
+"""The `loadersim` command line: a thin layer over the library's functions.
+
+Exit codes: 0 success; 1 a check failed or a controller/cell failed (the others' results are
+kept); 2 bad input (scenario, settings, model, paths), with a one-line reason and no traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
-from loadersim.exceptions import LoaderSimError
+from loadersim import __version__
+from loadersim.exceptions import LoaderSimError, OutputError, ScenarioError
+
+
+def _say(args) -> callable:
+    if args.quiet:
+        return lambda message: None
+    return lambda message: print(message, file=sys.stderr, flush=True)
+
+
+def _overrides(items: list[str] | None) -> dict:
+    from loadersim.scenario import parse_value
+
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ScenarioError(f"--set {item!r}: give section.key=value, e.g. trajectory.speed=0.1")
+        out[key.strip()] = parse_value(value.strip())
+    return out
 
 
 def _model_check(args: argparse.Namespace) -> int:
@@ -20,63 +42,36 @@ def _model_check(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from loadersim import controllers
-    from loadersim.plant import Plant
-    from loadersim.results import comparison, format_table, write_run
+    from loadersim.outputs import default_folder
+    from loadersim.pipeline import run_scenario
     from loadersim.scenario import load_scenario
-    from loadersim.simulation import build_trajectory, run_controller
 
-    scenario = load_scenario(args.scenario)
-    names = list(scenario.controllers) if args.controller == "all" else [args.controller]
-    for name in names:
-        controllers.controller_class(name)  # unknown names fail before anything runs
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
-    trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
-    conflicts = trajectory.rate_conflicts(plant.kinematics, scenario.constraints)
-    if conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
-        print("note: the target path demands drive rates the constraints forbid:\n  "
-              + "\n  ".join(conflicts), file=sys.stderr)
-    recording = None
-    if not args.no_rerun:
-        from loadersim.recording import open_recording
-
-        rrd = Path(args.rerun) if args.rerun else out / "recording.rrd"
-        try:
-            recording = open_recording(rrd, scenario, trajectory, spawn=args.spawn)
-        except LoaderSimError as exc:  # no live viewer: still write the file, lose nothing
-            print(f"loadersim: no live viewer: {exc}; writing {rrd} only", file=sys.stderr)
-            recording = open_recording(rrd, scenario, trajectory)
-    results, failed = [], []
-    for name in names:
-        print(f"running {name} on {scenario.name} ...", file=sys.stderr, flush=True)
-        try:
-            result = run_controller(scenario, name, plant, trajectory=trajectory)
-        except LoaderSimError as exc:  # keep the other controllers' results
-            print(f"loadersim: {name} failed: {exc}", file=sys.stderr)
-            failed.append(name)
-            continue
-        write_run(result, out)
-        if recording:
-            recording.add_run(result, plant)  # a live viewer shows each run as it finishes
-        results.append(result)
-    if recording:
-        from loadersim.replay import check_recording
-
-        recording.close()
-        check_recording(rrd)  # what we promise is a file that reads back
-        print(f"Rerun recording: {rrd}  (open with: loadersim replay {rrd})", file=sys.stderr)
-    if results:
-        from loadersim.figures import write_figures
-
-        write_figures(results, scenario.constraints, out)
+    if args.no_rerun and (args.spawn or args.rerun):
+        raise OutputError("--no-rerun contradicts " + ("--spawn" if args.spawn else "--rerun")
+                          + ": choose one")
+    say = _say(args)
+    scenario = load_scenario(args.scenario, _overrides(args.set))
+    out = Path(args.out) if args.out else default_folder(scenario.name)
+    recording = False if args.no_rerun else (Path(args.rerun) if args.rerun else True)
+    result = run_scenario(scenario, args.controller, out=out, recording=recording, spawn=args.spawn,
+                          overwrite=args.overwrite, check_model=not args.skip_model_check, say=say)
+    if result.conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
+        say("note: the target path demands drive rates the constraints forbid:\n  "
+            + "\n  ".join(result.conflicts))
+    for path in result.removed:
+        say(f"--overwrite: removed {path}")
+    if result.recording:
+        say(f"Rerun recording: {result.recording}  (open with: loadersim replay {result.recording})")
+    if result.results:
         print(f"\n{scenario.name}: {scenario.description}")
-        print(format_table(results, scenario.paper))
-        sentence = comparison(results)
+        print(result.table())
+        sentence = result.sentence()
         if sentence:
             print(sentence)
-        print(f"\nwritten to {out}/")
-    return 1 if failed else 0
+    for name, message in result.failed.items():
+        print(f"FAILED {name}: {message}")
+    print(f"\nwritten to {out}/ (manifest.json says what made it)")
+    return 1 if result.failed else 0
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -86,49 +81,97 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from loadersim.outputs import default_folder
     from loadersim.sweep import load_sweep, run_sweep
     from loadersim.sweep_report import summary, write_cells_csv, write_sweep_figures
 
+    if args.scheduler and args.executor != "dask":
+        raise ScenarioError("--scheduler needs --executor dask")
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers must be >= 1, got {args.workers}")
+    say = _say(args)
     sweep = load_sweep(args.sweep)
-    out = Path(args.out) if args.out else Path("runs") / f"{sweep.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    print(f"results in {out}/ (re-run with --out {out} to resume)", file=sys.stderr)
+    out = Path(args.out) if args.out else default_folder(sweep.name)
+    say(f"results in {out}/ (re-run with --out {out} to resume)")
     records = run_sweep(sweep, out, workers=args.workers, executor=args.executor,
-                        scheduler=args.scheduler, progress=lambda m: print(m, file=sys.stderr, flush=True))
-    write_cells_csv(sweep, records, out)
-    write_sweep_figures(sweep, records, out)
+                        scheduler=args.scheduler, progress=say)
+    written = [write_cells_csv(sweep, records, out), *write_sweep_figures(sweep, records, out)]
     print(summary(sweep, records))
-    print(f"\nwritten to {out}/: cells.csv, max_errors.png, heatmap.png, cells/")
+    print(f"\nwritten to {out}/: " + ", ".join(p.name for p in written) + ", cells/, manifest.json")
     return 0 if all(r["status"] == "ok" for r in records) else 1
 
 
+def _list(args: argparse.Namespace) -> int:
+    from loadersim import controllers
+    from loadersim.paths import scenarios_dir
+    from loadersim.scenario import bundled_scenarios
+
+    print("controllers (--controller NAME, or a comma list, or all):")
+    for name in controllers.available():
+        try:
+            cls = controllers.controller_class(name)
+            about = cls.description
+        except LoaderSimError as exc:
+            about = f"cannot be loaded: {exc}"
+        print(f"  {name:10s} {controllers.provider(name):28s} {about}")
+    print("bundled scenarios (loadersim run NAME):")
+    for name in bundled_scenarios():
+        print(f"  {name}")
+    print("bundled sweeps (loadersim sweep FILE):")
+    for path in sorted(scenarios_dir().glob("sweep*.toml")):
+        print(f"  {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="loadersim", description=__doc__)
+    parser = argparse.ArgumentParser(prog="loadersim", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"loadersim {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    noise = common.add_mutually_exclusive_group()
+    noise.add_argument("-q", "--quiet", action="store_true", help="print only the results")
+    noise.add_argument("-v", "--verbose", action="store_true", help="print more about what happens")
     sub = parser.add_subparsers(dest="command", required=True)
     model = sub.add_parser("model", help="inspect and check a loader MJCF model")
     model_sub = model.add_subparsers(dest="model_command", required=True)
-    check = model_sub.add_parser("check", help="print pins, strokes, stops; check kinematics vs MuJoCo")
+    check = model_sub.add_parser("check", parents=[common],
+                                 help="print pins, strokes, stops; check kinematics vs MuJoCo")
     check.add_argument("path", nargs="?", default=None, help="MJCF file (default: the reference loader)")
-    check.add_argument("--grid", type=int, default=5, help="grid poses per axis (default 5)")
+    check.add_argument("--grid", type=int, default=5, help="grid poses per axis, 2-50 (default 5)")
     check.set_defaults(func=_model_check)
-    run = sub.add_parser("run", help="run a scenario with one or all of its controllers")
+    run = sub.add_parser("run", parents=[common], help="run a scenario with some or all of its controllers")
     run.add_argument("scenario", help="scenario TOML file, or the name of a bundled one (group2)")
-    run.add_argument("--controller", default="all", help="controller name, or 'all' (default)")
-    run.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<time>/)")
+    run.add_argument("--controller", action="append", default=None, metavar="NAME[,NAME]",
+                     help="controller(s) to run: a name, a comma list, or all (the scenario's list; "
+                          "the default); may repeat")
+    run.add_argument("--set", action="append", default=None, metavar="SECTION.KEY=VALUE",
+                     help="override a scenario setting, e.g. --set trajectory.speed=0.1 "
+                          "--set controllers.nmpc.tracking=paper; may repeat")
+    run.add_argument("--out", default=None, help="output folder (default runs/<scenario>-<time>/); must be "
+                                                 "new or empty unless --overwrite")
+    run.add_argument("--overwrite", action="store_true",
+                     help="reuse a non-empty --out, replacing what this run writes")
     run.add_argument("--rerun", default=None, metavar="FILE.rrd",
                      help="Rerun recording to write (default <out>/recording.rrd)")
     run.add_argument("--no-rerun", action="store_true", help="write no Rerun recording")
     run.add_argument("--spawn", action="store_true", help="also stream to a live viewer on 127.0.0.1")
+    run.add_argument("--skip-model-check", action="store_true",
+                     help="run even if the model fails the per-drive check (results may mean nothing)")
     run.set_defaults(func=_run)
-    sweep = sub.add_parser("sweep", help="run a grid of scenarios (e.g. the paper's 44 trajectories)")
+    sweep = sub.add_parser("sweep", parents=[common],
+                           help="run a grid of scenarios (e.g. the paper's 44 trajectories)")
     sweep.add_argument("sweep", help="sweep TOML file, e.g. scenarios/sweep_table4.toml")
     sweep.add_argument("--out", default=None, help="results folder (default runs/<sweep>-<time>/); reuse it to resume")
-    sweep.add_argument("--workers", type=int, default=None, help="worker processes (default: the cores)")
-    sweep.add_argument("--executor", choices=("local", "dask"), default="local")
+    sweep.add_argument("--workers", type=int, default=None, help="worker processes (default: the cores, at most one per cell)")
+    sweep.add_argument("--executor", choices=("local", "dask"), default="local",
+                       help="local processes, or Dask (a private LocalCluster on 127.0.0.1 unless --scheduler)")
     sweep.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
     sweep.set_defaults(func=_sweep)
     replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
     replay.add_argument("file", help=".rrd file written by loadersim run")
     replay.set_defaults(func=_replay)
+    listing = sub.add_parser("list", help="the controllers (and which package provides each) and bundled scenarios")
+    listing.set_defaults(func=_list)
     return parser
 
 
@@ -139,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
     except LoaderSimError as exc:
         print(f"loadersim: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("loadersim: interrupted; finished results are on disk", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

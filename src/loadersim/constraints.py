@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from loadersim.exceptions import InfeasibleConstraintsError
+from loadersim.exceptions import InfeasibleConstraintsError, brief
 from loadersim.geometry import ACTUATOR_NAMES
 
 INF3 = (float("inf"),) * 3
@@ -37,7 +37,7 @@ class SystemConstraints:
         for name in ("u_min", "u_max", "a_min", "a_max"):
             value = tuple(float(v) for v in getattr(self, name))
             if len(value) != 3 or any(np.isnan(value)):
-                raise InfeasibleConstraintsError(f"{name} needs 3 numbers {DRIVES}, got {value}")
+                raise InfeasibleConstraintsError(f"{name} needs 3 numbers {DRIVES}, got {brief(value)}")
             object.__setattr__(self, name, value)
         for i, drive in enumerate(DRIVES):
             if self.u_min[i] > self.u_max[i]:

@@ -2,6 +2,18 @@
 
 from __future__ import annotations
 
+MESSAGE_VALUE_LIMIT = 80
+"""Characters of a value an error message shows; longer values are cut (a 2-million-element
+list would otherwise make a 10 MB message)."""
+
+
+def brief(value) -> str:
+    """repr(value), cut to MESSAGE_VALUE_LIMIT characters for error messages."""
+    text = repr(value)
+    if len(text) <= MESSAGE_VALUE_LIMIT:
+        return text
+    return f"{text[:MESSAGE_VALUE_LIMIT - 20]}… ({len(text)} characters)"
+
 
 class LoaderSimError(Exception):
     """Base class of loadersim's errors."""
@@ -43,6 +55,18 @@ class SettingsError(LoaderSimError, ValueError):
 
 class ControllerNotFound(LoaderSimError):
     """No controller is registered under the requested name."""
+
+
+class PluginError(LoaderSimError):
+    """A controller plugin cannot be loaded or built (bad entry point, bad Settings)."""
+
+
+class ControllerError(SimulationError):
+    """A controller raised, or returned something that is not a command, during a run."""
+
+
+class OutputError(LoaderSimError):
+    """An output path cannot be written, or would overwrite what it must not."""
 
 
 class InfeasibleConstraintsError(SettingsError):

@@ -11,9 +11,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
-from loadersim.exceptions import WorkspaceError
+from loadersim.exceptions import SettingsError, WorkspaceError
+from loadersim.geometry import ACTUATOR_NAMES
 from loadersim.plant import Plant
 
 TIP_TOLERANCE_M = 0.5e-3
@@ -63,11 +65,73 @@ def grid_targets(plant: Plant, n: int = 5, margin_deg: float = 3.0,
     return targets
 
 
+QUICK_MOVE = 0.02  # [m] how far `drive_checks` moves each drive alone
+QUICK_STEPS = 8
+MOVE_TOLERANCE = 0.2  # [-] a drive must travel its commanded distance within ±20 %
+CROSS_TOLERANCE_M = 1e-3  # [m] the drives not commanded may move this much
+
+
+def drive_checks(plant: Plant) -> list[str]:
+    """Moves each drive alone from home, out and back, and names the joint or actuator at fault.
+
+    Checks, per drive: it travels the commanded distance (a wrong actuator gear or joint range
+    shows), the other two stay put (swapped actuators show), and the measured tip moves as Φk of
+    the measured drives says (a flipped or wrong joint axis shows). Lines use mm and deg.
+    """
+    kin, T = plant.kinematics, plant.control_period
+    m = plant.model
+    failures = []
+    for i, name in enumerate(ACTUATOR_NAMES):  # wiring first: stepping a miswired model is chaos
+        act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+        driven = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.actuator_trnid[act][0]))
+        if m.actuator_trntype[act] != mujoco.mjtTrn.mjTRN_JOINT or driven != name:
+            failures.append(f"actuator {name!r} drives {'joint ' + repr(driven) if driven else 'no joint'}; "
+                            f"it must drive joint {name!r} (actuators swapped?)")
+    if failures:
+        return failures
+    for i, name in enumerate(ACTUATOR_NAMES):
+        plant.reset()
+        mine = []
+        for sign in (1.0, -1.0):  # out, then back: the move stays inside the strokes
+            u = np.zeros(3)
+            u[i] = sign * QUICK_MOVE / (QUICK_STEPS * T)
+            start = plant.measure()
+            for _ in range(QUICK_STEPS):
+                meas = plant.step(u)
+            moved = meas.q - start.q
+            if abs(moved[i] - sign * QUICK_MOVE) > MOVE_TOLERANCE * QUICK_MOVE:
+                mine.append(f"actuator {name!r}: commanded {sign * QUICK_MOVE * 1e3:+.1f} mm, joint "
+                                f"{name!r} moved {moved[i] * 1e3:+.2f} mm (gear, joint range or wiring)")
+            others = [(ACTUATOR_NAMES[j], moved[j]) for j in range(3) if j != i and abs(moved[j]) > CROSS_TOLERANCE_M]
+            for other, d in others:
+                mine.append(f"actuator {name!r} also moved joint {other!r} by {d * 1e3:+.2f} mm "
+                                "(actuators swapped, or the joints coupled)")
+            predicted = kin.forward(meas.q, check=False)
+            tip_error = float(np.hypot(*(meas.xi[:2] - predicted[:2])))
+            angle_error = abs(float(meas.xi[2] - predicted[2]))
+            if tip_error > TIP_TOLERANCE_M or angle_error > ANGLE_TOLERANCE_RAD:
+                seen = (meas.xi - start.xi)[:2] * 1e3
+                expected = (predicted - kin.forward(start.q, check=False))[:2] * 1e3
+                mine.append(
+                    f"moving {name!r}: the tip moved ({seen[0]:+.1f}, {seen[1]:+.1f}) mm, the kinematics "
+                    f"predicts ({expected[0]:+.1f}, {expected[1]:+.1f}) mm (tip error {tip_error * 1e3:.2f} mm, "
+                    f"angle {math.degrees(angle_error):.3f} deg): check the axis of joint {name!r} and "
+                    "of the hinges it drives")
+            if mine:
+                break
+        failures += mine[:2]  # the first findings name the fault; the rest follow from it
+    plant.reset()
+    return failures
+
+
 def check_model(model_path: str | Path | None = None, grid: int = 5) -> tuple[Plant, CheckReport]:
     """Runs the consistency checks on a model; see the module docstring."""
+    if not (isinstance(grid, int) and 2 <= grid <= 50):
+        raise SettingsError(f"--grid must be an integer in [2, 50], got {grid}")
     plant = Plant(model_path)
     kin, T = plant.kinematics, plant.control_period
     report = CheckReport()
+    report.failures += drive_checks(plant)
     start = plant.reset()
     for _ in range(int(round(1.0 / T))):
         meas = plant.step(np.zeros(3))
@@ -93,15 +157,15 @@ def check_model(model_path: str | Path | None = None, grid: int = 5) -> tuple[Pl
             report.loop_opening = max(report.loop_opening, meas.loop_opening)
             report.steps += 1
         report.poses_visited += 1
-    for value, limit, what in (
-        (report.tip_error, TIP_TOLERANCE_M, "tip position vs Φk(q)"),
-        (report.angle_error, ANGLE_TOLERANCE_RAD, "bucket angle vs Φk(q)"),
-        (report.drive_error, DRIVE_TOLERANCE_M, "drives vs ∫u"),
-        (report.loop_opening, LOOP_TOLERANCE_M, "loop opening"),
-        (report.home_drift, DRIVE_TOLERANCE_M, "drift at home under zero command"),
+    for value, limit, what, scale, unit in (
+        (report.tip_error, TIP_TOLERANCE_M, "tip position vs Φk(q)", 1e3, "mm"),
+        (report.angle_error, ANGLE_TOLERANCE_RAD, "bucket angle vs Φk(q)", math.degrees(1.0), "deg"),
+        (report.drive_error, DRIVE_TOLERANCE_M, "drives vs ∫u", 1e3, "mm"),
+        (report.loop_opening, LOOP_TOLERANCE_M, "loop opening", 1e3, "mm"),
+        (report.home_drift, DRIVE_TOLERANCE_M, "drift at home under zero command", 1e3, "mm"),
     ):
         if not value <= limit:
-            report.failures.append(f"{what}: {value:.3g} exceeds {limit:.3g}")
+            report.failures.append(f"{what}: {value * scale:.4g} {unit} exceeds {limit * scale:.4g} {unit}")
     if report.poses_visited < 4:
         report.failures.append(f"only {report.poses_visited} grid poses reachable")
     return plant, report

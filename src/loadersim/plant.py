@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from loadersim.exceptions import ModelError, SettingsError, SimulationError
+from loadersim.exceptions import ModelError, SettingsError, SimulationError, brief
 from loadersim.geometry import ACTUATOR_NAMES, BUCKET_JOINT, Geometry
 from loadersim.kinematics import Kinematics
 from loadersim.paths import default_model_path
@@ -62,7 +62,11 @@ class Plant:
         self.model_path = Path(model_path) if model_path else default_model_path()
         if not self.model_path.is_file():
             raise ModelError(f"model file not found: {self.model_path}")
-        self.model = mujoco.MjModel.from_xml_path(str(self.model_path))
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(self.model_path))
+        except ValueError as exc:  # MuJoCo's parse and compile errors
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            raise ModelError(f"{self.model_path} is not a loadable MJCF model: {text[:300]}") from exc
         self.data = mujoco.MjData(self.model)
         self.geometry = Geometry.from_model(self.model)
         self.kinematics = Kinematics(self.geometry)
@@ -121,7 +125,7 @@ class Plant:
         """
         u = np.asarray(command, dtype=float)
         if u.shape != (3,) or not np.all(np.isfinite(u)):
-            raise SimulationError(f"command must be 3 finite velocities [m/s], got {command!r}")
+            raise SimulationError(f"command must be 3 finite velocities [m/s], got {brief(command)}")
         self.data.ctrl[:3] = u
         mujoco.mj_step(self.model, self.data, self._nstep)
         mujoco.mj_forward(self.model, self.data)  # site positions at the end of the period

@@ -6,12 +6,15 @@ import csv
 import io
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
+from loadersim.exceptions import OutputError
 from loadersim.files import write_atomic
+from loadersim.metrics import RunMetrics
 from loadersim.simulation import RunResult
 
 TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", "u_l", "u_t",
@@ -19,21 +22,44 @@ TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", 
 """Columns of timeseries.csv, SI units, theta columns in degrees; row = one control step."""
 
 
+def series(result: RunResult) -> dict[str, np.ndarray]:
+    """A run's time series by the column names of timeseries.csv (SI units, theta columns in
+    degrees as everywhere a name is read by people; docs/conventions.md), then its scalar
+    diagnostics (e.g. solve_time [s])."""
+    deg = np.degrees
+    columns = [result.t, result.xi[:, 0], result.xi[:, 1], deg(result.xi[:, 2]), *result.q.T,
+               *result.u.T, result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]),
+               result.e_d, deg(result.e_theta)]
+    out = dict(zip(TIMESERIES_COLUMNS, columns))
+    for k in sorted(result.diagnostics):
+        v = result.diagnostics[k]
+        if v.dtype != object and v.ndim == 1:
+            out[k] = v
+    return out
+
+
+def as_frame(columns: Mapping[str, np.ndarray]):
+    """A pandas DataFrame of a run's series (pandas is optional: `pip install pandas`)."""
+    try:
+        import pandas as pd
+    except ImportError as exc:
+        raise OutputError("a DataFrame needs pandas: pip install pandas (or use the dict of "
+                          "arrays directly)") from exc
+    return pd.DataFrame(dict(columns))
+
+
 def write_run(result: RunResult, directory: Path) -> Path:
     """Writes `<directory>/<controller>/timeseries.csv` and `metrics.json`; returns the folder."""
     folder = Path(directory) / result.controller
     folder.mkdir(parents=True, exist_ok=True)
-    deg = np.degrees
-    table = np.column_stack([
-        result.t, result.xi[:, 0], result.xi[:, 1], deg(result.xi[:, 2]), result.q, result.u,
-        result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]), result.e_d,
-        deg(result.e_theta)])
-    extra = sorted(k for k, v in result.diagnostics.items() if v.dtype != object and v.ndim == 1)
+    cols = series(result)
     text = io.StringIO(newline="")
     writer = csv.writer(text)
-    writer.writerow([*TIMESERIES_COLUMNS, *extra])
-    for i, row in enumerate(table):
-        writer.writerow([f"{v:.9g}" for v in row] + [f"{result.diagnostics[k][i]:.6g}" for k in extra])
+    writer.writerow(list(cols))
+    table = np.column_stack(list(cols.values()))
+    n_fixed = len(TIMESERIES_COLUMNS)
+    for row in table:
+        writer.writerow([f"{v:.9g}" for v in row[:n_fixed]] + [f"{v:.6g}" for v in row[n_fixed:]])
     write_atomic(folder / "timeseries.csv", text.getvalue())
     payload = {"scenario": result.scenario, "controller": result.controller,
                "status": status_word(result).lower(), "metrics": result.metrics.as_dict(),
@@ -41,6 +67,53 @@ def write_run(result: RunResult, directory: Path) -> Path:
                "position_times": result.trajectory.times.tolist()}
     write_atomic(folder / "metrics.json", json.dumps(payload, indent=2, default=_json_default))
     return folder
+
+
+@dataclass(frozen=True)
+class SavedRun:
+    """One controller's run read back from its folder.
+
+    Attributes:
+        series: timeseries.csv by column (units as written: SI, theta columns in degrees).
+    """
+
+    scenario: str
+    controller: str
+    status: str
+    metrics: RunMetrics
+    series: dict[str, np.ndarray]
+    positions: np.ndarray  # (6, 2) [m]
+    position_times: np.ndarray  # (6,) [s]
+
+    def frame(self):
+        """The series as a pandas DataFrame (pandas optional)."""
+        return as_frame(self.series)
+
+
+def load_run(folder: str | Path) -> dict[str, SavedRun]:
+    """Every controller's run in a run folder written by `loadersim run`: {controller: SavedRun}.
+
+    Raises:
+        OutputError: no run in the folder, or a file that is not what loadersim wrote.
+    """
+    folder = Path(folder)
+    out = {}
+    for metrics_path in sorted(folder.glob("*/metrics.json")):
+        try:
+            payload = json.loads(metrics_path.read_text(encoding="utf-8"))
+            metrics = RunMetrics.from_dict(payload["metrics"])
+            with open(metrics_path.parent / "timeseries.csv", newline="", encoding="utf-8") as fh:
+                rows = list(csv.reader(fh))
+            header, body = rows[0], np.array(rows[1:], dtype=float)
+        except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+            raise OutputError(f"{metrics_path.parent} is not a readable loadersim run: {exc}") from exc
+        out[payload["controller"]] = SavedRun(
+            scenario=payload["scenario"], controller=payload["controller"], status=payload.get("status", ""),
+            metrics=metrics, series={h: body[:, i] for i, h in enumerate(header)},
+            positions=np.array(payload["positions"]), position_times=np.array(payload["position_times"]))
+    if not out:
+        raise OutputError(f"{folder} holds no run (no <controller>/metrics.json)")
+    return out
 
 
 def _json_default(value):

@@ -14,6 +14,7 @@ choices; relative paths resolve against the scenario file. Format::
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,12 +22,17 @@ from typing import Any, Mapping
 
 from loadersim import controllers
 from loadersim.constraints import SystemConstraints
-from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, SettingsError
+from loadersim.exceptions import (ControllerNotFound, LoaderSimError, ScenarioError, SettingsError,
+                                  brief)
 from loadersim.paths import scenarios_dir
 from loadersim.trajectory import TrajectorySettings
 
 TOP_LEVEL_KEYS = ("name", "description", "trajectory", "constraints", "simulation", "controllers", "paper")
-PAPER_KEYS = ("max_e_d", "max_e_theta_deg", "where")
+PAPER_KEYS = {"max_e_d": "number", "max_e_theta_deg": "number", "where": "string"}
+MAX_CONTROL_PERIOD = 1.0
+"""[s] a longer zero-order hold cannot track a dig path of a few metres."""
+MAX_RUN_TIME = 3600.0
+"""[s] an hour of simulated digging: longer runs are a typo (and millions of steps)."""
 
 
 @dataclass(frozen=True)
@@ -47,12 +53,13 @@ class SimulationSettings:
     model: Path | None = None
 
     def __post_init__(self) -> None:
-        if not self.control_period > 0:
-            raise SettingsError(f"control_period must be > 0 s, got {self.control_period}")
-        if not self.settle_time >= 0:
-            raise SettingsError(f"settle_time must be >= 0 s, got {self.settle_time}")
-        if self.timeout is not None and not self.timeout > 0:
-            raise SettingsError(f"timeout must be > 0 s, got {self.timeout}")
+        if not 0 < self.control_period <= MAX_CONTROL_PERIOD:
+            raise SettingsError(f"control_period must be in (0, {MAX_CONTROL_PERIOD}] s, got "
+                                f"{brief(self.control_period)}")
+        if not 0 <= self.settle_time <= MAX_RUN_TIME:
+            raise SettingsError(f"settle_time must be in [0, {MAX_RUN_TIME:g}] s, got {brief(self.settle_time)}")
+        if self.timeout is not None and not 0 < self.timeout <= MAX_RUN_TIME:
+            raise SettingsError(f"timeout must be in (0, {MAX_RUN_TIME:g}] s, got {brief(self.timeout)}")
 
 
 @dataclass(frozen=True)
@@ -73,7 +80,7 @@ class Scenario:
         """The settings object of controller `name` (defaults unless the scenario sets some)."""
         if name in self.controller_settings:
             return self.controller_settings[name]
-        return controllers.controller_class(name).Settings()
+        return controllers.default_settings(name)
 
     def replace(self, **changes) -> "Scenario":
         return dataclasses.replace(self, **changes)
@@ -93,38 +100,47 @@ def build_settings(cls, table: Mapping[str, Any], where: str):
         raise ScenarioError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(fields)}")
     values = {}
     for key, value in table.items():
-        values[key] = _coerce(str(fields[key].type), value, f"{where}.{key}")
+        values[key] = coerce_setting(str(fields[key].type), value, f"{where}.{key}")
     try:
         return cls(**values)
     except (LoaderSimError, TypeError, ValueError) as exc:
         raise ScenarioError(f"{where}: {exc}") from exc
 
 
-def _coerce(type_name: str, value: Any, where: str) -> Any:
+def coerce_setting(type_name: str, value: Any, where: str) -> Any:
+    """A TOML value checked against a settings field's type name ("float", "tuple[…]", …)."""
     def number(v):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ScenarioError(f"{where}: expected a number, got {v!r}")
+            raise ScenarioError(f"{where}: expected a number, got {brief(v)}")
+        if math.isnan(v):
+            raise ScenarioError(f"{where}: expected a number, got nan")
         return float(v)
 
     if type_name.endswith(" | None"):  # optional: TOML has no null, so a given value is set
         type_name = type_name[: -len(" | None")]
     if type_name == "float":
-        return number(value)
+        v = number(value)
+        if not math.isfinite(v):  # a scalar setting is never infinite (bounds are lists)
+            raise ScenarioError(f"{where}: expected a finite number, got {v}")
+        return v
     if type_name == "int":
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+            raise ScenarioError(f"{where}: expected an integer, got {brief(value)}")
         return value
     if type_name == "bool":
         if not isinstance(value, bool):
-            raise ScenarioError(f"{where}: expected true or false, got {value!r}")
+            raise ScenarioError(f"{where}: expected true or false, got {brief(value)}")
         return value
     if type_name == "str":
         if not isinstance(value, str):
-            raise ScenarioError(f"{where}: expected a string, got {value!r}")
+            raise ScenarioError(f"{where}: expected a string, got {brief(value)}")
         return value
     if type_name.startswith("tuple"):
         if not isinstance(value, list):
-            raise ScenarioError(f"{where}: expected a list, got {value!r}")
+            raise ScenarioError(f"{where}: expected a list, got {brief(value)}")
+        if len(value) > 16:
+            raise ScenarioError(f"{where}: expected a short list (3 values, one per drive), got "
+                                f"{len(value)} values")
         return tuple(number(v) for v in value)
     return value
 
@@ -146,14 +162,61 @@ def resolve_scenario_path(path_or_name: str | Path) -> Path:
                         f"scenarios are {', '.join(bundled_scenarios())}")
 
 
-def load_scenario(path_or_name: str | Path) -> Scenario:
-    """Reads and validates a scenario file (see the module docstring for its format)."""
-    path = resolve_scenario_path(path_or_name)
+def read_toml(path: Path) -> dict:
+    """A TOML file as a table; ScenarioError for an unreadable, non-UTF-8 or invalid file."""
     try:
-        table = tomllib.loads(path.read_text())
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from exc
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot be read: {exc.strerror}") from exc
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+
+
+def load_scenario(path_or_name: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Reads and validates a scenario file (see the module docstring for its format).
+
+    Args:
+        overrides: dotted keys → values set on the file's table before validation, e.g.
+            {"trajectory.speed": 0.1, "controllers.nmpc.tracking": "paper"}.
+    """
+    path = resolve_scenario_path(path_or_name)
+    table = read_toml(path)
+    for key, value in (overrides or {}).items():
+        set_dotted(table, key, value, str(path))
     return scenario_from_table(table, path)
+
+
+def set_dotted(table: dict, key: str, value: Any, where: str) -> None:
+    """Sets `section.key` (or `controllers.<name>.key`) in a scenario table."""
+    parts = key.split(".")
+    if len(parts) < 2 or not all(parts) or parts[0] not in TOP_LEVEL_KEYS[2:]:
+        raise ScenarioError(f"{where}: override {key!r}: give section.key with a section of "
+                            f"{list(TOP_LEVEL_KEYS[2:])}, e.g. trajectory.speed")
+    node = table
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(f"{where}: override {key!r}: {part!r} is not a table")
+    node[parts[-1]] = value
+
+
+def parse_value(text: str) -> Any:
+    """A command-line value in TOML syntax (`0.1`, `[0, 0, 0]`, `true`, `"paper"`); a bare word
+    that is not TOML is taken as a string (`paper`)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _table(value, where: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ScenarioError(f"{where}: expected a table ([section]), got {brief(value)}")
+    return value
 
 
 def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> Scenario:
@@ -163,13 +226,18 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
     if unknown:
         raise ScenarioError(f"{where}: unknown key(s) {unknown}; allowed: {list(TOP_LEVEL_KEYS)}")
     name = table.get("name", path.stem if path else "scenario")
-    if not isinstance(name, str):
-        raise ScenarioError(f"{where}: name must be a string, got {name!r}")
+    if not isinstance(name, str) or not name.strip():
+        raise ScenarioError(f"{where}: name must be a non-empty string, got {brief(name)}")
+    for section in ("trajectory", "constraints", "simulation", "controllers", "paper"):
+        _table(table.get(section, {}), f"{where}: [{section}]")
+    description = table.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(f"{where}: description must be a string, got {brief(description)}")
     trajectory = build_settings(TrajectorySettings, table.get("trajectory", {}), f"{where}: [trajectory]")
     constraints = build_settings(SystemConstraints, table.get("constraints", {}), f"{where}: [constraints]")
     sim_table = dict(table.get("simulation", {}))
     if "model" in sim_table:
-        model = Path(_coerce("str", sim_table["model"], f"{where}: [simulation].model"))
+        model = Path(coerce_setting("str", sim_table["model"], f"{where}: [simulation].model"))
         if not model.is_absolute() and path is not None:
             model = (path.parent / model).resolve()
         if not model.is_file():
@@ -190,11 +258,18 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
             settings[ctrl] = build_settings(cls.Settings, ctrl_table[ctrl], f"{where}: [controllers.{ctrl}]")
     paper = {}
     for ctrl, values in table.get("paper", {}).items():
+        here = f"{where}: [paper.{ctrl}]"
+        values = _table(values, here)
+        if ctrl not in controllers.available():
+            raise ScenarioError(f"{here}: no controller named {ctrl!r}; available: "
+                                f"{', '.join(controllers.available())}")
         bad = sorted(set(values) - set(PAPER_KEYS))
         if bad:
-            raise ScenarioError(f"{where}: [paper.{ctrl}]: unknown key(s) {bad}; allowed: {list(PAPER_KEYS)}")
+            raise ScenarioError(f"{here}: unknown key(s) {bad}; allowed: {list(PAPER_KEYS)}")
+        for key, value in values.items():
+            coerce_setting("float" if PAPER_KEYS[key] == "number" else "str", value, f"{here}.{key}")
         paper[ctrl] = dict(values)
     return Scenario(name=name,
                     trajectory=trajectory, constraints=constraints, simulation=simulation,
                     controllers=tuple(run), controller_settings=settings, paper=paper,
-                    description=str(table.get("description", "")), source=path)
+                    description=description, source=path)

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim import controllers
-from loadersim.controllers import ControlContext, Reference
-from loadersim.exceptions import SettingsError, SimulationError
+from loadersim.controllers import Command, ControlContext, Reference
+from loadersim.exceptions import ControllerError, LoaderSimError, PluginError, SettingsError, brief
 from loadersim.metrics import RunMetrics, compute_metrics, path_errors, reached_end
 from loadersim.plant import Plant
 from loadersim.scenario import Scenario
@@ -72,7 +72,14 @@ def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
 def build_controller(scenario: Scenario, name: str, plant: Plant):
     """The scenario's controller `name`, designed with the plant's analytic model."""
     context = ControlContext(plant.kinematics, scenario.constraints, plant.control_period)
-    return controllers.controller_class(name)(scenario.settings_for(name), context)
+    cls, settings = controllers.controller_class(name), scenario.settings_for(name)
+    try:
+        return cls(settings, context)
+    except LoaderSimError:
+        raise
+    except Exception as exc:  # a plugin that cannot be built is that plugin's failure
+        raise PluginError(f"controller {name!r} ({cls.__module__}.{cls.__name__}) cannot be built: "
+                          f"{type(exc).__name__}: {exc}") from exc
 
 
 def run_length_limit(scenario: Scenario, trajectory: Trajectory) -> float:
@@ -81,6 +88,23 @@ def run_length_limit(scenario: Scenario, trajectory: Trajectory) -> float:
     if sim.timeout is not None:
         return sim.timeout
     return 2.0 * float(trajectory.times[-1]) + sim.settle_time
+
+
+MIN_STEPS_PER_PATH = 10
+"""A control period so long that the nominal path lasts fewer steps than this cannot track it."""
+MAX_STEPS = 1_000_000
+"""More control steps than this in one run is a typo (hours of simulated time at T = 0.05 s)."""
+
+
+def check_run_length(trajectory: Trajectory, period: float, steps: int) -> None:
+    """Raises SettingsError for a run too coarse to track or too long to be meant."""
+    t5 = float(trajectory.times[-1])
+    if t5 < MIN_STEPS_PER_PATH * period:
+        raise SettingsError(f"the nominal trajectory lasts {t5:.3g} s, fewer than {MIN_STEPS_PER_PATH} "
+                            f"control periods of {period} s: lower [simulation] control_period")
+    if steps > MAX_STEPS:
+        raise SettingsError(f"the run could last {steps} control steps (timeout / control_period), "
+                            f"more than {MAX_STEPS}: raise trajectory speed or lower [simulation] timeout")
 
 
 def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
@@ -107,6 +131,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     controller.reset()
     reference = Reference(trajectory, plant.kinematics)
     n = int(math.ceil(run_length_limit(scenario, trajectory) / T - 1e-9))  # at most
+    check_run_length(trajectory, T, n)
     settle_steps = int(math.ceil(sim.settle_time / T - 1e-9))
     reached_at: int | None = None  # the step after which the tip was at position 5
     meas = plant.reset()
@@ -115,10 +140,8 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     previous = np.zeros(3)
     start = time.perf_counter()
     for k in range(n):
-        cmd = controller.compute(meas, reference, previous)
-        u = np.asarray(cmd.u, dtype=float)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
-            raise SimulationError(f"controller {name!r} returned {cmd.u!r} at t = {meas.t:.2f} s")
+        cmd = _command(controller, name, meas, reference, previous)
+        u = cmd.u
         for key, value in cmd.diagnostics.items():
             diag.setdefault(key, [None] * k).append(value)
         for values in diag.values():
@@ -159,6 +182,29 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         loop_opening=arr["loop"], cylinder_force=arr["force"], stops=rows["stops"],
         diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=meas.xi,
         body_xpos=arr["xpos"], body_xquat=arr["xquat"])
+
+
+def _command(controller, name: str, meas, reference, previous) -> Command:
+    """The controller's command for one step, checked: ControllerError names the controller,
+    the time and what was wrong, instead of a traceback from inside the loop."""
+    try:
+        cmd = controller.compute(meas, reference, previous)
+    except LoaderSimError:
+        raise
+    except Exception as exc:  # a plugin's bug: report it as this controller's failure
+        raise ControllerError(f"controller {name!r} raised {type(exc).__name__} at t = {meas.t:.2f} s: "
+                              f"{exc}") from exc
+    if not isinstance(cmd, Command):
+        raise ControllerError(f"controller {name!r} returned {brief(cmd)} at t = {meas.t:.2f} s; "
+                              "expected a loadersim.controllers.Command")
+    try:
+        u = np.asarray(cmd.u, dtype=float)
+    except (TypeError, ValueError):
+        u = None
+    if u is None or u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise ControllerError(f"controller {name!r} returned u = {brief(cmd.u)} at t = {meas.t:.2f} s; "
+                              "expected 3 finite values [m/s]: vehicle, lift, tilt")
+    return Command(u, cmd.diagnostics)
 
 
 def _as_array(values: list) -> np.ndarray:

@@ -24,7 +24,6 @@ import json
 import math
 import os
 import time
-import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -34,10 +33,12 @@ from typing import Any, Callable
 
 from loadersim import __version__, controllers
 from loadersim.constraints import SystemConstraints
-from loadersim.exceptions import ControllerNotFound, ScenarioError
+from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, brief
 from loadersim.files import write_atomic
+from loadersim.outputs import sha256
 from loadersim.paths import default_model_path
-from loadersim.scenario import SimulationSettings, resolve_scenario_path, scenario_from_table
+from loadersim.scenario import (SimulationSettings, coerce_setting, read_toml, resolve_scenario_path,
+                                scenario_from_table)
 from loadersim.trajectory import TrajectorySettings
 
 SWEEP_KEYS = ("name", "description", "base", "controller", "grid")
@@ -83,26 +84,40 @@ class Cell:
     key: str
 
 
-def _allowed_axes(controller: str) -> list[str]:
-    names = [f"trajectory.{f.name}" for f in dataclasses.fields(TrajectorySettings)]
-    names += [f"constraints.{f.name}" for f in dataclasses.fields(SystemConstraints)]
-    names += [f"simulation.{f.name}" for f in dataclasses.fields(SimulationSettings) if f.name != "model"]
+def _allowed_axes(controller: str) -> dict[str, str]:
+    """Every settings key a grid may vary → the name of its type."""
     cls = controllers.controller_class(controller)
-    names += [f"controllers.{controller}.{f.name}" for f in dataclasses.fields(cls.Settings)]
-    return names
+    sources = [("trajectory", TrajectorySettings), ("constraints", SystemConstraints),
+               ("simulation", SimulationSettings), (f"controllers.{controller}", cls.Settings)]
+    return {f"{prefix}.{f.name}": str(f.type) for prefix, settings in sources
+            for f in dataclasses.fields(settings) if f.name != "model"}
+
+
+MAX_CELLS = 100_000
+
+
+def _finite(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: expected a finite number, got {brief(value)}")
+    return float(value)
 
 
 def _axis_values(spec, where: str) -> tuple:
     if isinstance(spec, list):
         values = tuple(spec)
+        for v in values:  # numbers must be finite; strings (e.g. a solver name) pass as they are
+            if not isinstance(v, str):
+                _finite(v, where)
     elif isinstance(spec, dict) and set(spec) == {"start", "stop", "step"}:
-        start, stop, step = (float(spec[k]) for k in ("start", "stop", "step"))
+        start, stop, step = (_finite(spec[k], f"{where}.{k}") for k in ("start", "stop", "step"))
         if step <= 0 or stop < start:
-            raise ScenarioError(f"{where}: needs step > 0 and stop >= start, got {spec}")
+            raise ScenarioError(f"{where}: needs step > 0 and stop >= start, got {brief(spec)}")
         n = int(math.floor((stop - start) / step + 1e-9)) + 1
+        if n > MAX_CELLS:
+            raise ScenarioError(f"{where}: {n} values; at most {MAX_CELLS} cells per sweep")
         values = tuple(round(start + i * step, 10) for i in range(n))
     else:
-        raise ScenarioError(f"{where}: give a list of values or {{start, stop, step}}, got {spec!r}")
+        raise ScenarioError(f"{where}: give a list of values or {{start, stop, step}}, got {brief(spec)}")
     if not values:
         raise ScenarioError(f"{where}: the axis is empty: the grid would have no cell")
     return values
@@ -113,20 +128,26 @@ def load_sweep(path: str | Path) -> Sweep:
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"sweep file not found: {path}")
-    try:
-        table = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    table = read_toml(path)
     unknown = sorted(set(table) - set(SWEEP_KEYS))
     if unknown:
         raise ScenarioError(f"{path}: unknown key(s) {unknown}; allowed: {list(SWEEP_KEYS)}")
     for key in ("base", "grid"):
         if key not in table:
             raise ScenarioError(f"{path}: missing key '{key}'")
+    if not isinstance(table["base"], str):
+        raise ScenarioError(f"{path}: base must be a scenario file or bundled name, got {brief(table['base'])}")
     base = Path(table["base"])
-    base_path = resolve_scenario_path(base if base.is_absolute() else path.parent / base)
-    base_table = tomllib.loads(base_path.read_text())
+    beside = base if base.is_absolute() else path.parent / base
+    base_path = resolve_scenario_path(beside if beside.is_file() else table["base"])  # or bundled
+    base_table = read_toml(base_path)
+    try:  # a typo in the base would fail every cell the same way: fail once, now
+        scenario_from_table(base_table, base_path)
+    except LoaderSimError as exc:
+        raise ScenarioError(f"{path}: base scenario: {exc}") from exc
     controller = table.get("controller", "nmpc")
+    if not isinstance(controller, str):
+        raise ScenarioError(f"{path}: controller must be a name, got {brief(controller)}")
     try:
         controllers.controller_class(controller)
     except ControllerNotFound as exc:
@@ -138,8 +159,14 @@ def load_sweep(path: str | Path) -> Sweep:
     axes = []
     for key, spec in grid.items():
         if key not in allowed:
-            raise ScenarioError(f"{path}: [grid] unknown axis {key!r}; allowed: {allowed}")
-        axes.append(Axis(key, _axis_values(spec, f"{path}: [grid] {key!r}")))
+            raise ScenarioError(f"{path}: [grid] unknown axis {key!r}; allowed: {list(allowed)}")
+        where = f"{path}: [grid] {key!r}"
+        values = _axis_values(spec, where)
+        for value in values:  # a value of the wrong type would fail every cell it is in
+            coerce_setting(allowed[key], value, where)
+        axes.append(Axis(key, values))
+    if math.prod(len(a.values) for a in axes) > MAX_CELLS:
+        raise ScenarioError(f"{path}: the grid has more than {MAX_CELLS} cells")
     return Sweep(name=table.get("name", path.stem), base_path=base_path, base_table=base_table,
                  controller=controller, axes=tuple(axes), description=table.get("description", ""))
 
@@ -147,7 +174,9 @@ def load_sweep(path: str | Path) -> Sweep:
 def _model_digest(table: dict, base_path: Path) -> str:
     model = table.get("simulation", {}).get("model")
     path = (base_path.parent / model) if model else default_model_path()
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    if not Path(path).is_file():
+        raise ScenarioError(f"{base_path}: [simulation].model: file not found: {path}")
+    return sha256(path)
 
 
 def cells(sweep: Sweep) -> list[Cell]:
@@ -217,6 +246,24 @@ def run_cell(cell: Cell, base_path: str, controller: str) -> dict:
 
 # ---- the store -----------------------------------------------------------------------------
 
+def _valid_record(record, key: str) -> bool:
+    """Whether a stored cell has the shape run_cell writes (anything else is run again)."""
+    if not isinstance(record, dict) or record.get("key") != key or record.get("status") not in ("ok", "failed"):
+        return False
+    if not isinstance(record.get("values"), dict):
+        return False
+    if record["status"] == "ok":
+        try:
+            from loadersim.metrics import RunMetrics
+
+            RunMetrics.from_dict(record.get("metrics"))
+        except (TypeError, ValueError):
+            return False
+        numbers = ("max_e_d", "max_e_theta_deg", "completion")
+        return all(isinstance(record["metrics"][k], (int, float)) for k in numbers)
+    return True
+
+
 class ResultStore:
     """One JSON file per cell under `<folder>/cells/`, written atomically."""
 
@@ -229,15 +276,36 @@ class ResultStore:
         if not path.is_file():
             return None
         try:
-            return json.loads(path.read_text())
-        except json.JSONDecodeError:
-            return None  # unreadable (e.g. edited by hand): run the cell again
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+            return None  # unreadable (torn, or edited by hand): run the cell again
+        return record if _valid_record(record, key) else None
 
     def put(self, record: dict) -> None:
         write_atomic(self.folder / f"{record['key']}.json", json.dumps(record, indent=1, default=float))
 
 
 # ---- executors ----------------------------------------------------------------------------
+
+def _die_with_parent(parent: int) -> None:
+    """Pool-worker initializer: exit when the sweep's process dies, even by kill -9 (Linux:
+    PR_SET_PDEATHSIG), instead of lingering re-parented to PID 1."""
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent, initargs=(os.getpid(),))
+
 
 def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[dict], None]) -> None:
     if workers <= 1:
@@ -246,7 +314,7 @@ def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[
         return
     pending = list(todo)
     while pending:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with _pool(workers) as pool:
             futures = {pool.submit(run_cell, c, str(sweep.base_path), sweep.controller): c for c in pending}
             pending = []
             for fut in as_completed(futures):
@@ -256,7 +324,7 @@ def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[
                     pending.append(futures[fut])
         if pending:  # a worker died: run the unfinished cells alone, so the culprit is isolated
             for cell in pending:
-                with ProcessPoolExecutor(max_workers=1) as solo:
+                with _pool(1) as solo:
                     try:
                         on_done(solo.submit(run_cell, cell, str(sweep.base_path), sweep.controller).result())
                     except BrokenProcessPool as exc:
@@ -269,12 +337,25 @@ def _crashed(cell: Cell, sweep: Sweep, exc: BaseException) -> dict:
             "status": "failed", "error": f"worker crashed: {type(exc).__name__}: {exc}", "wall_time": None}
 
 
-def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str, on_done: Callable[[dict], None]) -> None:
+DASK_CONNECT_TIMEOUT = 8.0  # [s]
+
+
+def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: int,
+              on_done: Callable[[dict], None]) -> None:
     try:
-        from dask.distributed import Client, as_completed as dask_completed
+        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
     except ImportError as exc:
         raise ScenarioError("--executor dask needs the optional extra: pip install 'loadersim[dask]'") from exc
-    with Client(scheduler) as client:
+    if scheduler is None:  # a private cluster on this machine, every port on loopback
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None) as cluster:
+            return _run_dask(todo, sweep, cluster.scheduler_address, workers, on_done)
+    try:
+        client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise ScenarioError(f"cannot reach the Dask scheduler {scheduler!r} within "
+                            f"{DASK_CONNECT_TIMEOUT:.0f} s: {exc}") from exc
+    with client:
         futures = {client.submit(run_cell, c, str(sweep.base_path), sweep.controller, pure=False): c
                    for c in todo}
         for fut in dask_completed(futures):
@@ -289,10 +370,15 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     """Runs every cell not already in the store; returns all records in grid order."""
     if executor not in ("local", "dask"):
         raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
-    if executor == "dask" and not scheduler:
-        raise ScenarioError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
-    store = ResultStore(out)
     all_cells = cells(sweep)
+    store = ResultStore(out)
+    from loadersim.outputs import write_manifest
+
+    write_manifest(out, kind="sweep", name=sweep.name, description=sweep.description,
+                   base=str(sweep.base_path), controller=sweep.controller,
+                   model_sha256=_model_digest(sweep.base_table, sweep.base_path),
+                   axes={a.key: list(a.values) for a in sweep.axes}, cells=len(all_cells),
+                   executor=executor, scheduler=scheduler)
     records = {}
     for c in all_cells:
         old = store.get(c.key)
@@ -315,9 +401,12 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
         say(f"[{done['n']:3d}/{len(todo)}] {vals}: {record['status']}  "
             f"({elapsed:.0f} s elapsed, ~{eta:.0f} s left)")
 
+    if workers is not None and workers < 1:
+        raise ScenarioError(f"--workers must be >= 1, got {workers}")
+    n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))  # never more than cells
     if todo:
         if executor == "dask":
-            _run_dask(todo, sweep, scheduler, on_done)
+            _run_dask(todo, sweep, scheduler, n_workers, on_done)
         else:
-            _run_local(todo, sweep, workers or os.cpu_count() or 1, on_done)
+            _run_local(todo, sweep, n_workers, on_done)
     return [records[c.key] for c in all_cells]

@@ -8,14 +8,17 @@ A = V/B: A = s1·L·sin ρ + s1²·tan ρ/2 with L = |2→3| and |3→4| = s1·t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from loadersim.constraints import DRIVES
-from loadersim.exceptions import SettingsError, UnreachableTrajectoryError, WorkspaceError
+from loadersim.exceptions import SettingsError, UnreachableTrajectoryError, WorkspaceError, brief
 
+MIN_SPEED, MAX_SPEED = 1e-3, 10.0
+"""[m/s] bounds of v_r: below, a 5 m path takes hours; above, no loader moves its bucket."""
 SEGMENT_NAMES = ("0→1 run-up", "1→2 insertion", "2→3 slope", "3→4 in-pile rise", "4→5 exit lift")
 
 
@@ -46,6 +49,15 @@ class TrajectorySettings:
     exit_lift: float = 0.5
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise SettingsError(f"trajectory {f.name} must be a finite number, got {brief(value)}")
+        for name in ("theta_p0_deg", "theta_p3_deg", "theta_p5_deg"):
+            if not -90 < getattr(self, name) < 90:
+                raise SettingsError(f"trajectory {name} must be in (-90, 90) deg, got {getattr(self, name)}")
+        if not MIN_SPEED <= self.speed <= MAX_SPEED:
+            raise SettingsError(f"trajectory speed must be in [{MIN_SPEED}, {MAX_SPEED}] m/s, got {self.speed}")
         for name in ("s1", "fill_area", "speed"):
             if not getattr(self, name) > 0:
                 raise SettingsError(f"trajectory {name} must be > 0, got {getattr(self, name)}")

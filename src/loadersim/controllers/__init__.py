@@ -10,7 +10,7 @@ from importlib import import_module
 from importlib.metadata import entry_points
 
 from loadersim.controllers.base import Command, ControlContext, Controller, Reference
-from loadersim.exceptions import ControllerNotFound
+from loadersim.exceptions import ControllerNotFound, PluginError
 
 ENTRY_POINT_GROUP = "loadersim.controllers"
 
@@ -38,6 +38,38 @@ def _entry_points() -> dict:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
+def _provider(ep) -> str:
+    dist = getattr(ep, "dist", None)
+    return f", package {dist.name} {dist.version}" if dist is not None else ""
+
+
+def provider(name: str) -> str:
+    """Which package provides controller `name` ("loadersim" for the built-in ones)."""
+    if name in _BUILTIN:
+        return "loadersim (built in)"
+    if name in _REGISTERED and name not in _entry_points():
+        return "registered at run time"
+    ep = _entry_points().get(name)
+    if ep is None:
+        raise ControllerNotFound(f"no controller named {name!r}; available: {', '.join(available())}")
+    dist = getattr(ep, "dist", None)
+    return f"{dist.name} {dist.version}" if dist is not None else ep.value
+
+
+def default_settings(name: str):
+    """The default settings object of controller `name`.
+
+    Raises:
+        PluginError: its Settings cannot be built without arguments (a field lacks a default).
+    """
+    cls = controller_class(name)
+    try:
+        return cls.Settings()
+    except Exception as exc:
+        raise PluginError(f"controller {name!r}: {cls.__name__}.Settings() fails without arguments "
+                          f"({type(exc).__name__}: {exc}); every settings field needs a default") from exc
+
+
 def available() -> list[str]:
     """Names of every controller that can be built, sorted."""
     return sorted({*_BUILTIN, *_REGISTERED, *_entry_points()})
@@ -55,11 +87,19 @@ def controller_class(name: str) -> type[Controller]:
         return _load(_BUILTIN[name])
     eps = _entry_points()
     if name in eps:
-        cls = eps[name].load()
+        ep = eps[name]
+        try:
+            cls = ep.load()
+        except Exception as exc:  # a broken plugin must not crash loadersim with a traceback
+            raise PluginError(f"controller plugin {name!r} (entry point {ep.value!r}"
+                              f"{_provider(ep)}) cannot be loaded: {type(exc).__name__}: {exc}") from exc
+        if not (isinstance(cls, type) and issubclass(cls, Controller)):
+            raise PluginError(f"controller plugin {name!r} (entry point {ep.value!r}) is "
+                              f"{cls!r}, not a loadersim.controllers.Controller subclass")
         register(name, cls)
         return cls
     raise ControllerNotFound(f"no controller named {name!r}; available: {', '.join(available())}")
 
 
 __all__ = ["Command", "ControlContext", "Controller", "Reference", "available",
-           "controller_class", "register", "ENTRY_POINT_GROUP"]
+           "controller_class", "default_settings", "provider", "register", "ENTRY_POINT_GROUP"]

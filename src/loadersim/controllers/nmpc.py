@@ -14,7 +14,7 @@ import numpy as np
 
 from loadersim.controllers.base import Command, Controller
 from loadersim.controllers.nmpc_problem import TRACKING_MODES, NMPCProblem, ProblemShape
-from loadersim.exceptions import SettingsError
+from loadersim.exceptions import SettingsError, brief
 
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
 FEASIBILITY_TOLERANCE = 1e-5
@@ -74,19 +74,19 @@ class NMPCSettings:
             raise SettingsError(f"NMPC needs integers 1 <= n_c <= n_p, got n_p={self.n_p}, n_c={self.n_c}")
         for name in ("q1", "q2"):
             value = tuple(float(v) for v in getattr(self, name))
-            if len(value) != 3 or not all(v > 0 for v in value):
-                raise SettingsError(f"NMPC {name} needs 3 positive weights, got {getattr(self, name)}")
+            if len(value) != 3 or not all(0 < v < float("inf") for v in value):
+                raise SettingsError(f"NMPC {name} needs 3 positive finite weights, got {brief(getattr(self, name))}")
             object.__setattr__(self, name, value)
-        if not self.q3 > 0:
-            raise SettingsError(f"NMPC q3 must be > 0, got {self.q3}")
+        if not 0 < self.q3 < float("inf"):
+            raise SettingsError(f"NMPC q3 must be > 0 and finite, got {self.q3}")
         if not (isinstance(self.gn_iterations, int) and self.gn_iterations >= 1):
             raise SettingsError(f"NMPC gn_iterations must be an integer >= 1, got {self.gn_iterations}")
         if self.solver not in SOLVERS:
             raise SettingsError(f"NMPC solver {self.solver!r} unknown; choose one of {SOLVERS}")
         if self.tracking not in TRACKING_MODES:
             raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
-        if not self.q_v > 0:
-            raise SettingsError(f"NMPC q_v must be > 0, got {self.q_v}")
+        if not 0 < self.q_v < float("inf"):
+            raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
         if not 0 <= self.progress_min <= 1 <= self.progress_max < float("inf"):
             raise SettingsError("NMPC needs 0 <= progress_min <= 1 <= progress_max < inf (multiples "
                                 f"of v_r), got {self.progress_min} and {self.progress_max}")

@@ -28,8 +28,8 @@ class PIDSettings:
     anti_windup: bool = False
 
     def __post_init__(self) -> None:
-        if not self.kp > 0 or not self.ti > 0 or not self.td >= 0:
-            raise SettingsError(f"PID needs kp > 0, ti > 0, td >= 0; got {self}")
+        if not (0 < self.kp < float("inf") and 0 < self.ti < float("inf") and 0 <= self.td < float("inf")):
+            raise SettingsError(f"PID needs finite kp > 0, ti > 0, td >= 0; got {self}")
 
 
 class PID(Controller):

@@ -26,8 +26,8 @@ class SMCSettings:
     k: float = 7.0
 
     def __post_init__(self) -> None:
-        if not (self.c > 0 and self.mu > 0 and self.k > 0):
-            raise SettingsError(f"SMC needs c, mu, k > 0 (Eqs. 34, 37); got {self}")
+        if not all(0 < v < float("inf") for v in (self.c, self.mu, self.k)):
+            raise SettingsError(f"SMC needs finite c, mu, k > 0 (Eqs. 34, 37); got {self}")
 
 
 class SMC(Controller):

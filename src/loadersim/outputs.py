@@ -1,0 +1,167 @@
+"""Output folders and files: checked before anything runs, never silently mixed, self-describing.
+
+Every run and sweep folder gets a `manifest.json` saying what made it: loadersim's version, the
+model file and its SHA-256, the resolved scenario (every setting, defaults included), library
+versions and the command line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import platform
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterable
+
+from loadersim import __version__
+from loadersim.exceptions import OutputError
+from loadersim.files import write_atomic
+
+MANIFEST = "manifest.json"
+RUN_FILES = ("tip_paths.png", "errors.png", "inputs.png", "recording.rrd", MANIFEST)
+"""What a run writes at the top of its folder, beside one folder per controller."""
+
+
+def safe_name(name: str) -> str:
+    """A scenario or sweep name as one safe path component (no separators, no '..')."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._")
+    return cleaned[:80] or "unnamed"
+
+
+def default_folder(name: str) -> Path:
+    """`runs/<name>-<time>` under the current folder."""
+    return Path("runs") / f"{safe_name(name)}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _check_writable(folder: Path) -> None:
+    probe = folder / f".loadersim-write-test-{os.getpid()}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"output folder {folder} cannot be written: {exc.strerror or exc}") from exc
+
+
+def prepare_folder(folder: str | Path, will_write: Iterable[str], overwrite: bool = False) -> list[Path]:
+    """Checks (and creates) an output folder before any run; returns what `overwrite` removed.
+
+    Args:
+        will_write: names of the files and folders the run writes at the folder's top level.
+        overwrite: a folder that already holds output is refused unless this is set; then
+            what this run writes again and every earlier run's controller folder (one holding
+            a metrics.json) are removed (and returned), so nothing stale (an old controller's
+            results, an old recording) is mixed with the new ones. Anything else stays.
+    Raises:
+        OutputError: the path is a file, cannot be written, or holds output and not `overwrite`.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"--out {folder} is a file, not a folder")
+    existing = sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
+    removed = []
+    if existing:
+        if not overwrite:
+            shown = ", ".join(existing[:8]) + (" …" if len(existing) > 8 else "")
+            raise OutputError(f"output folder {folder} is not empty ({shown}); choose a new --out, "
+                              "or pass --overwrite to replace what this run writes")
+        stale = [p.name for p in folder.iterdir() if p.is_dir() and (p / "metrics.json").is_file()]
+        for name in dict.fromkeys([*will_write, *stale]):
+            target = folder / name
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target)
+                removed.append(target)
+            elif target.exists() or target.is_symlink():
+                target.unlink()
+                removed.append(target)
+    _check_writable(folder)
+    return removed
+
+
+def check_recording_path(path: str | Path, inputs: Iterable[Path] = ()) -> Path:
+    """Checks a Rerun recording path before any run.
+
+    Raises:
+        OutputError: not a .rrd name, a folder, under a file, or one of the input files.
+    """
+    path = Path(path)
+    if path.suffix != ".rrd":
+        raise OutputError(f"--rerun {path}: a recording file must end in .rrd")
+    if path.is_dir():
+        raise OutputError(f"--rerun {path} is a folder; name a .rrd file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"--rerun {path}: {parent} is a file, not a folder")
+            break
+    for source in inputs:
+        if source is not None and path.exists() and Path(source).resolve() == path.resolve():
+            raise OutputError(f"--rerun {path} is the input file {source}; it would be overwritten")
+    return path
+
+
+def sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of the libraries a result depends on."""
+    import casadi
+    import mujoco
+    import numpy
+
+    out = {"loadersim": __version__, "python": platform.python_version(), "mujoco": mujoco.__version__,
+           "casadi": casadi.__version__, "numpy": numpy.__version__}
+    try:
+        import rerun
+
+        out["rerun-sdk"] = rerun.__version__
+    except ImportError:  # pragma: no cover - a required dependency, but a report should not fail
+        out["rerun-sdk"] = "not installed"
+    return out
+
+
+def plain(value: Any) -> Any:
+    """Settings and results as JSON-ready values (dataclasses, paths, tuples, NumPy scalars)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        return value.item()
+    if isinstance(value, float) and value != value:
+        return None
+    if isinstance(value, float) and value in (float("inf"), -float("inf")):
+        return "inf" if value > 0 else "-inf"  # JSON has no infinity: "no bound"
+    return value
+
+
+def write_manifest(folder: str | Path, **content) -> Path:
+    """Writes `<folder>/manifest.json`: versions, command line, time, and `content`."""
+    payload = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "command_line": list(sys.argv),
+               "versions": library_versions(), **{k: plain(v) for k, v in content.items()}}
+    return write_atomic(Path(folder) / MANIFEST, json.dumps(payload, indent=2, allow_nan=False,
+                                                           default=str))
+
+
+def scenario_manifest(scenario, model_path: Path, controllers: Iterable[str]) -> dict:
+    """The part of a run's manifest that says what was run: model, scenario, controllers."""
+    names = list(controllers)
+    return {
+        "model": {"path": str(model_path), "sha256": sha256(model_path)},
+        "scenario": {"name": scenario.name, "source": scenario.source, "description": scenario.description,
+                     "trajectory": scenario.trajectory, "constraints": scenario.constraints,
+                     "simulation": scenario.simulation},
+        "controllers": {n: {"settings": scenario.settings_for(n)} for n in names},
+    }

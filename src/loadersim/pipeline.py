@@ -1,0 +1,179 @@
+"""One scenario, several controllers, compared: the whole `loadersim run` as a library function.
+
+    from loadersim import run_scenario
+    comparison = run_scenario("group2", out="runs/g2")
+    print(comparison.table())
+
+Everything that can be checked is checked before the first step (scenario, controller names and
+settings, the model, the trajectory's workspace, the output paths); a controller that fails is
+reported with its message and the others still run; each finished run is written at once.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+from loadersim import controllers as registry
+from loadersim.exceptions import LoaderSimError, ModelError, ScenarioError
+from loadersim.outputs import (RUN_FILES, check_recording_path, prepare_folder, scenario_manifest,
+                               write_manifest)
+from loadersim.plant import Plant
+from loadersim.results import comparison as comparison_sentence
+from loadersim.results import format_table, status_word, write_run
+from loadersim.scenario import Scenario, load_scenario
+from loadersim.simulation import RunResult, build_trajectory, run_controller
+
+
+@dataclass
+class Comparison:
+    """What `run_scenario` produced.
+
+    Attributes:
+        results: the finished runs, in the order asked for.
+        failed: controller name → the error that stopped it.
+        conflicts: where the path demands drive rates the constraints forbid (structural error).
+        folder, recording, figures: what was written (None / empty when nothing was).
+    """
+
+    scenario: Scenario
+    results: list[RunResult] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    conflicts: list[str] = field(default_factory=list)
+    folder: Path | None = None
+    recording: Path | None = None
+    figures: list[Path] = field(default_factory=list)
+    removed: list[Path] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """Every controller ran (complete or not)."""
+        return not self.failed
+
+    def table(self) -> str:
+        """The side-by-side metrics table, the paper's values beside ours."""
+        return format_table(self.results, self.scenario.paper) if self.results else "(no finished run)"
+
+    def sentence(self) -> str | None:
+        """How NMPC's max e_d compares, or None unless every run completed."""
+        return comparison_sentence(self.results) if not self.failed else None
+
+
+def controller_names(scenario: Scenario, requested: Sequence[str] | None) -> list[str]:
+    """The controllers to run: `requested` (names, 'all' for the scenario's list), checked.
+
+    Raises:
+        ControllerNotFound, PluginError: an unknown name or a plugin that cannot be loaded.
+    """
+    names: list[str] = []
+    for item in requested or ["all"]:
+        for name in (n.strip() for n in item.split(",")):
+            if not name:
+                continue
+            for n in (scenario.controllers if name == "all" else [name]):
+                if n not in names:
+                    names.append(n)
+    if not names:
+        raise ScenarioError("no controller named; give --controller NAME[,NAME…] or all")
+    for name in names:
+        registry.controller_class(name)
+        scenario.settings_for(name)  # a Settings that cannot be built fails now, not mid-run
+    return names
+
+
+def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | None = None,
+                 out: str | Path | None = None, recording: bool | str | Path = True,
+                 spawn: bool = False, overwrite: bool = False, check_model: bool = True,
+                 say: Callable[[str], None] | None = None) -> Comparison:
+    """Runs a scenario's controllers on its machine and writes what a user keeps.
+
+    Args:
+        scenario: a Scenario, a scenario file or a bundled name ("group2").
+        controllers: names (or "all", or comma lists); default all of the scenario's.
+        out: output folder; None writes nothing (results in memory only).
+        recording: True = `<out>/recording.rrd`, a path = that file, False = none.
+        spawn: also stream to a live Rerun viewer on 127.0.0.1.
+        overwrite: reuse a non-empty `out`, removing what this run writes again.
+        check_model: run the per-drive model check first and refuse a model that fails it.
+        say: where progress lines go (default: nowhere).
+    Raises:
+        LoaderSimError: bad scenario, controller, model, trajectory or output path — before any run.
+    """
+    say = say or (lambda message: None)
+    scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    names = controller_names(scenario, controllers)
+    plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
+    if check_model:
+        from loadersim.model_check import drive_checks
+
+        faults = drive_checks(plant)
+        if faults:
+            raise ModelError(f"{plant.model_path} fails the model check, so its results would mean "
+                             "nothing:\n  " + "\n  ".join(faults)
+                             + "\n(run `loadersim model check` for the full report; --skip-model-check "
+                             "runs it anyway)")
+    else:
+        say(f"warning: the model check was skipped: {plant.model_path} is not known to be consistent")
+    trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
+    result = Comparison(scenario, conflicts=trajectory.rate_conflicts(plant.kinematics, scenario.constraints))
+    rrd = None
+    if recording and (out is not None or not isinstance(recording, bool)):
+        rrd = check_recording_path(Path(out) / "recording.rrd" if recording is True else recording,
+                                   inputs=[scenario.source, plant.model_path])
+    if out is not None:
+        result.folder = Path(out)
+        result.removed = prepare_folder(result.folder, [*names, *RUN_FILES], overwrite=overwrite)
+        _manifest(result, plant, names)
+    recorder = _open_recording(rrd, scenario, trajectory, spawn, say) if rrd else None
+    for name in names:
+        say(f"running {name} on {scenario.name} ...")
+        try:
+            run = run_controller(scenario, name, plant, trajectory=trajectory)
+        except LoaderSimError as exc:  # keep the other controllers' results
+            result.failed[name] = str(exc)
+            say(f"{name} failed: {exc}")
+            continue
+        result.results.append(run)
+        if result.folder is not None:
+            write_run(run, result.folder)
+        if recorder:
+            recorder.add_run(run, plant)  # a live viewer shows each run as it finishes
+    if recorder:
+        from loadersim.replay import check_recording
+
+        recorder.close()
+        check_recording(rrd)  # what we promise is a file that reads back
+        result.recording = rrd
+    if result.folder is not None:
+        if result.results:
+            from loadersim.figures import write_figures
+
+            result.figures = write_figures(result.results, scenario.constraints, result.folder)
+        _manifest(result, plant, names)
+    return result
+
+
+def _open_recording(rrd: Path, scenario, trajectory, spawn: bool, say):
+    from loadersim.recording import open_recording
+
+    try:
+        return open_recording(rrd, scenario, trajectory, spawn=spawn)
+    except LoaderSimError as exc:  # no live viewer: still write the file, lose nothing
+        say(f"no live viewer: {exc}; writing {rrd} only")
+        return open_recording(rrd, scenario, trajectory)
+
+
+def _manifest(result: Comparison, plant: Plant, names: list[str]) -> None:
+    runs = {r.controller: status_word(r).lower() for r in result.results}
+    runs.update({n: f"failed: {msg}" for n, msg in result.failed.items()})
+    write_manifest(result.folder, kind="run", **scenario_manifest(result.scenario, plant.model_path, names),
+                   runs={n: runs.get(n, "not run yet") for n in names},
+                   recording=str(result.recording) if result.recording else None,
+                   figures=[p.name for p in result.figures])
+
+
+def print_lines(stream=sys.stderr) -> Callable[[str], None]:
+    """A `say` that prints each line to a stream at once."""
+    return lambda message: print(message, file=stream, flush=True)
