@@ -306,3 +306,19 @@ def test_version_list_and_python_m(capsys):
     assert info.value.code == 0 and "loadersim 0." in capsys.readouterr().out
     code, out, _ = _main(capsys, "list")
     assert code == 0 and "nmpc" in out and "loadersim (built in)" in out and "group2" in out
+
+
+def test_a_run_folder_loads_back(tmp_path, plant):
+    from loadersim import load_run, run_controller, series
+    from loadersim.results import write_run
+    from loadersim.scenario import load_scenario
+
+    result = run_controller(load_scenario("group3"), "nmpc", plant)
+    write_run(result, tmp_path)
+    saved = load_run(tmp_path)["nmpc"]
+    assert saved.metrics == result.metrics and saved.status == "complete"
+    for column, values in series(result).items():
+        np.testing.assert_allclose(saved.series[column], values, rtol=1e-5, atol=1e-9)
+    pytest.importorskip("pandas")
+    frame = saved.frame()
+    assert list(frame.columns)[:3] == ["t", "x_P", "y_P"] and len(frame) == len(result.t)

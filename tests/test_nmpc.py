@@ -98,3 +98,24 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
         NMPCSettings(**kwargs)
+
+
+def test_the_published_prediction_is_where_the_tip_goes(plant):
+    # The NMPC publishes its predicted tip path as a diagnostic (the recording draws it). Its
+    # first point is the tip one period ahead under the applied command: the plant follows ∫u to
+    # ≈ 0.2 mm, so the next measured tip must lie within 1 mm of it at every step.
+    result = run_controller(load_scenario("group2"), "nmpc", plant)
+    predicted = result.diagnostics["predicted_tip"]  # (n, Np, 2) [m]
+    assert predicted.shape == (len(result.t), 10, 2)
+    gap = np.hypot(*(predicted[:-1, 0, :] - result.xi[1:, :2]).T)
+    assert gap.max() < 1e-3
+
+
+def test_the_interface_types_load_without_mujoco_or_casadi():
+    import subprocess
+    import sys
+
+    code = ("import sys, loadersim.interface as i; i.Measurement, i.Command, i.Reference; "
+            "print(sorted(m for m in ('mujoco', 'casadi') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import subprocess
+import time
 import sys
 
 import pytest
@@ -113,3 +114,22 @@ def test_cli_sweep(tmp_path):
     assert (tmp_path / "o" / "cells.csv").is_file()
     records = [json.loads(p.read_text()) for p in (tmp_path / "o" / "cells").glob("*.json")]
     assert len(records) == 2
+
+
+def test_pool_workers_exit_when_the_sweep_is_killed(tmp_path):
+    psutil = pytest.importorskip("psutil")
+    path = _sweep_file(tmp_path, '"trajectory.s1" = [0.8, 0.9, 1.0, 1.1, 1.2]\n'
+                                 '"trajectory.theta_p3_deg" = [10.0, 15.0, 20.0, 25.0, 30.0, 35.0]\n')
+    script = ("import sys; from loadersim.sweep import load_sweep, run_sweep; "
+              f"run_sweep(load_sweep(sys.argv[1]), sys.argv[2], workers=2)")
+    parent = subprocess.Popen([sys.executable, "-c", script, str(path), str(tmp_path / "o")])
+    proc = psutil.Process(parent.pid)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(proc.children()) < 2:
+        time.sleep(0.1)
+    workers = proc.children(recursive=True)
+    assert workers, "the sweep started no worker processes"
+    parent.kill()  # kill -9: no chance to shut the pool down
+    parent.wait()
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    assert not alive, f"{len(alive)} pool workers outlived the killed sweep"

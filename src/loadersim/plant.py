@@ -8,7 +8,6 @@ Any MuJoCo warning raises `SimulationError`, since MuJoCo silently resets a dive
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -16,6 +15,7 @@ import numpy as np
 
 from loadersim.exceptions import ModelError, SettingsError, SimulationError, brief
 from loadersim.geometry import ACTUATOR_NAMES, BUCKET_JOINT, Geometry
+from loadersim.interface import Measurement
 from loadersim.kinematics import Kinematics
 from loadersim.paths import default_model_path
 
@@ -27,27 +27,7 @@ STOP_TOLERANCE_RAD = math.radians(0.05)
 _WARNINGS = [k for k in mujoco.mjtWarning.__members__.values() if k != mujoco.mjtWarning.mjNWARNING]
 
 STOP_NAMES = ("lift_min", "lift_max", "tilt_min", "tilt_max", "bucket_dump", "bucket_rollback")
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """What the plant reports after each control period.
-
-    Attributes:
-        t: simulated time [s].
-        xi: tip pose (x_P [m], y_P [m], θ_P [rad]) measured from the model's sites.
-        q: drive coordinates (s_v, l_l, l_t) [m] measured from the joints.
-        loop_opening: largest gap of a closed loop (pin equality) [m].
-        cylinder_force: axial force of the lift and tilt cylinders [N], + = pushing.
-        stops: names of the strokes or bucket stops the machine sits at (see STOP_NAMES).
-    """
-
-    t: float
-    xi: np.ndarray
-    q: np.ndarray
-    loop_opening: float
-    cylinder_force: np.ndarray
-    stops: tuple[str, ...]
+"""What `Measurement.stops` may hold."""
 
 
 class Plant:

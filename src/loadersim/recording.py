@@ -57,8 +57,7 @@ class Recorder:
     Args:
         path: `.rrd` file to write, or None.
         spawn: also start a local viewer (bound to 127.0.0.1) and stream to it.
-        scenario: the scenario recorded (its name goes into the recording's properties; its
-            NMPC settings size the predicted paths).
+        scenario: the scenario recorded (its name goes into the recording's properties).
     """
 
     def __init__(self, path: str | Path | None, spawn: bool = False, scenario=None):
@@ -134,12 +133,11 @@ class Recorder:
         return bodies
 
     # ---- per run ------------------------------------------------------------------------------
-    def log_run(self, result: RunResult, plant: Plant,
-                nmpc_shape: tuple[int, int, float] | None = None, chunk: int | None = None) -> None:
-        """Logs one controller's run under `runs/<controller>` and `plots/*/<controller>`.
+    def log_run(self, result: RunResult, plant: Plant, chunk: int | None = None) -> None:
+        """Logs one controller's run under `runs/<controller>` and `plots/*/<controller>`; a
+        controller's `predicted_tip` diagnostic is drawn as its predicted path at every step.
 
         Args:
-            nmpc_shape: (Np, Nc, T [s]) to draw the NMPC's predicted tip path at every step.
             chunk: rows per `send_columns` call (default: all at once; small for a live viewer).
         """
         name, rgb = result.controller, controller_rgb(result.controller)
@@ -163,14 +161,7 @@ class Recorder:
             f"completion {100 * m.completion:.1f} %, time to position 5 "
             f"{'never' if m.time_to_position_5 is None else f'{m.time_to_position_5:.2f} s'}, "
             f"max e_d {m.max_e_d * 1e3:.1f} mm"), static=True)
-        prediction = None
-        if nmpc_shape and "plan" in result.diagnostics:
-            from loadersim.controllers.nmpc import predicted_drive
-
-            n_p, n_c, T = nmpc_shape
-            prediction = [plant.kinematics.forward(
-                predicted_drive(result.q[k], result.diagnostics["plan"][k], n_p, n_c, T), check=False)[:2].T
-                for k in range(n)]
+        prediction = result.diagnostics.get("predicted_tip")  # what the controller published
         for start in range(0, n, chunk):
             self._send_rows(result, slice(start, min(start + chunk, n)), root, bodies, prediction)
 
@@ -201,12 +192,8 @@ class Recorder:
                 strips=strips).partition([1] * count))
 
     def add_run(self, result: RunResult, plant: Plant) -> None:
-        """Logs a run of this recording's scenario (NMPC runs with their predicted tip paths)."""
-        shape = None
-        if result.controller == "nmpc" and self.scenario is not None:
-            s = self.scenario.settings_for("nmpc")
-            shape = (s.n_p, s.n_c, self.scenario.simulation.control_period)
-        self.log_run(result, plant, shape, chunk=20 if self.live else None)
+        """Logs a run of this recording's scenario."""
+        self.log_run(result, plant, chunk=20 if self.live else None)
 
     def log_limits(self, c: SystemConstraints, t_end: float) -> None:
         """Input limits as flat lines from 0 to t_end [s] (two samples each)."""

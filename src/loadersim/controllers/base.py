@@ -8,15 +8,14 @@ It never sees the plant.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from loadersim.constraints import SystemConstraints
+from loadersim.interface import Command, Measurement, Reference
 from loadersim.kinematics import Kinematics
-from loadersim.plant import Measurement
-from loadersim.trajectory import Trajectory
 
 
 @dataclass(frozen=True)
@@ -34,43 +33,14 @@ class ControlContext:
     period: float
 
 
-class Reference:
-    """Access to the target: time-indexed ξr(t), its drive-space image, and tracking points."""
-
-    def __init__(self, trajectory: Trajectory, kinematics: Kinematics):
-        self.trajectory = trajectory
-        self._kinematics = kinematics
-
-    def pose(self, t: float) -> np.ndarray:
-        """ξr(t) (Eq. 18) [m, m, rad]."""
-        return self.trajectory.reference(t)
-
-    def drive(self, t: float) -> np.ndarray:
-        """L_drive,r(t) = Φk⁻¹(ξr(t)) (Eq. 33) [m]."""
-        return self._kinematics.inverse(self.trajectory.reference(t))
-
-    def tracking_points(self, tip, count: int, period: float) -> np.ndarray:
-        """Tracking points of Eqs. 25–26 from the tip position, shape (3, count + 1)."""
-        return self.trajectory.tracking_points(tip, count, period)
-
-
-@dataclass(frozen=True)
-class Command:
-    """A velocity command u = (ṡ_v, l̇_l, l̇_t) [m/s] with the controller's diagnostics.
-
-    Diagnostics are scalars keyed by name (e.g. ``solve_time`` [s], ``status``); the runner
-    records them as time series without per-controller code.
-    """
-
-    u: np.ndarray
-    diagnostics: Mapping[str, Any] = field(default_factory=dict)
-
-
 class Controller(ABC):
     """Base class of every trajectory-tracking controller.
 
     Subclasses set `Settings` (a frozen dataclass validated in `__post_init__`) and implement
-    `reset` and `compute`.
+    `reset` and `compute`. Diagnostics the loop and the recording understand by name, from any
+    controller: ``solve_time`` [s], ``status`` (text), and ``predicted_tip``, an (N, 2) array of
+    the tip positions (x, y) [m] the controller predicts for its next N steps (drawn in the
+    recording); any other scalar is written to timeseries.csv.
     """
 
     Settings: ClassVar[type]

@@ -188,8 +188,10 @@ class NMPC(Controller):
         self._plan = z
         self.last_params = p
         shape = self.problem.shape
+        predicted = self.context.kinematics.forward(
+            predicted_drive(measurement.q, z, s.n_p, s.n_c, T), check=False)[:2].T  # (Np, 2) [m]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
-                       "cost": cost, "progress": s0, "plan": z.copy()}
+                       "cost": cost, "progress": s0, "plan": z.copy(), "predicted_tip": predicted}
         if shape.contouring:
             v0 = float(z[shape.n_u])
             self._progress = s0 + T * v0  # the reference never moves back
