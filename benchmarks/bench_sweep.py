@@ -28,8 +28,8 @@ def main() -> None:
             start = time.perf_counter()
             records = run_sweep(sweep, Path(tmp), workers=workers)
             walls[workers] = time.perf_counter() - start
-        assert all(r["status"] == "ok" for r in records), [r for r in records if r["status"] != "ok"]
-    cell_walls = [r["wall_time"] for r in records]
+        assert all(r.ok for r in records), [r for r in records if not r.ok]
+    cell_walls = [r.wall_time for r in records]
     plant, scenario = Plant(), load_scenario("group2")
     run_controller(scenario, "nmpc", plant)  # build and load the compiled solver once
     singles = []

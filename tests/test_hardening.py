@@ -268,16 +268,16 @@ def test_any_unreadable_cell_is_run_again(tmp_path, content):
     sweep = load_sweep(_sweep_file(tmp_path, 'base = "group2"\ncontroller = "pid"\n[grid]\n"trajectory.s1" = [1.0]\n'))
     first = run_sweep(sweep, tmp_path / "o", workers=1)
     store = ResultStore(tmp_path / "o")
-    (store.folder / f"{first[0]['key']}.json").write_bytes(content)
+    (store.folder / f"{first[0].key}.json").write_bytes(content)
     messages = []
     again = run_sweep(sweep, tmp_path / "o", workers=1, progress=messages.append)
-    assert "0 already done, 1 to run" in messages[0] and again[0]["status"] == "ok"
+    assert "0 already done, 1 to run" in messages[0] and again[0].ok
 
 
 def test_a_string_metric_in_a_cell_is_run_again(tmp_path):
     sweep = load_sweep(_sweep_file(tmp_path, 'base = "group2"\ncontroller = "pid"\n[grid]\n"trajectory.s1" = [1.0]\n'))
     first = run_sweep(sweep, tmp_path / "o", workers=1)
-    path = ResultStore(tmp_path / "o").folder / f"{first[0]['key']}.json"
+    path = ResultStore(tmp_path / "o").folder / f"{first[0].key}.json"
     record = json.loads(path.read_text())
     record["metrics"]["max_e_d"] = "big"
     path.write_text(json.dumps(record))
@@ -322,3 +322,10 @@ def test_a_run_folder_loads_back(tmp_path, plant):
     pytest.importorskip("pandas")
     frame = saved.frame()
     assert list(frame.columns)[:3] == ["t", "x_P", "y_P"] and len(frame) == len(result.t)
+
+
+def test_verbose_shows_progress_of_each_run(capsys, tmp_path):
+    code, _, err = _main(capsys, "run", "group2", "--controller", "pid", "-v", "--no-rerun", "--out", tmp_path / "o")
+    assert code == 0 and "pid: t =   2.00 s, path" in err and "pid: t =   8.00 s" in err
+    code, out, err = _main(capsys, "run", "group2", "--controller", "pid", "-q", "--no-rerun", "--out", tmp_path / "q")
+    assert code == 0 and err == "" and "max |e_d| [m]" in out

@@ -29,8 +29,8 @@ SMALL = '"trajectory.s1" = [0.9, 1.2]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\
 
 def _comparable(records):
     """Everything a record says about the machine's behaviour (solve times are wall clock)."""
-    return [(r["values"], r["status"], {k: v for k, v in (r.get("metrics") or {}).items()
-                                        if k not in ("solve_time_ms", "wall_time_s")}) for r in records]
+    return [(r.values, r.status, {k: v for k, v in (r.metrics.as_dict() if r.metrics else {}).items()
+                                  if k not in ("solve_time_ms", "wall_time_s")}) for r in records]
 
 
 def test_local_and_dask_give_identical_results_and_a_rerun_skips(tmp_path):
@@ -38,14 +38,14 @@ def test_local_and_dask_give_identical_results_and_a_rerun_skips(tmp_path):
     sweep = load_sweep(_sweep_file(tmp_path, SMALL))
     assert sweep.size == 4
     local = run_sweep(sweep, tmp_path / "local", workers=2)
-    assert all(r["status"] == "ok" for r in local)
+    assert all(r.ok for r in local)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as cluster:
         dask = run_sweep(sweep, tmp_path / "dask", executor="dask", scheduler=cluster.scheduler_address)
     assert _comparable(local) == _comparable(dask)
     # each worker built its plant and solver once and reused them: at most 2 builds for 4 cells
-    assert len({r["worker"] for r in dask}) <= 2
-    assert sum(not r["reused_solver"] for r in dask) == len({r["worker"] for r in dask})
+    assert len({r.worker for r in dask}) <= 2
+    assert sum(not r.reused_solver for r in dask) == len({r.worker for r in dask})
     messages = []
     again = run_sweep(sweep, tmp_path / "local", workers=2, progress=messages.append)
     assert "4 already done, 0 to run" in messages[0] and len(messages) == 1
@@ -57,15 +57,15 @@ def test_a_failing_cell_is_recorded_and_the_others_complete(tmp_path):
     sweep = load_sweep(_sweep_file(tmp_path, '"trajectory.s1" = [1.0, 1.7]\n"trajectory.theta_p3_deg" = [40.0]\n'))
     records = run_sweep(sweep, tmp_path / "out", workers=1)
     ok, bad = records
-    assert ok["status"] == "ok" and bad["status"] == "failed"
-    assert "UnreachableTrajectoryError" in bad["error"] and "lift stroke min" in bad["error"]
-    stored = ResultStore(tmp_path / "out").get(bad["key"])
-    assert stored["status"] == "failed"
+    assert ok.status == "ok" and bad.status == "failed"
+    assert "UnreachableTrajectoryError" in bad.error and "lift stroke min" in bad.error
+    stored = ResultStore(tmp_path / "out").get(bad.key)
+    assert stored == bad
     path = write_cells_csv(sweep, records, tmp_path / "out")
     rows = list(csv.DictReader(open(path)))
     assert list(rows[0])[:4] == ["s1", "theta_p3", "max_e_d_mm", "max_e_theta_deg"]
     assert rows[1]["status"] == "failed" and rows[1]["max_e_d_mm"] == ""
-    assert float(rows[0]["max_e_d_mm"]) == pytest.approx(ok["metrics"]["max_e_d"] * 1e3, rel=1e-5)
+    assert float(rows[0]["max_e_d_mm"]) == pytest.approx(ok.metrics.max_e_d * 1e3, rel=1e-5)
     assert [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")] == ["max_errors.png", "heatmap.png"]
 
 
@@ -73,8 +73,8 @@ def test_an_interrupted_sweep_resumes(tmp_path):
     sweep = load_sweep(_sweep_file(tmp_path, SMALL))
     first = run_sweep(sweep, tmp_path / "out", workers=1)
     store = ResultStore(tmp_path / "out")
-    (store.folder / f"{first[3]['key']}.json").unlink()  # as if stopped before the last cell
-    (store.folder / f"{first[2]['key']}.json").write_text('{"key": "torn')  # and one torn file
+    (store.folder / f"{first[3].key}.json").unlink()  # as if stopped before the last cell
+    (store.folder / f"{first[2].key}.json").write_text('{"key": "torn')  # and one torn file
     messages = []
     resumed = run_sweep(sweep, tmp_path / "out", workers=1, progress=messages.append)
     assert "2 already done, 2 to run" in messages[0]
@@ -121,7 +121,7 @@ def test_pool_workers_exit_when_the_sweep_is_killed(tmp_path):
     path = _sweep_file(tmp_path, '"trajectory.s1" = [0.8, 0.9, 1.0, 1.1, 1.2]\n'
                                  '"trajectory.theta_p3_deg" = [10.0, 15.0, 20.0, 25.0, 30.0, 35.0]\n')
     script = ("import sys; from loadersim.sweep import load_sweep, run_sweep; "
-              f"run_sweep(load_sweep(sys.argv[1]), sys.argv[2], workers=2)")
+              "run_sweep(load_sweep(sys.argv[1]), sys.argv[2], workers=2)")
     parent = subprocess.Popen([sys.executable, "-c", script, str(path), str(tmp_path / "o")])
     proc = psutil.Process(parent.pid)
     deadline = time.monotonic() + 60

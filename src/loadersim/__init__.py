@@ -27,6 +27,7 @@ _API = {
     "SavedRun": "loadersim.results",
     "load_sweep": "loadersim.sweep",
     "run_sweep": "loadersim.sweep",
+    "CellRecord": "loadersim.sweep",
     "LoaderSimError": "loadersim.exceptions",
 }
 __all__ = sorted(_API)

@@ -54,10 +54,8 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_folder(scenario.name)
     recording = False if args.no_rerun else (Path(args.rerun) if args.rerun else True)
     result = run_scenario(scenario, args.controller, out=out, recording=recording, spawn=args.spawn,
-                          overwrite=args.overwrite, check_model=not args.skip_model_check, say=say)
-    if result.conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
-        say("note: the target path demands drive rates the constraints forbid:\n  "
-            + "\n  ".join(result.conflicts))
+                          overwrite=args.overwrite, check_model=not args.skip_model_check, say=say,
+                          every=2.0 if args.verbose else None)
     for path in result.removed:
         say(f"--overwrite: removed {path}")
     if result.recording:
@@ -98,7 +96,7 @@ def _sweep(args: argparse.Namespace) -> int:
     written = [write_cells_csv(sweep, records, out), *write_sweep_figures(sweep, records, out)]
     print(summary(sweep, records))
     print(f"\nwritten to {out}/: " + ", ".join(p.name for p in written) + ", cells/, manifest.json")
-    return 0 if all(r["status"] == "ok" for r in records) else 1
+    return 0 if all(r.ok for r in records) else 1
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -130,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     noise = common.add_mutually_exclusive_group()
     noise.add_argument("-q", "--quiet", action="store_true", help="print only the results")
-    noise.add_argument("-v", "--verbose", action="store_true", help="print more about what happens")
+    noise.add_argument("-v", "--verbose", action="store_true",
+                       help="print more: each run's simulated time and path progress every 2 s")
     sub = parser.add_subparsers(dest="command", required=True)
     model = sub.add_parser("model", help="inspect and check a loader MJCF model")
     model_sub = model.add_subparsers(dest="model_command", required=True)

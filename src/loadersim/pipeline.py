@@ -86,7 +86,7 @@ def controller_names(scenario: Scenario, requested: Sequence[str] | None) -> lis
 def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | None = None,
                  out: str | Path | None = None, recording: bool | str | Path = True,
                  spawn: bool = False, overwrite: bool = False, check_model: bool = True,
-                 say: Callable[[str], None] | None = None) -> Comparison:
+                 say: Callable[[str], None] | None = None, every: float | None = None) -> Comparison:
     """Runs a scenario's controllers on its machine and writes what a user keeps.
 
     Args:
@@ -98,6 +98,8 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
         overwrite: reuse a non-empty `out`, removing what this run writes again.
         check_model: run the per-drive model check first and refuse a model that fails it.
         say: where progress lines go (default: nowhere).
+        every: also say the simulated time and path progress every this many seconds [s]
+            of simulated time (default: only when each controller starts and fails).
     Raises:
         LoaderSimError: bad scenario, controller, model, trajectory or output path — before any run.
     """
@@ -118,6 +120,9 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
         say(f"warning: the model check was skipped: {plant.model_path} is not known to be consistent")
     trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
     result = Comparison(scenario, conflicts=trajectory.rate_conflicts(plant.kinematics, scenario.constraints))
+    if result.conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
+        say("note: the target path demands drive rates the constraints forbid:\n  "
+            + "\n  ".join(result.conflicts))
     rrd = None
     if recording and (out is not None or not isinstance(recording, bool)):
         rrd = check_recording_path(Path(out) / "recording.rrd" if recording is True else recording,
@@ -130,7 +135,8 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     for name in names:
         say(f"running {name} on {scenario.name} ...")
         try:
-            run = run_controller(scenario, name, plant, trajectory=trajectory)
+            run = run_controller(scenario, name, plant, trajectory=trajectory,
+                                 observer=_progress_lines(name, every, say) if every else None)
         except LoaderSimError as exc:  # keep the other controllers' results
             result.failed[name] = str(exc)
             say(f"{name} failed: {exc}")
@@ -153,6 +159,19 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
             result.figures = write_figures(result.results, scenario.constraints, result.folder)
         _manifest(result, plant, names)
     return result
+
+
+def _progress_lines(name: str, every: float, say: Callable[[str], None]) -> Callable:
+    """An observer saying `name: t = … s, path …%` every `every` seconds of simulated time."""
+    next_t = [every]
+
+    def observe(step) -> None:
+        if step.measurement.t + 1e-9 >= next_t[0]:
+            next_t[0] += every
+            say(f"  {name}: t = {step.measurement.t:6.2f} s, path {100 * step.progress:5.1f} %, "
+                f"step {step.step + 1} of at most {step.limit}")
+
+    return observe
 
 
 def _open_recording(rrd: Path, scenario, trajectory, spawn: bool, say):

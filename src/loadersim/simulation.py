@@ -11,11 +11,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from loadersim import controllers
 from loadersim.controllers import Command, ControlContext, Reference
+from loadersim.interface import Measurement
 from loadersim.exceptions import ControllerError, LoaderSimError, PluginError, SettingsError, brief
 from loadersim.metrics import RunMetrics, compute_metrics, path_errors, reached_end
 from loadersim.plant import Plant
@@ -90,6 +92,23 @@ def run_length_limit(scenario: Scenario, trajectory: Trajectory) -> float:
     return 2.0 * float(trajectory.times[-1]) + sim.settle_time
 
 
+@dataclass(frozen=True)
+class StepRecord:
+    """What an observer of a run sees after control step `step` (of at most `limit`): the
+    command held over the step and the measurement at its end."""
+
+    step: int
+    limit: int
+    trajectory: Trajectory
+    measurement: Measurement
+    command: Command
+
+    @property
+    def progress(self) -> float:
+        """Path progress of the tip, nearest arc length / path length [-]."""
+        return self.trajectory.nearest_arc(self.measurement.xi[:2]) / self.trajectory.length
+
+
 MIN_STEPS_PER_PATH = 10
 """A control period so long that the nominal path lasts fewer steps than this cannot track it."""
 MAX_STEPS = 1_000_000
@@ -108,12 +127,14 @@ def check_run_length(trajectory: Trajectory, period: float, steps: int) -> None:
 
 
 def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
-                   progress=None, controller=None, trajectory: Trajectory | None = None) -> RunResult:
+                   observer: Callable[[StepRecord], None] | None = None, controller=None,
+                   trajectory: Trajectory | None = None) -> RunResult:
     """Runs one controller on the scenario and returns the whole record.
 
     Args:
         plant: the plant to reuse (default: a new one from the scenario's model).
-        progress: optional callable(step, total) for long runs.
+        observer: called after every control step with a `StepRecord` (progress displays, live
+            logging); it must not change what it is given.
         controller: a controller built for this scenario and plant, to reuse (it is reset).
         trajectory: the scenario's trajectory from `build_trajectory`, if the caller has it.
     Raises:
@@ -159,8 +180,8 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         rows["xquat"].append(xquat)
         meas = plant.step(u)
         previous = u
-        if progress:
-            progress(k + 1, n)
+        if observer:
+            observer(StepRecord(k, n, trajectory, meas, cmd))
         if reached_at is None and reached_end(trajectory, meas.xi):
             reached_at = k + 1
         if reached_at is not None and k + 1 >= reached_at + settle_steps:

@@ -35,7 +35,8 @@ from loadersim import __version__, controllers
 from loadersim.constraints import SystemConstraints
 from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, brief
 from loadersim.files import write_atomic
-from loadersim.outputs import sha256
+from loadersim.metrics import RunMetrics
+from loadersim.outputs import plain, sha256
 from loadersim.paths import default_model_path
 from loadersim.scenario import (SimulationSettings, coerce_setting, read_toml, resolve_scenario_path,
                                 scenario_from_table)
@@ -217,52 +218,82 @@ def _cached(key, build: Callable) -> tuple[Any, bool]:
     return _WORKER_CACHE[key], hit
 
 
-def run_cell(cell: Cell, base_path: str, controller: str) -> dict:
+@dataclass(frozen=True)
+class CellRecord:
+    """The stored result of one cell.
+
+    Attributes:
+        values: the cell's axis values by column name (e.g. {"s1": 0.9, "theta_p3": 20.0}).
+        status: "ok" (the run happened: complete or not, see metrics.completed) or "failed".
+        metrics: the run's metrics when ok; error: why it failed otherwise.
+        worker: process id that ran it; reused_solver: whether that worker had built the
+            controller for an earlier cell; wall_time: seconds the cell took (None if crashed).
+    """
+
+    key: str
+    index: int
+    values: dict
+    controller: str
+    status: str
+    metrics: RunMetrics | None = None
+    error: str = ""
+    worker: int | None = None
+    reused_solver: bool | None = None
+    wall_time: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def as_dict(self) -> dict:
+        out = dataclasses.asdict(self)
+        out["metrics"] = self.metrics.as_dict() if self.metrics else None
+        return out
+
+    @classmethod
+    def from_dict(cls, d) -> "CellRecord":
+        """A record from its JSON form; ValueError for anything run_cell did not write."""
+        if not isinstance(d, dict) or d.get("status") not in ("ok", "failed"):
+            raise ValueError("not a cell record")
+        fields = {f.name for f in dataclasses.fields(cls)}
+        if set(d) - fields or not isinstance(d.get("values"), dict) or not isinstance(d.get("key"), str):
+            raise ValueError("not a cell record")
+        metrics = None
+        if d["status"] == "ok":
+            metrics = RunMetrics.from_dict(d.get("metrics") or {})
+            numbers = (metrics.max_e_d, metrics.max_e_theta_deg, metrics.completion)
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers):
+                raise ValueError("a metric is not a number")
+        return cls(**{**d, "metrics": metrics})
+
+
+def run_cell(cell: Cell, base_path: str, controller: str) -> CellRecord:
     """Runs one cell and returns its record; never raises for a failing cell."""
     from loadersim.plant import Plant
     from loadersim.simulation import build_controller, run_controller
 
     start = time.perf_counter()
-    record = {"key": cell.key, "index": cell.index, "values": cell.values, "controller": controller,
-              "worker": os.getpid()}
+    common = dict(key=cell.key, index=cell.index, values=cell.values, controller=controller,
+                  worker=os.getpid())
+    reused = None
     try:
         scenario = scenario_from_table(cell.table, Path(base_path))
         sim = scenario.simulation
         plant, _ = _cached(("plant", str(sim.model), sim.control_period),
                            lambda: Plant(sim.model, sim.control_period))
         settings = scenario.settings_for(controller)
-        ctrl, record["reused_solver"] = _cached(
+        ctrl, reused = _cached(
             ("controller", controller, repr(settings), repr(scenario.constraints), str(sim.model),
              sim.control_period), lambda: build_controller(scenario, controller, plant))
         result = run_controller(scenario, controller, plant, controller=ctrl)
-        record["status"] = "ok"
-        record["metrics"] = result.metrics.as_dict()
     except Exception as exc:  # a failing cell is a result too: keep it, go on with the others
-        record["status"] = "failed"
-        record["error"] = f"{type(exc).__name__}: {exc}"
-    record["wall_time"] = time.perf_counter() - start
-    return record
+        return CellRecord(**common, status="failed", error=f"{type(exc).__name__}: {exc}",
+                          reused_solver=reused, wall_time=time.perf_counter() - start)
+    return CellRecord(**common, status="ok", metrics=result.metrics, reused_solver=reused,
+                      wall_time=time.perf_counter() - start)
 
 
 # ---- the store -----------------------------------------------------------------------------
-
-def _valid_record(record, key: str) -> bool:
-    """Whether a stored cell has the shape run_cell writes (anything else is run again)."""
-    if not isinstance(record, dict) or record.get("key") != key or record.get("status") not in ("ok", "failed"):
-        return False
-    if not isinstance(record.get("values"), dict):
-        return False
-    if record["status"] == "ok":
-        try:
-            from loadersim.metrics import RunMetrics
-
-            RunMetrics.from_dict(record.get("metrics"))
-        except (TypeError, ValueError):
-            return False
-        numbers = ("max_e_d", "max_e_theta_deg", "completion")
-        return all(isinstance(record["metrics"][k], (int, float)) for k in numbers)
-    return True
-
 
 class ResultStore:
     """One JSON file per cell under `<folder>/cells/`, written atomically."""
@@ -271,18 +302,20 @@ class ResultStore:
         self.folder = Path(folder) / "cells"
         self.folder.mkdir(parents=True, exist_ok=True)
 
-    def get(self, key: str) -> dict | None:
+    def get(self, key: str) -> CellRecord | None:
+        """The stored record of a cell, or None if there is none or it is unreadable (torn,
+        edited by hand, of another shape): such a cell is run again."""
         path = self.folder / f"{key}.json"
         if not path.is_file():
             return None
         try:
-            record = json.loads(path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError, OSError):
-            return None  # unreadable (torn, or edited by hand): run the cell again
-        return record if _valid_record(record, key) else None
+            record = CellRecord.from_dict(json.loads(path.read_text(encoding="utf-8")))
+        except (ValueError, TypeError, UnicodeDecodeError, OSError):
+            return None
+        return record if record.key == key else None
 
-    def put(self, record: dict) -> None:
-        write_atomic(self.folder / f"{record['key']}.json", json.dumps(record, indent=1, default=float))
+    def put(self, record: CellRecord) -> None:
+        write_atomic(self.folder / f"{record.key}.json", json.dumps(plain(record.as_dict()), indent=1))
 
 
 # ---- executors ----------------------------------------------------------------------------
@@ -307,7 +340,7 @@ def _pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent, initargs=(os.getpid(),))
 
 
-def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[dict], None]) -> None:
+def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[CellRecord], None]) -> None:
     if workers <= 1:
         for cell in todo:
             on_done(run_cell(cell, str(sweep.base_path), sweep.controller))
@@ -332,16 +365,16 @@ def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[
             pending = []
 
 
-def _crashed(cell: Cell, sweep: Sweep, exc: BaseException) -> dict:
-    return {"key": cell.key, "index": cell.index, "values": cell.values, "controller": sweep.controller,
-            "status": "failed", "error": f"worker crashed: {type(exc).__name__}: {exc}", "wall_time": None}
+def _crashed(cell: Cell, sweep: Sweep, exc: BaseException) -> CellRecord:
+    return CellRecord(key=cell.key, index=cell.index, values=cell.values, controller=sweep.controller,
+                      status="failed", error=f"worker crashed: {type(exc).__name__}: {exc}")
 
 
 DASK_CONNECT_TIMEOUT = 8.0  # [s]
 
 
 def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: int,
-              on_done: Callable[[dict], None]) -> None:
+              on_done: Callable[[CellRecord], None]) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed as dask_completed
     except ImportError as exc:
@@ -366,7 +399,7 @@ def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: in
 
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str = "local",
-              scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> list[dict]:
+              scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> list[CellRecord]:
     """Runs every cell not already in the store; returns all records in grid order."""
     if executor not in ("local", "dask"):
         raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
@@ -382,7 +415,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     records = {}
     for c in all_cells:
         old = store.get(c.key)
-        if old is not None and old.get("status") == "ok":
+        if old is not None and old.ok:
             records[c.key] = old
     todo = [c for c in all_cells if c.key not in records]
     say = progress or (lambda msg: None)
@@ -391,14 +424,14 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     done = {"n": 0}
     t0 = time.perf_counter()
 
-    def on_done(record: dict) -> None:
+    def on_done(record: CellRecord) -> None:
         store.put(record)
-        records[record["key"]] = record
+        records[record.key] = record
         done["n"] += 1
-        vals = ", ".join(f"{k}={v}" for k, v in record["values"].items())
+        vals = ", ".join(f"{k}={v}" for k, v in record.values.items())
         elapsed = time.perf_counter() - t0
         eta = elapsed / done["n"] * (len(todo) - done["n"])
-        say(f"[{done['n']:3d}/{len(todo)}] {vals}: {record['status']}  "
+        say(f"[{done['n']:3d}/{len(todo)}] {vals}: {record.status}  "
             f"({elapsed:.0f} s elapsed, ~{eta:.0f} s left)")
 
     if workers is not None and workers < 1:

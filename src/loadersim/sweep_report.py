@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from loadersim.files import write_atomic
-from loadersim.sweep import Sweep
+from loadersim.sweep import CellRecord, Sweep
 
 FIXED_COLUMNS = ("max_e_d_mm", "max_e_theta_deg", "completed", "completion", "lateness_s",
                  "max_e_d_near_position", "max_e_theta_near_position", "rms_e_d_mm",
@@ -18,16 +18,16 @@ FIXED_COLUMNS = ("max_e_d_mm", "max_e_theta_deg", "completed", "completion", "la
                  "constraint_violations", "status", "error", "key")
 
 
-def _row(sweep: Sweep, record: dict) -> list:
-    m = record.get("metrics") or {}
+def _row(sweep: Sweep, record: CellRecord) -> list:
+    m = record.metrics.as_dict() if record.metrics else {}
     st = m.get("solve_time_ms") or {}
-    ok = record["status"] == "ok"
+    ok = record.ok
 
     def num(v, scale=1.0):
         return "" if v is None or not ok else f"{v * scale:.6g}"
 
     completed = "" if not ok else ("yes" if m.get("completed") else "no")
-    return [*(record["values"][a.column] for a in sweep.axes),
+    return [*(record.values[a.column] for a in sweep.axes),
             num(m.get("max_e_d"), 1e3), num(m.get("max_e_theta_deg")), completed,
             num(m.get("completion")), num(m.get("lateness")),
             m.get("max_e_d_near_position", "") if ok else "", m.get("max_e_theta_near_position", "") if ok else "",
@@ -35,10 +35,10 @@ def _row(sweep: Sweep, record: dict) -> list:
             num(m.get("time_to_position_5")),
             num(st.get("median")), num(st.get("p95")), num(st.get("max")),
             m.get("solver_fallbacks", "") if ok else "", m.get("constraint_violation_count", "") if ok else "",
-            record["status"], record.get("error", ""), record["key"]]
+            record.status, record.error, record.key]
 
 
-def write_cells_csv(sweep: Sweep, records: list[dict], folder: Path) -> Path:
+def write_cells_csv(sweep: Sweep, records: list[CellRecord], folder: Path) -> Path:
     """cells.csv: the axis columns (e.g. s1, theta_p3), then max_e_d_mm, max_e_theta_deg, …"""
     text = io.StringIO(newline="")
     writer = csv.writer(text)
@@ -48,19 +48,19 @@ def write_cells_csv(sweep: Sweep, records: list[dict], folder: Path) -> Path:
     return write_atomic(Path(folder) / "cells.csv", text.getvalue())
 
 
-def _grid(sweep: Sweep, records: list[dict], metric: str, scale: float = 1.0) -> np.ndarray:
+def _grid(sweep: Sweep, records: list[CellRecord], metric: str, scale: float = 1.0) -> np.ndarray:
     """(len(axis 0), len(axis 1)) array of a metric, NaN where a cell failed."""
     a0, a1 = sweep.axes[0], sweep.axes[1]
     out = np.full((len(a0.values), len(a1.values)), np.nan)
     for r in records:
-        if r["status"] == "ok":
-            i = a0.values.index(r["values"][a0.column])
-            j = a1.values.index(r["values"][a1.column])
-            out[i, j] = r["metrics"][metric] * scale
+        if r.ok:
+            i = a0.values.index(r.values[a0.column])
+            j = a1.values.index(r.values[a1.column])
+            out[i, j] = getattr(r.metrics, metric) * scale
     return out
 
 
-def summary(sweep: Sweep, records: list[dict]) -> str:
+def summary(sweep: Sweep, records: list[CellRecord]) -> str:
     """A Table-5-like text table (rows: first axis, columns: second axis) and the failures."""
     lines = []
     if len(sweep.axes) == 2:
@@ -74,24 +74,24 @@ def summary(sweep: Sweep, records: list[dict]) -> str:
                             (f"{e_d[i, j]:9.1f} / {e_th[i, j]:5.2f}" + ("" if done[i, j] else "*")).rjust(18)
                             for j in range(len(a1.values)))
             lines.append(f"{v0:>8}" + cells)
-    failed = [r for r in records if r["status"] != "ok"]
-    incomplete = [r for r in records if r["status"] == "ok" and not r["metrics"]["completed"]]
-    late = [r["metrics"]["lateness"] for r in records if r["status"] == "ok" and r["metrics"]["completed"]]
+    failed = [r for r in records if not r.ok]
+    incomplete = [r for r in records if r.ok and not r.metrics.completed]
+    late = [r.metrics.lateness for r in records if r.ok and r.metrics.completed]
     lines.append(f"{len(records) - len(failed)} of {len(records)} cells ok, "
                  f"{len(records) - len(failed) - len(incomplete)} complete"
                  + (f" (lateness median {np.median(late):+.2f} s, max {max(late):+.2f} s)" if late else ""))
     if incomplete:
         lines.append("* incomplete (did not reach position 5 before the timeout; not comparable):")
         for r in incomplete:
-            lines.append(f"  {r['values']}: completion {100 * r['metrics']['completion']:.1f} %")
+            lines.append(f"  {r.values}: completion {100 * r.metrics.completion:.1f} %")
     if failed:
         lines.append("failed:")
     for r in failed:
-        lines.append(f"  {r['values']}: {r['error']}")
+        lines.append(f"  {r.values}: {r.error}")
     return "\n".join(lines)
 
 
-def write_sweep_figures(sweep: Sweep, records: list[dict], folder: Path) -> list[Path]:
+def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path) -> list[Path]:
     """max_errors.png (Figs 15–16: max errors against the first axis, a line per second-axis
     value) and heatmap.png (max displacement error over the grid). Needs a 2-axis grid."""
     if len(sweep.axes) != 2:
