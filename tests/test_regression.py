@@ -69,9 +69,9 @@ def _smoothness(metrics):
 
 @pytest.mark.xfail(strict=True, reason=(
     "the paper's smoothness claim does not hold on our machine. Measured (sum over the three "
-    "inputs, default contouring NMPC): Group 2 total variation NMPC 1.67 vs PID 1.38 m/s, Δu sign "
-    "reversals 23 vs 17; Group 3: 1.76 vs 1.63 m/s, 33 vs 19 (the paper's tracking points: 1.82 vs "
-    "1.38 and 27 vs 17 in Group 2). Our plant is kinematic (stiff servos, no hydraulics), "
+    "inputs, default NMPC): Group 2 total variation NMPC 1.69 vs PID 1.38 m/s, Δu sign reversals "
+    "29 vs 17; Group 3: 1.80 vs 1.63 m/s, 31 vs 19 (the paper's formulation: 1.82 vs 1.38 and 27 vs "
+    "17 in Group 2). Our plant is kinematic (stiff servos, no hydraulics), "
     "so PID on the smooth drive-space reference Φk⁻¹(ξr(t)) does not jitter; a 100-fold Δu weight "
     "still leaves NMPC's total variation above PID's. strict: if this starts to pass, say why."))
 @pytest.mark.parametrize("group", ["group2", "group3"])

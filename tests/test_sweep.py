@@ -13,7 +13,7 @@ import pytest
 from loadersim.exceptions import ScenarioError
 from loadersim.paths import scenarios_dir
 from loadersim.sweep import ResultStore, cells, load_sweep, run_sweep
-from loadersim.sweep_report import write_cells_csv, write_sweep_figures
+from loadersim.sweep_report import summary, write_cells_csv, write_sweep_figures
 
 BASE = scenarios_dir() / "group2.toml"
 
@@ -66,7 +66,34 @@ def test_a_failing_cell_is_recorded_and_the_others_complete(tmp_path):
     assert list(rows[0])[:4] == ["s1", "theta_p3", "max_e_d_mm", "max_e_theta_deg"]
     assert rows[1]["status"] == "failed" and rows[1]["max_e_d_mm"] == ""
     assert float(rows[0]["max_e_d_mm"]) == pytest.approx(ok.metrics.max_e_d * 1e3, rel=1e-5)
-    assert [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")] == ["max_errors.png", "heatmap.png"]
+    # theta_p3 has one value, a fixed setting: one varying axis, so no figure (and none claimed)
+    assert write_sweep_figures(sweep, records, tmp_path / "out") == []
+    assert not (tmp_path / "out" / "heatmap.png").exists()
+
+
+def test_a_two_axis_grid_writes_its_figures(tmp_path):
+    sweep = load_sweep(_sweep_file(tmp_path, SMALL, controller="pid"))
+    records = run_sweep(sweep, tmp_path / "out", workers=1)
+    names = [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")]
+    assert names == ["lines.png", "max_errors.png", "heatmap.png"]
+    assert all((tmp_path / "out" / n).stat().st_size > 10_000 for n in names)
+
+
+def test_several_bases_and_skipped_cells(tmp_path):
+    path = tmp_path / "hz.toml"
+    path.write_text('base = ["group2", "group3"]\ncontroller = "nmpc"\nskip_invalid = true\n[grid]\n'
+                    '"controllers.nmpc.n_p" = [2, 4]\n"controllers.nmpc.n_c" = [1, 3]\n')
+    sweep = load_sweep(path)
+    assert [a.key for a in sweep.axes] == ["scenario", "controllers.nmpc.n_p", "controllers.nmpc.n_c"]
+    records = run_sweep(sweep, tmp_path / "out", workers=1)
+    assert [r.status for r in records] == ["ok", "skipped", "ok", "ok"] * 2  # n_c 3 > n_p 2 skipped
+    assert "1 <= n_c <= n_p" in records[1].error
+    assert {r.values["scenario"] for r in records} == {"group2", "group3"}
+    g3 = [r for r in records if r.values["scenario"] == "group3" and r.ok]
+    assert g3[0].metrics.nominal_time_to_position_5 != records[0].metrics.nominal_time_to_position_5
+    text = summary(sweep, records)
+    assert "[group2] max |e_d| [mm]" in text and "[group3] lateness [s]" in text and "skipped" in text
+    assert [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")] == ["lines.png"]
 
 
 def test_an_interrupted_sweep_resumes(tmp_path):

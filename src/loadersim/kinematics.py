@@ -36,6 +36,7 @@ NUMPY = Ops(np.sqrt, np.sin, np.cos, np.arctan2, np.arcsin)
 CASADI = Ops(ca.sqrt, ca.sin, ca.cos, ca.atan2, ca.asin)
 
 Point = tuple[Any, Any]
+SAFE_H2 = 1e-10  # [m²] floor of a triangle's squared height in the CasADi map (finite slope)
 
 
 def _rotate(ops: Ops, angle, p: Point) -> Point:
@@ -105,7 +106,9 @@ def _intersect(ops: Ops, name: str, c1: Point, r1, c2: Point, r2, side: int, log
     a = (r1 * r1 - r2 * r2 + d2) / (2 * d)
     h2 = r1 * r1 - a * a
     log.append(_Triangle(name, d, r1, r2, h2))
-    h = ops.sqrt(h2 * (h2 > 0)) if ops is NUMPY else ops.sqrt(h2)
+    # Past the assembly limit (h2 < 0) the map continues at the limit (h = 0) instead of giving
+    # NaN: a long prediction may run outside the workspace and its Gauss–Newton step must stay finite.
+    h = ops.sqrt(h2 * (h2 > 0)) if ops is NUMPY else ops.sqrt(ca.fmax(h2, SAFE_H2))
     ex, ey = dx / d, dy / d
     return (c1[0] + a * ex - side * h * ey, c1[1] + a * ey + side * h * ex)
 
@@ -184,6 +187,7 @@ class Kinematics:
         inv = self.inverse_expr(xi)
         self._jacobian = ca.Function("J", [q], [ca.jacobian(fwd, q)])  # Eq. 16, velocity level
         self._inverse_jacobian = ca.Function("Jinv", [xi], [ca.jacobian(inv, xi)])
+        self._jacobian_maps: dict[int, ca.Function] = {}
 
     # ---- symbolic -------------------------------------------------------------------------
     def forward_expr(self, q) -> ca.SX:
@@ -253,6 +257,15 @@ class Kinematics:
     def jacobian(self, q) -> np.ndarray:
         """∂ξ/∂q at q, shape (3, 3) (Eq. 16 at velocity level)."""
         return np.array(self._jacobian(np.asarray(q, dtype=float)))
+
+    def jacobians(self, q) -> np.ndarray:
+        """∂ξ/∂q at each column of q (3, n), shape (n, 3, 3), in one CasADi call."""
+        q = np.asarray(q, dtype=float)
+        n = q.shape[1]
+        mapped = self._jacobian_maps.get(n)
+        if mapped is None:
+            mapped = self._jacobian_maps[n] = self._jacobian.map(n)
+        return np.array(mapped(q)).reshape(3, n, 3).transpose(1, 0, 2)
 
     def forward_velocity(self, q, q_dot) -> np.ndarray:
         """Tip velocity ξ̇ = J(q) q̇ [m/s, m/s, rad/s]."""

@@ -54,7 +54,8 @@ class RunMetrics:
         steps_at_a_stop: control steps with a stroke end or bucket stop engaged.
         wall_time_s: the run's wall-clock time [s].
         solve_time_ms: median, p95 and max of the controller's solve time [ms], if it reports one.
-        solver_status, solver_fallbacks: counts of the controller's solver statuses, if reported.
+        solver_status, solver_fallbacks: counts of the controller's solver statuses, if reported;
+            fallbacks count the steps without a new plan ("fallback" and "braking").
     """
 
     max_e_d: float
@@ -175,7 +176,7 @@ def compute_metrics(trajectory: Trajectory, t: np.ndarray, xi: np.ndarray, u: np
     if "status" in diagnostics:
         names, counts = np.unique(np.asarray(diagnostics["status"]).astype(str), return_counts=True)
         status = {str(n): int(c) for n, c in zip(names, counts)}
-        fallbacks = status.get("fallback", 0)
+        fallbacks = status.get("fallback", 0) + status.get("braking", 0)
     return RunMetrics(
         max_e_d=float(e_d[i_d]), max_e_d_t=float(t[i_d]),
         max_e_d_near_position=trajectory.nearest_position(arc[i_d]),

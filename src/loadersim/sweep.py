@@ -1,10 +1,12 @@
-"""Sweeps: one base scenario, a grid over any of its settings, one stored result per cell.
+"""Sweeps: base scenarios, a grid over any of their settings, one stored result per cell.
 
 A sweep file::
 
     name = "sweep_table4"
-    base = "group2.toml"              # resolved against the sweep file
+    base = "group2.toml"              # resolved against the sweep file, or a bundled name;
+                                      # a list of them adds a first axis "scenario"
     controller = "nmpc"
+    skip_invalid = false              # true: cells whose settings are rejected are skipped
     [grid]
     "trajectory.s1" = { start = 0.4, stop = 1.4, step = 0.1 }   # or a list of values
     "trajectory.theta_p3_deg" = [10, 20, 30, 40]
@@ -42,7 +44,9 @@ from loadersim.scenario import (SimulationSettings, coerce_setting, read_toml, r
                                 scenario_from_table)
 from loadersim.trajectory import TrajectorySettings
 
-SWEEP_KEYS = ("name", "description", "base", "controller", "grid")
+SWEEP_KEYS = ("name", "description", "base", "controller", "grid", "skip_invalid")
+SCENARIO_AXIS = "scenario"
+"""The axis a list of base scenarios makes (its values: the scenarios' names)."""
 
 
 @dataclass(frozen=True)
@@ -60,15 +64,36 @@ class Axis:
 
 
 @dataclass(frozen=True)
-class Sweep:
-    """A parsed sweep file."""
+class Base:
+    """A base scenario of a sweep: its name, file and parsed table."""
 
     name: str
-    base_path: Path
-    base_table: dict
+    path: Path
+    table: dict
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed sweep file. With several bases, the first axis is `scenario` (their names).
+
+    Attributes:
+        skip_invalid: cells whose settings are rejected (e.g. n_c > n_p) are skipped, not failed.
+    """
+
+    name: str
+    bases: tuple[Base, ...]
     controller: str
     axes: tuple[Axis, ...]
     description: str = ""
+    skip_invalid: bool = False
+
+    @property
+    def base_path(self) -> Path:
+        return self.bases[0].path
+
+    @property
+    def base_table(self) -> dict:
+        return self.bases[0].table
 
     @property
     def size(self) -> int:
@@ -77,12 +102,15 @@ class Sweep:
 
 @dataclass(frozen=True)
 class Cell:
-    """One point of the grid: its axis values, the full scenario table and its key."""
+    """One point of the grid: its axis values, the full scenario table and its key; `skip` says
+    why a cell is not run (skip_invalid), empty otherwise."""
 
     index: int
     values: dict
     table: dict
     key: str
+    base_path: Path
+    skip: str = ""
 
 
 def _allowed_axes(controller: str) -> dict[str, str]:
@@ -136,16 +164,26 @@ def load_sweep(path: str | Path) -> Sweep:
     for key in ("base", "grid"):
         if key not in table:
             raise ScenarioError(f"{path}: missing key '{key}'")
-    if not isinstance(table["base"], str):
-        raise ScenarioError(f"{path}: base must be a scenario file or bundled name, got {brief(table['base'])}")
-    base = Path(table["base"])
-    beside = base if base.is_absolute() else path.parent / base
-    base_path = resolve_scenario_path(beside if beside.is_file() else table["base"])  # or bundled
-    base_table = read_toml(base_path)
-    try:  # a typo in the base would fail every cell the same way: fail once, now
-        scenario_from_table(base_table, base_path)
-    except LoaderSimError as exc:
-        raise ScenarioError(f"{path}: base scenario: {exc}") from exc
+    names = table["base"] if isinstance(table["base"], list) else [table["base"]]
+    if not names or not all(isinstance(n, str) for n in names) or len(set(names)) != len(names):
+        raise ScenarioError(f"{path}: base must be a scenario file or bundled name, or a list of "
+                            f"distinct ones, got {brief(table['base'])}")
+    bases = []
+    for name in names:
+        base = Path(name)
+        beside = base if base.is_absolute() else path.parent / base
+        base_path = resolve_scenario_path(beside if beside.is_file() else name)  # or bundled
+        base_table = read_toml(base_path)
+        try:  # a typo in the base would fail every cell the same way: fail once, now
+            scenario = scenario_from_table(base_table, base_path)
+        except LoaderSimError as exc:
+            raise ScenarioError(f"{path}: base scenario: {exc}") from exc
+        bases.append(Base(scenario.name, base_path, base_table))
+    if len({b.name for b in bases}) != len(bases):
+        raise ScenarioError(f"{path}: base scenarios need distinct names, got {[b.name for b in bases]}")
+    skip_invalid = table.get("skip_invalid", False)
+    if not isinstance(skip_invalid, bool):
+        raise ScenarioError(f"{path}: skip_invalid must be true or false, got {brief(skip_invalid)}")
     controller = table.get("controller", "nmpc")
     if not isinstance(controller, str):
         raise ScenarioError(f"{path}: controller must be a name, got {brief(controller)}")
@@ -157,7 +195,7 @@ def load_sweep(path: str | Path) -> Sweep:
     if not isinstance(grid, dict) or not grid:
         raise ScenarioError(f"{path}: [grid] is empty: name at least one axis, e.g. \"trajectory.s1\"")
     allowed = _allowed_axes(controller)
-    axes = []
+    axes = [Axis(SCENARIO_AXIS, tuple(b.name for b in bases))] if len(bases) > 1 else []
     for key, spec in grid.items():
         if key not in allowed:
             raise ScenarioError(f"{path}: [grid] unknown axis {key!r}; allowed: {list(allowed)}")
@@ -168,8 +206,8 @@ def load_sweep(path: str | Path) -> Sweep:
         axes.append(Axis(key, values))
     if math.prod(len(a.values) for a in axes) > MAX_CELLS:
         raise ScenarioError(f"{path}: the grid has more than {MAX_CELLS} cells")
-    return Sweep(name=table.get("name", path.stem), base_path=base_path, base_table=base_table,
-                 controller=controller, axes=tuple(axes), description=table.get("description", ""))
+    return Sweep(name=table.get("name", path.stem), bases=tuple(bases), controller=controller,
+                 axes=tuple(axes), description=table.get("description", ""), skip_invalid=skip_invalid)
 
 
 def _model_digest(table: dict, base_path: Path) -> str:
@@ -183,13 +221,19 @@ def _model_digest(table: dict, base_path: Path) -> str:
 def cells(sweep: Sweep) -> list[Cell]:
     """Every cell of the grid with its full scenario table and the hash key of its settings."""
     out = []
-    digest = _model_digest(sweep.base_table, sweep.base_path)
+    digests = {b.name: _model_digest(b.table, b.path) for b in sweep.bases}
+    by_name = {b.name: b for b in sweep.bases}
     for index, combo in enumerate(product(*(a.values for a in sweep.axes))):
-        table = copy.deepcopy(sweep.base_table)
+        picked = dict(zip((a.key for a in sweep.axes), combo)).get(SCENARIO_AXIS, sweep.bases[0].name)
+        base = by_name[picked]
+        table = copy.deepcopy(base.table)
         table.setdefault("controllers", {})["run"] = [sweep.controller]
         table.pop("paper", None)
         values = {}
         for axis, value in zip(sweep.axes, combo):
+            if axis.key == SCENARIO_AXIS:
+                values[axis.column] = value
+                continue
             node = table
             *parents, leaf = axis.key.split(".")
             for part in parents:
@@ -198,9 +242,15 @@ def cells(sweep: Sweep) -> list[Cell]:
             values[axis.column] = value
         table["name"] = f"{sweep.name}[{index}]"
         identity = {"settings": {k: v for k, v in table.items() if k not in ("name", "description")},
-                    "model_sha256": digest, "loadersim": __version__}
+                    "model_sha256": digests[base.name], "loadersim": __version__}
         key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
-        out.append(Cell(index, values, table, key))
+        skip = ""
+        if sweep.skip_invalid:
+            try:
+                scenario_from_table(table, base.path)
+            except ScenarioError as exc:
+                skip = str(exc).split(": ", 1)[-1]
+        out.append(Cell(index, values, table, key, base.path, skip))
     return out
 
 
@@ -224,7 +274,8 @@ class CellRecord:
 
     Attributes:
         values: the cell's axis values by column name (e.g. {"s1": 0.9, "theta_p3": 20.0}).
-        status: "ok" (the run happened: complete or not, see metrics.completed) or "failed".
+        status: "ok" (the run happened: complete or not, see metrics.completed), "failed", or
+            "skipped" (settings rejected, with skip_invalid; error says why).
         metrics: the run's metrics when ok; error: why it failed otherwise.
         worker: process id that ran it; reused_solver: whether that worker had built the
             controller for an earlier cell; wall_time: seconds the cell took (None if crashed).
@@ -253,7 +304,7 @@ class CellRecord:
     @classmethod
     def from_dict(cls, d) -> "CellRecord":
         """A record from its JSON form; ValueError for anything run_cell did not write."""
-        if not isinstance(d, dict) or d.get("status") not in ("ok", "failed"):
+        if not isinstance(d, dict) or d.get("status") not in ("ok", "failed", "skipped"):
             raise ValueError("not a cell record")
         fields = {f.name for f in dataclasses.fields(cls)}
         if set(d) - fields or not isinstance(d.get("values"), dict) or not isinstance(d.get("key"), str):
@@ -343,12 +394,12 @@ def _pool(workers: int) -> ProcessPoolExecutor:
 def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[CellRecord], None]) -> None:
     if workers <= 1:
         for cell in todo:
-            on_done(run_cell(cell, str(sweep.base_path), sweep.controller))
+            on_done(run_cell(cell, str(cell.base_path), sweep.controller))
         return
     pending = list(todo)
     while pending:
         with _pool(workers) as pool:
-            futures = {pool.submit(run_cell, c, str(sweep.base_path), sweep.controller): c for c in pending}
+            futures = {pool.submit(run_cell, c, str(c.base_path), sweep.controller): c for c in pending}
             pending = []
             for fut in as_completed(futures):
                 try:
@@ -359,7 +410,7 @@ def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[
             for cell in pending:
                 with _pool(1) as solo:
                     try:
-                        on_done(solo.submit(run_cell, cell, str(sweep.base_path), sweep.controller).result())
+                        on_done(solo.submit(run_cell, cell, str(cell.base_path), sweep.controller).result())
                     except BrokenProcessPool as exc:
                         on_done(_crashed(cell, sweep, exc))
             pending = []
@@ -389,7 +440,7 @@ def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: in
         raise ScenarioError(f"cannot reach the Dask scheduler {scheduler!r} within "
                             f"{DASK_CONNECT_TIMEOUT:.0f} s: {exc}") from exc
     with client:
-        futures = {client.submit(run_cell, c, str(sweep.base_path), sweep.controller, pure=False): c
+        futures = {client.submit(run_cell, c, str(c.base_path), sweep.controller, pure=False): c
                    for c in todo}
         for fut in dask_completed(futures):
             try:
@@ -408,19 +459,24 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     from loadersim.outputs import write_manifest
 
     write_manifest(out, kind="sweep", name=sweep.name, description=sweep.description,
-                   base=str(sweep.base_path), controller=sweep.controller,
-                   model_sha256=_model_digest(sweep.base_table, sweep.base_path),
+                   bases={b.name: str(b.path) for b in sweep.bases}, controller=sweep.controller,
+                   model_sha256={b.name: _model_digest(b.table, b.path) for b in sweep.bases},
                    axes={a.key: list(a.values) for a in sweep.axes}, cells=len(all_cells),
                    executor=executor, scheduler=scheduler)
     records = {}
     for c in all_cells:
+        if c.skip:
+            records[c.key] = CellRecord(key=c.key, index=c.index, values=c.values, controller=sweep.controller,
+                                        status="skipped", error=c.skip)
+            continue
         old = store.get(c.key)
         if old is not None and old.ok:
             records[c.key] = old
     todo = [c for c in all_cells if c.key not in records]
+    skipped = sum(1 for c in all_cells if c.skip)
     say = progress or (lambda msg: None)
-    say(f"{sweep.name}: {len(all_cells)} cells, {len(all_cells) - len(todo)} already done, "
-        f"{len(todo)} to run")
+    say(f"{sweep.name}: {len(all_cells)} cells, {len(all_cells) - len(todo) - skipped} already done, "
+        + (f"{skipped} skipped (settings rejected), " if skipped else "") + f"{len(todo)} to run")
     done = {"n": 0}
     t0 = time.perf_counter()
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from loadersim.files import write_atomic
-from loadersim.sweep import CellRecord, Sweep
+from loadersim.sweep import SCENARIO_AXIS, CellRecord, Sweep
 
 FIXED_COLUMNS = ("max_e_d_mm", "max_e_theta_deg", "completed", "completion", "lateness_s",
                  "max_e_d_near_position", "max_e_theta_near_position", "rms_e_d_mm",
@@ -48,38 +48,77 @@ def write_cells_csv(sweep: Sweep, records: list[CellRecord], folder: Path) -> Pa
     return write_atomic(Path(folder) / "cells.csv", text.getvalue())
 
 
-def _grid(sweep: Sweep, records: list[CellRecord], metric: str, scale: float = 1.0) -> np.ndarray:
-    """(len(axis 0), len(axis 1)) array of a metric, NaN where a cell failed."""
-    a0, a1 = sweep.axes[0], sweep.axes[1]
+def grid_axes(sweep: Sweep) -> list:
+    """The axes that vary a setting (not the scenario axis; a one-value axis is a fixed
+    setting), in file order."""
+    return [a for a in sweep.axes if a.key != SCENARIO_AXIS and len(a.values) > 1]
+
+
+def scenarios(sweep: Sweep) -> list[str | None]:
+    """The scenario names to split a report by; [None] for a single base."""
+    axis = next((a for a in sweep.axes if a.key == SCENARIO_AXIS), None)
+    return list(axis.values) if axis else [None]
+
+
+def _grid(sweep: Sweep, records: list[CellRecord], metric: str, scale: float = 1.0,
+          scenario: str | None = None) -> np.ndarray:
+    """(len(axis 0), len(axis 1)) array of a metric over the two grid axes, NaN where a cell
+    failed or was skipped (one scenario's cells if `scenario`)."""
+    a0, a1 = grid_axes(sweep)[:2]
     out = np.full((len(a0.values), len(a1.values)), np.nan)
     for r in records:
-        if r.ok:
+        if r.ok and (scenario is None or r.values.get(SCENARIO_AXIS) == scenario):
+            value = getattr(r.metrics, metric)
+            if isinstance(value, dict):  # solve_time_ms: its median
+                value = value.get("median")
             i = a0.values.index(r.values[a0.column])
             j = a1.values.index(r.values[a1.column])
-            out[i, j] = getattr(r.metrics, metric) * scale
+            out[i, j] = np.nan if value is None else float(value) * scale
     return out
 
 
+def _table(sweep: Sweep, records, first: tuple, second: tuple, scenario) -> list[str]:
+    """A text grid of two metrics, rows the first grid axis, columns the second."""
+    a0, a1 = grid_axes(sweep)[:2]
+    (m1, s1, f1, label1), (m2, s2, f2, label2) = first, second
+    g1, g2 = _grid(sweep, records, m1, s1, scenario), _grid(sweep, records, m2, s2, scenario)
+    done = _grid(sweep, records, "completed", 1.0, scenario)
+    status = {(r.values[a0.column], r.values[a1.column]): r.status for r in records
+              if scenario is None or r.values.get(SCENARIO_AXIS) == scenario}
+    title = f"{label1} / {label2}; rows {a0.column}, columns {a1.column}"
+    lines = [(f"[{scenario}] " if scenario else "") + title,
+             f"{a0.column:>8s}" + "".join(f"{f'{a1.column}={v}':>18s}" for v in a1.values)]
+    for i, v0 in enumerate(a0.values):
+        cells = []
+        for j, v1 in enumerate(a1.values):
+            if np.isnan(g1[i, j]):  # a failed or skipped cell, or a metric the run has not
+                state = status.get((v0, v1), "failed")
+                cells.append(f"{'never' if state == 'ok' else state:>18s}")
+            else:
+                text = f"{g1[i, j]:{f1}} / " + ("-" if np.isnan(g2[i, j]) else f"{g2[i, j]:{f2}}")
+                cells.append((text + ("" if done[i, j] else "*")).rjust(18))
+        lines.append(f"{v0:>8}" + "".join(cells))
+    return lines
+
+
 def summary(sweep: Sweep, records: list[CellRecord]) -> str:
-    """A Table-5-like text table (rows: first axis, columns: second axis) and the failures."""
+    """Table-5-like text grids per scenario (max errors; lateness and solve time), then the
+    incomplete, skipped and failed cells."""
     lines = []
-    if len(sweep.axes) == 2:
-        a0, a1 = sweep.axes
-        e_d, e_th = _grid(sweep, records, "max_e_d", 1e3), _grid(sweep, records, "max_e_theta_deg")
-        lines.append(f"max |e_d| [mm] / max |e_theta| [deg]; rows {a0.column}, columns {a1.column}")
-        lines.append(f"{a0.column:>8s}" + "".join(f"{f'{a1.column}={v}':>18s}" for v in a1.values))
-        done = _grid(sweep, records, "completed")
-        for i, v0 in enumerate(a0.values):
-            cells = "".join(f"{'failed':>18s}" if np.isnan(e_d[i, j]) else
-                            (f"{e_d[i, j]:9.1f} / {e_th[i, j]:5.2f}" + ("" if done[i, j] else "*")).rjust(18)
-                            for j in range(len(a1.values)))
-            lines.append(f"{v0:>8}" + cells)
-    failed = [r for r in records if not r.ok]
-    incomplete = [r for r in records if r.ok and not r.metrics.completed]
-    late = [r.metrics.lateness for r in records if r.ok and r.metrics.completed]
-    lines.append(f"{len(records) - len(failed)} of {len(records)} cells ok, "
-                 f"{len(records) - len(failed) - len(incomplete)} complete"
-                 + (f" (lateness median {np.median(late):+.2f} s, max {max(late):+.2f} s)" if late else ""))
+    if len(grid_axes(sweep)) == 2:
+        for scenario in scenarios(sweep):
+            lines += _table(sweep, records, ("max_e_d", 1e3, "9.1f", "max |e_d| [mm]"),
+                            ("max_e_theta_deg", 1.0, "5.2f", "max |e_theta| [deg]"), scenario)
+            lines += _table(sweep, records, ("lateness", 1.0, "+8.2f", "lateness [s]"),
+                            ("solve_time_ms", 1.0, "6.3f", "solve median [ms]"), scenario)
+    ran = [r for r in records if r.status != "skipped"]
+    failed = [r for r in ran if not r.ok]
+    incomplete = [r for r in ran if r.ok and not r.metrics.completed]
+    late = [r.metrics.lateness for r in ran if r.ok and r.metrics.completed]
+    lines.append(f"{len(ran) - len(failed)} of {len(ran)} cells ok, "
+                 f"{len(ran) - len(failed) - len(incomplete)} complete"
+                 + (f" (lateness median {np.median(late):+.2f} s, max {max(late):+.2f} s)" if late else "")
+                 + (f"; {len(records) - len(ran)} skipped (settings rejected)" if len(ran) < len(records) else ""))
     if incomplete:
         lines.append("* incomplete (did not reach position 5 before the timeout; not comparable):")
         for r in incomplete:
@@ -92,21 +131,26 @@ def summary(sweep: Sweep, records: list[CellRecord]) -> str:
 
 
 def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path) -> list[Path]:
-    """max_errors.png (Figs 15–16: max errors against the first axis, a line per second-axis
-    value) and heatmap.png (max displacement error over the grid). Needs a 2-axis grid."""
-    if len(sweep.axes) != 2:
+    """For a grid of two setting axes: lines.png (max e_d, lateness and solve time against the
+    first axis, a line per value of the second, a column per scenario); with one scenario also
+    max_errors.png (Figs 15–16: max errors against the first axis) and heatmap.png (max e_d
+    over the grid). Returns the files written."""
+    if len(grid_axes(sweep)) != 2:
         return []
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    a0, a1 = sweep.axes
+    a0, a1 = grid_axes(sweep)
+    written = [_lines_figure(sweep, records, Path(folder) / "lines.png", plt)]
+    if scenarios(sweep) != [None]:
+        return written
     e_d, e_th = _grid(sweep, records, "max_e_d", 1e3), _grid(sweep, records, "max_e_theta_deg")
     done = _grid(sweep, records, "completed")
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 7), dpi=100, sharex=True)
     for j, v in enumerate(a1.values):
-        line, = ax1.plot(a0.values, e_d[:, j], "o-", label=f"{a1.column} = {v}")
+        ax1.plot(a0.values, e_d[:, j], "o-", label=f"{a1.column} = {v}")
         ax2.plot(a0.values, e_th[:, j], "o-", label=f"{a1.column} = {v}")
         late = done[:, j] == 0  # incomplete cells: hollow red rings, not comparable
         for ax, values in ((ax1, e_d), (ax2, e_th)):
@@ -137,4 +181,45 @@ def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path) -
     heat_path = Path(folder) / "heatmap.png"
     fig.savefig(heat_path)
     plt.close(fig)
-    return [lines_path, heat_path]
+    return [*written, lines_path, heat_path]
+
+
+def _lines_figure(sweep: Sweep, records, path: Path, plt) -> Path:
+    a0, a1 = grid_axes(sweep)
+    names = scenarios(sweep)
+    rows = (("max_e_d", 1e3, "max |e_d| [mm]"), ("lateness", 1.0, "lateness [s]"),
+            ("solve_time_ms", 1.0, "solve time median [ms]"))
+    fig, axes = plt.subplots(len(rows), len(names), figsize=(4.5 * len(names) + 1, 8), dpi=100,
+                             sharex=True, squeeze=False)
+    numeric = all(isinstance(v, (int, float)) for v in a0.values)
+    x = np.asarray(a0.values, float) if numeric else np.arange(len(a0.values))
+    for c, scenario in enumerate(names):
+        done = _grid(sweep, records, "completed", 1.0, scenario)
+        for r, (metric, scale, label) in enumerate(rows):
+            ax = axes[r][c]
+            grid = _grid(sweep, records, metric, scale, scenario)
+            for j, v in enumerate(a1.values):
+                ax.plot(x, grid[:, j], "o-", label=f"{a1.column} = {v}")
+                late = done[:, j] == 0
+                ax.plot(x[late], grid[late, j], "o", ms=11, mfc="none", mec="r")
+            if numeric and x.min() > 0 and x.max() / x.min() >= 10:
+                ax.set_xscale("log")
+                ax.minorticks_off()
+                ax.set_xticks(x, [str(v) for v in a0.values])
+            elif not numeric:
+                ax.set_xticks(x, [str(v) for v in a0.values])
+            if metric == "solve_time_ms":
+                ax.set_yscale("log")
+            ax.set(ylabel=label)
+            ax.grid(alpha=0.3)
+            if r == 0:
+                ax.set_title(scenario or sweep.name)
+            if r == len(rows) - 1:
+                ax.set_xlabel(a0.column)
+        axes[0][c].plot([], [], "o", ms=11, mfc="none", mec="r", label="incomplete run")
+        axes[0][c].legend(fontsize="small")
+    fig.suptitle(f"{sweep.name}: per cell, against {a0.column}, a line per {a1.column}")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -13,10 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim.controllers.base import Command, Controller
-from loadersim.controllers.nmpc_problem import TRACKING_MODES, NMPCProblem, ProblemShape
+from loadersim.controllers.feedforward import path_inputs
+from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape
 from loadersim.exceptions import SettingsError, brief
 
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
+MAX_FALLBACKS_IN_A_ROW = 5
+"""After this many failed solves in a row the NMPC stops replaying its old plan and brakes
+toward zero within the rate limits (status "braking"), instead of driving on blind."""
 FEASIBILITY_TOLERANCE = 1e-5
 """A QP answer outside a hard bound by more than this [m/s] counts as a failure. DAQP meets
 bounds to about 1e-6; the applied command is clipped to the bounds exactly afterwards."""
@@ -55,6 +59,11 @@ class NMPCSettings:
         progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
             the reference moves on at least this fast whatever the tip does, so the NMPC cannot
             stall; 0.5 matches the default timeout (twice the nominal time).
+        tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
+            the last move plus the change of the inputs that follow the path as well as Eq. 19
+            allows (`controllers.feedforward`), so the prediction turns where the path turns;
+            "held": the last move held to Np, the paper's move blocking, with which a longer
+            horizon tracks worse (docs/nmpc.md).
     """
 
     n_p: int = 10
@@ -65,6 +74,7 @@ class NMPCSettings:
     gn_iterations: int = 2
     solver: str = "auto"
     tracking: str = "contouring"
+    tail: str = "feedforward"
     q_v: float = 1e3
     progress_max: float = 2.0
     progress_min: float = 0.5
@@ -83,6 +93,8 @@ class NMPCSettings:
             raise SettingsError(f"NMPC gn_iterations must be an integer >= 1, got {self.gn_iterations}")
         if self.solver not in SOLVERS:
             raise SettingsError(f"NMPC solver {self.solver!r} unknown; choose one of {SOLVERS}")
+        if self.tail not in TAILS:
+            raise SettingsError(f"NMPC tail {self.tail!r} unknown; choose one of {TAILS}")
         if self.tracking not in TRACKING_MODES:
             raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
         if not 0 < self.q_v < float("inf"):
@@ -92,11 +104,14 @@ class NMPCSettings:
                                 f"of v_r), got {self.progress_min} and {self.progress_max}")
 
 
-def predicted_drive(q0, plan, n_p: int, n_c: int, period: float) -> np.ndarray:
+def predicted_drive(q0, plan, schedule, period: float, shape=None) -> np.ndarray:
     """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, …) predicts from q0
-    (Eq. 22, inputs held after Nc), shape (3, Np) [m]."""
+    (Eq. 22, move `schedule[k]` plus `shape[k]` at step k, see `ProblemShape.schedule` and
+    `NMPC._tail_shape`), shape (3, Np) [m]."""
+    schedule = np.asarray(schedule)
+    n_c = int(schedule.max()) + 1
     u = np.asarray(plan)[:3 * n_c].reshape(n_c, 3)
-    steps = u[np.minimum(np.arange(n_p), n_c - 1)]
+    steps = u[schedule] + (0.0 if shape is None else np.asarray(shape))
     return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
 
 
@@ -130,6 +145,7 @@ class NMPC(Controller):
         self._plan: np.ndarray | None = None  # z of the previous step
         self._progress: float | None = None  # contouring: the path progress s_0 [m]
         self.fallbacks = 0
+        self._failed_in_a_row = 0
         self.last_params: np.ndarray | None = None
 
     def _solve_fast(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
@@ -160,6 +176,34 @@ class NMPC(Controller):
         worst = max((lo - z).max(), (z - hi).max(), (du_min - du).max(), (du - du_max).max())
         return bool(np.isfinite(z).all() and worst <= FEASIBILITY_TOLERANCE)
 
+    def _tail_shape(self, trajectory, s0: float, speeds: np.ndarray) -> np.ndarray | None:
+        """How each predicted step's input differs from its move's first step, (Np, 3) [m/s];
+        None for held inputs.
+
+        "feedforward": the inputs that follow the path as well as Eq. 19 allows along the
+        expected progress s0 + T·Σ speeds (`feedforward.path_inputs`), so a move held to the
+        end of the horizon still turns where the path turns instead of flying straight on,
+        which made longer horizons track worse (docs/nmpc.md).
+        """
+        if self.settings.tail == "held":
+            return None
+        T = self.context.period
+        arcs = s0 + T * np.concatenate([[0.0], np.cumsum(speeds)])
+        inputs = path_inputs(self.context.kinematics, trajectory, arcs, T, self.settings.q1, self._bounds)
+        if inputs is None:
+            return None
+        schedule = self.problem.shape.schedule
+        starts = np.array([schedule.index(i) for i in schedule])  # each step's move's first step
+        return inputs - inputs[starts]
+
+    def _expected_speeds(self, z0: np.ndarray, v_ref: float) -> np.ndarray:
+        """Progress speed at each prediction step [m/s]: the warm start's in contouring, v_r
+        with the paper's tracking points."""
+        shape = self.problem.shape
+        if not shape.contouring:
+            return np.full(shape.n_p, v_ref)
+        return z0[shape.n_u:shape.n_u + shape.n_v][list(shape.schedule)]
+
     def _start_of_horizon(self, measurement, trajectory) -> float:
         """s_0 [m]: the nearest path point to the tip (Eqs. 25–26), or in contouring the
         controller's own progress, which only moves forward."""
@@ -174,22 +218,30 @@ class NMPC(Controller):
         trajectory = reference.trajectory
         v_ref = trajectory.settings.speed
         s0 = self._start_of_horizon(measurement, trajectory)
-        p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
-                                trajectory.at_arc(0.0), trajectory.segment_table(), self._bounds)
         z0 = self._shifted(previous, v_ref)
+        tail = self._tail_shape(trajectory, s0, self._expected_speeds(z0, v_ref))
+        p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
+                                trajectory.at_arc(0.0), trajectory.segment_table(), self._bounds, tail)
         start = time.perf_counter()
         z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
         status = "ok"
-        if not self._feasible(z, previous, p):
+        if not (self._feasible(z, previous, p) and np.isfinite(cost)):
             z, status = z0, "fallback"  # the shifted plan satisfies every hard bound
-            cost = float(self.problem.cost(z, p))
             self.fallbacks += 1
+            self._failed_in_a_row += 1
+            if self._failed_in_a_row > MAX_FALLBACKS_IN_A_ROW:  # no plan for a while: slow down
+                u_brake = self.context.constraints.apply(np.zeros(3), previous, T)
+                z = np.concatenate([np.tile(u_brake, s.n_c), z0[self.problem.shape.n_u:]])
+                status = "braking"
+            cost = float(self.problem.cost(z, p))
+        else:
+            self._failed_in_a_row = 0
         self._plan = z
         self.last_params = p
         shape = self.problem.shape
         predicted = self.context.kinematics.forward(
-            predicted_drive(measurement.q, z, s.n_p, s.n_c, T), check=False)[:2].T  # (Np, 2) [m]
+            predicted_drive(measurement.q, z, shape.schedule, T, tail), check=False)[:2].T  # (Np, 2) [m]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
                        "cost": cost, "progress": s0, "plan": z.copy(), "predicted_tip": predicted}
         if shape.contouring:

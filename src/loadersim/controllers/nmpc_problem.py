@@ -39,6 +39,9 @@ BIG = 1e6
 """Stand-in for an infinite bound in the QP, in the bound's unit ([m/s] for inputs, [m] for the
 strokes and ε): DAQP and the generated C dislike inf."""
 TRACKING_MODES = ("contouring", "paper")
+TAILS = ("feedforward", "held")
+
+
 SEGMENTS = 5  # the dig path's segments 0→1 … 4→5
 
 
@@ -50,6 +53,12 @@ class ProblemShape:
     n_c: int
     period: float
     contouring: bool = False
+
+    @property
+    def schedule(self) -> tuple[int, ...]:
+        """The move applied at each prediction step: moves 0 … Nc−1 at steps 0 … Nc−1, the
+        last one to the end of the horizon (plus the tail shape, a parameter)."""
+        return tuple(min(k, self.n_c - 1) for k in range(self.n_p))
 
     @property
     def n_u(self) -> int:
@@ -64,23 +73,23 @@ class ProblemShape:
         return self.n_u + self.n_v + 1
 
 
-PARAMETER_BLOCKS = (("q0", 3), ("u_prev", 3), ("s0", 1), ("v_ref", 1), ("v_min", 1), ("v_max", 1), ("xi0", 3),
-                    ("path", 5 * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3))
-"""The parameter vector's named blocks, in order: state q0 [m], previous command [m/s], progress
-s_0 [m], nominal, smallest and largest progress speed [m/s], the pose at position 0 and the path table
-(`Trajectory.segment_table`, row-major), then the Eq. 19 bounds [m/s]."""
+def parameter_blocks(n_p: int) -> tuple[tuple[str, int], ...]:
+    """The parameter vector's named blocks, in order: state q0 [m], previous command [m/s],
+    progress s_0 [m], nominal, smallest and largest progress speed [m/s], the pose at position 0
+    and the path table (`Trajectory.segment_table`, row-major), the Eq. 19 bounds [m/s], and the
+    tail shape (Np × 3) [m/s]: what each step's input adds to its move's (zero: held inputs)."""
+    return (("q0", 3), ("u_prev", 3), ("s0", 1), ("v_ref", 1), ("v_min", 1), ("v_max", 1), ("xi0", 3),
+            ("path", 5 * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3),
+            ("shape", 3 * n_p))
 
 
-def _offsets() -> dict[str, slice]:
+def parameter_slices(n_p: int) -> dict[str, slice]:
+    """Where each block of `parameter_blocks` lies in the parameter vector."""
     out, start = {}, 0
-    for name, size in PARAMETER_BLOCKS:
+    for name, size in parameter_blocks(n_p):
         out[name] = slice(start, start + size)
         start += size
     return out
-
-
-PARAMETER_SLICES = _offsets()
-N_PARAM = sum(size for _, size in PARAMETER_BLOCKS)
 
 
 def path_expr(s, xi0, table) -> ca.SX:
@@ -109,8 +118,10 @@ class NMPCProblem:
         self.shape = s = shape
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
-        p = ca.SX.sym("p", N_PARAM)
-        par = {name: p[sl] for name, sl in PARAMETER_SLICES.items()}
+        self.slices = parameter_slices(s.n_p)
+        p = ca.SX.sym("p", self.slices["shape"].stop)
+        par = {name: p[sl] for name, sl in self.slices.items()}
+        shape = ca.reshape(par["shape"], 3, s.n_p)  # column k: step k's input minus its move's
         table = ca.reshape(par["path"], 5, SEGMENTS).T  # row-major (segment, column)
         u = [z[3 * i:3 * i + 3] for i in range(s.n_c)]
         v = [z[s.n_u + i] for i in range(s.n_v)]
@@ -118,9 +129,8 @@ class NMPCProblem:
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
-        for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k
-            i = min(k, s.n_c - 1)  # inputs (and progress speeds) held after Nc
-            q = q + s.period * u[i]
+        for k, i in enumerate(s.schedule):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k = move i
+            q = q + s.period * (u[i] + shape[:, k])
             arc = arc + s.period * (v[i] if s.contouring else par["v_ref"])  # Eqs. 25-26 if paper
             target = path_expr(arc, par["xi0"], table)
             residuals.append(w1 * (kinematics.forward_expr(q) - target))  # Eq. 27, 1st term
@@ -171,16 +181,15 @@ class NMPCProblem:
         # The cost at the answer rides along: one call gives the plan and its Eq. 27 value.
         return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
 
-    @staticmethod
-    def params(q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
-               bounds: tuple) -> np.ndarray:
-        """Packs the parameter vector in the order of PARAMETER_BLOCKS (units there)."""
+    def params(self, q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
+               bounds: tuple, shape=None) -> np.ndarray:
+        """Packs the parameter vector in the order of `parameter_blocks` (units there); `shape`
+        (Np, 3) defaults to zeros (held inputs)."""
         u_min, u_max, du_min, du_max = (np.clip(b, -BIG, BIG) for b in bounds)
+        shape = np.zeros((self.shape.n_p, 3)) if shape is None else np.asarray(shape, float)
         parts = [q0, u_prev, [s0], [v_ref], [v_min], [min(v_max, BIG)], xi0, np.asarray(table, float).ravel(),
-                 u_min, u_max, du_min, du_max]
-        out = np.concatenate([np.asarray(x, float).ravel() for x in parts])
-        assert out.size == N_PARAM
-        return out
+                 u_min, u_max, du_min, du_max, shape.ravel()]
+        return np.concatenate([np.asarray(x, float).ravel() for x in parts])
 
     def z_bounds(self, p) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) bounds of z for parameters p."""
