@@ -119,3 +119,20 @@ def test_the_interface_types_load_without_mujoco_or_casadi():
             "print(sorted(m for m in ('mujoco', 'casadi') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_bounded_least_squares_against_brute_force():
+    # Independent check: the box-constrained minimum of a convex quadratic lies on the finest
+    # grid point's neighbourhood; a 41³ grid over the box bounds the optimal cost from above.
+    from loadersim.controllers.feedforward import bounded_least_squares
+
+    rng = np.random.default_rng(7)
+    A, b = rng.normal(size=(6, 3, 3)), rng.normal(size=(6, 3)) * 3
+    lo, hi = np.array([0.0, -0.5, 0.0]), np.array([0.5, 0.2, 0.2])
+    x = bounded_least_squares(A, b, lo, hi)
+    grid = np.stack(np.meshgrid(*(np.linspace(lo[i], hi[i], 41) for i in range(3)), indexing="ij"), -1).reshape(-1, 3)
+    for n in range(6):
+        assert np.all(x[n] >= lo - 1e-12) and np.all(x[n] <= hi + 1e-12)
+        cost = np.sum((A[n] @ x[n] - b[n]) ** 2)
+        best = np.min(np.sum((grid @ A[n].T - b[n]) ** 2, axis=1))
+        assert cost <= best + 1e-9

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-SWEEPS = 12  # coordinate-descent passes: 3 variables, a strictly convex quadratic (J regular)
+SWEEPS = 50  # at most, coordinate-descent passes (3 variables, a strictly convex quadratic)
 
 
 def bounded_least_squares(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -26,15 +26,26 @@ def bounded_least_squares(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.n
     H = np.einsum("nki,nkj->nij", A, A)  # (n, 3, 3)
     g = np.einsum("nki,nk->ni", A, b)  # (n, 3)
     try:
-        x = np.linalg.solve(H, g[..., None])[..., 0]
+        free = np.linalg.solve(H, g[..., None])[..., 0]
     except np.linalg.LinAlgError:
-        x = np.zeros_like(g)
-    x = np.clip(x, lo, hi)
-    diag = np.maximum(np.einsum("nii->ni", H), 1e-12)
-    for _ in range(SWEEPS):
-        for i in range(3):
-            residual = g[:, i] - np.einsum("nj,nj->n", H[:, i, :], x) + H[:, i, i] * x[:, i]
-            x[:, i] = np.clip(residual / diag[:, i], lo[i], hi[i])
+        free = np.zeros_like(g)
+    x = np.clip(free, lo, hi)
+    lo_, hi_ = lo.tolist(), hi.tolist()
+    for n in np.flatnonzero(np.any(x != free, axis=1)):  # only where a bound is active
+        (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = H[n].tolist()
+        g0, g1, g2 = g[n].tolist()
+        x0, x1, x2 = x[n].tolist()
+        for _ in range(SWEEPS):  # plain floats: three variables are faster without NumPy
+            before = (x0, x1, x2)
+            if h00 > 1e-12:
+                x0 = min(max((g0 - h01 * x1 - h02 * x2) / h00, lo_[0]), hi_[0])
+            if h11 > 1e-12:
+                x1 = min(max((g1 - h10 * x0 - h12 * x2) / h11, lo_[1]), hi_[1])
+            if h22 > 1e-12:
+                x2 = min(max((g2 - h20 * x0 - h21 * x1) / h22, lo_[2]), hi_[2])
+            if max(abs(x0 - before[0]), abs(x1 - before[1]), abs(x2 - before[2])) < 1e-13:
+                break
+        x[n] = (x0, x1, x2)
     return x
 
 
@@ -54,7 +65,9 @@ def path_inputs(kinematics, trajectory, arcs: np.ndarray, period: float, weights
     A = w[None, :, None] * kinematics.jacobians(q_bar) * period  # (n, 3, 3)
     b = w[None, :] * np.diff(poses, axis=1).T  # (n, 3)
     u_min, u_max, du_min, du_max = bounds
-    u = bounded_least_squares(A, b, np.asarray(u_min, float), np.asarray(u_max, float))
-    for k in range(1, len(u)):  # the rate bounds, step by step
-        u[k] = np.clip(np.clip(u[k], u[k - 1] + du_min, u[k - 1] + du_max), u_min, u_max)
-    return u
+    u = bounded_least_squares(A, b, np.asarray(u_min, float), np.asarray(u_max, float)).tolist()
+    lo, hi, dlo, dhi = (np.asarray(v, float).tolist() for v in (u_min, u_max, du_min, du_max))
+    for k in range(1, len(u)):  # the rate bounds, step by step (plain floats: short loops)
+        u[k] = [min(max(min(max(u[k][i], u[k - 1][i] + dlo[i]), u[k - 1][i] + dhi[i]), lo[i]), hi[i])
+                for i in range(3)]
+    return np.array(u)
