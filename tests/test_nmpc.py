@@ -136,3 +136,23 @@ def test_bounded_least_squares_against_brute_force():
         cost = np.sum((A[n] @ x[n] - b[n]) ** 2)
         best = np.min(np.sum((grid @ A[n].T - b[n]) ** 2, axis=1))
         assert cost <= best + 1e-9
+
+
+def test_an_nmpc_that_keeps_failing_brakes_instead_of_driving_on(plant, monkeypatch):
+    from loadersim.controllers import nmpc as nmpc_module
+
+    calls = {"n": 0}
+    original = nmpc_module.NMPC._solve_fast
+
+    def failing_after_a_while(self, z0, p):
+        calls["n"] += 1
+        return (np.full_like(z0, np.nan), np.nan) if calls["n"] > 40 else original(self, z0, p)
+
+    monkeypatch.setattr(nmpc_module.NMPC, "_solve_fast", failing_after_a_while)
+    scenario = load_scenario("group2")
+    result = run_controller(scenario.replace(simulation=scenario.simulation.__class__(timeout=6.0)), "nmpc", plant)
+    status = list(result.diagnostics["status"])
+    assert status[40:45] == ["fallback"] * 5 and set(status[45:]) == {"braking"}
+    assert np.abs(result.u[-1]).max() < 1e-12  # stopped within the rate limits
+    assert result.metrics.constraint_violation_count == 0 and not result.metrics.completed
+    assert result.metrics.solver_fallbacks == len(status) - 40

@@ -116,7 +116,8 @@ def predicted_drive(q0, plan, schedule, period: float, shape=None) -> np.ndarray
 
 
 class NMPC(Controller):
-    """Tracks the tracking points of Eqs. 25–26 with the NMPC of Eqs. 20–30; see module doc."""
+    """Tracks the dig path with the NMPC of Eqs. 20–30: contouring progress or the tracking
+    points of Eqs. 25–26 (`tracking`), a feed-forward or held tail (`tail`); see the module doc."""
 
     Settings = NMPCSettings
     description = "nonlinear MPC, Gauss-Newton + DAQP (Eqs. 20-30)"
