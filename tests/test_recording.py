@@ -148,3 +148,89 @@ def _serve_grpc_command():
 
     exe = shutil.which("rerun")
     return [exe, "--serve-grpc"] if exe else [sys.executable, "-m", "rerun", "--serve-grpc"]
+
+
+def _static_component(path, entity: str, column_part: str):
+    for ch in _chunks(path):
+        if ch.is_static and str(ch.entity_path) == entity:
+            batch = ch.to_record_batch()
+            for name in batch.schema.names:
+                if column_part in name:
+                    return batch.column(name).to_pylist()
+    return None
+
+
+def test_every_series_is_named_and_coloured_by_controller(recorded):
+    from loadersim.style import controller_rgb
+
+    path, results = recorded
+    series = [str(ch.entity_path) for ch in _chunks(path) if not ch.is_static
+              and str(ch.entity_path).startswith("/plots/")]
+    assert series
+    for entity in set(series):
+        names = _static_component(path, entity, "SeriesLines:names")
+        colors = _static_component(path, entity, "SeriesLines:colors")
+        assert names and names[0] and names[0][0], entity
+        assert colors and colors[0], entity
+        for r in results:  # a controller's own series carry its colour
+            if entity.endswith(f"/{r.controller}"):
+                rgba = colors[0][0]
+                assert ((rgba >> 24) & 255, (rgba >> 16) & 255, (rgba >> 8) & 255) == controller_rgb(r.controller)
+
+
+def test_each_machine_is_tinted_and_the_pile_is_filled(recorded):
+    from loadersim.recording import tinted
+    from loadersim.style import controller_rgb
+
+    path, results = recorded
+    seen = {}
+    for r in results:
+        colors = _static_component(path, f"/runs/{r.controller}/bodies/boom/capsules", "Capsules3D:colors")
+        seen[r.controller] = tuple(colors[0])
+    assert len(set(seen.values())) == len(results)  # three machines, three tints
+    rgb = controller_rgb("pid")
+    mine = tinted((0.5, 0.5, 0.5, 1.0), rgb)
+    assert all(abs(a - b) < abs(128 - b) for a, b in zip(mine, rgb))  # pulled toward the controller's colour
+    triangles = _static_component(path, "/scene/pile_section", "Mesh3D:triangle_indices")
+    assert triangles and len(triangles[0]) >= 1
+    labels = {r.controller: _static_component(path, f"/runs/{r.controller}/bodies/boom/pins", "Points3D:labels")
+              for r in results}
+    assert labels[results[0].controller] and not any(labels[r.controller] for r in results[1:])
+
+
+def test_trails_grow_with_time_and_the_blueprint_is_paused_on_sim_time(recorded):
+    path, results = recorded
+    trail_rows = sum(ch.num_rows for ch in _chunks(path) if str(ch.entity_path) == "/runs/nmpc/trail"
+                     and not ch.is_static)
+    assert trail_rows == len(results[0].t)  # one strip per step: the path so far
+    reader = RrdReader(str(path))
+    panel = {}
+    for ch in reader.store(store=reader.blueprints()[0]).stream():
+        if str(ch.entity_path) == "/time_panel":
+            batch = ch.to_record_batch()
+            panel.update({n.split(":")[1]: batch.column(n).to_pylist()[0][0] for n in batch.schema.names
+                          if n.startswith("TimePanelBlueprint:")})
+    import rerun.blueprint as rrb
+
+    assert panel["timeline"] == "sim_time"
+    assert panel["play_state"] == rrb.components.PlayState.Paused.value  # not following to the end
+
+
+def test_replay_web_binds_only_loopback(recorded):
+    psutil = pytest.importorskip("psutil")
+    from loadersim.recording import _free_port
+    from loadersim.replay import start_web, stop_web
+
+    path, _ = recorded
+    web, grpc = _free_port(), _free_port()
+    proc, url = start_web(path, web, grpc)
+    try:
+        assert url.startswith(f"http://127.0.0.1:{web}/?url=") and "renderer=webgl" in url
+        listening = [c for p in [psutil.Process(proc.pid), *psutil.Process(proc.pid).children(recursive=True)]
+                     for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+        ports = {c.laddr.port: c.laddr.ip for c in listening}
+        assert ports.get(web) == "127.0.0.1" and ports.get(grpc) == "127.0.0.1"
+        assert all(ip == "127.0.0.1" for ip in ports.values()), ports
+    finally:
+        stop_web(proc)
+    assert proc.poll() is not None

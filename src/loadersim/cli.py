@@ -55,7 +55,7 @@ def _run(args: argparse.Namespace) -> int:
     recording = False if args.no_rerun else (Path(args.rerun) if args.rerun else True)
     result = run_scenario(scenario, args.controller, out=out, recording=recording, spawn=args.spawn,
                           overwrite=args.overwrite, check_model=not args.skip_model_check, say=say,
-                          every=2.0 if args.verbose else None)
+                          every=2.0 if args.verbose else None, layout=args.rerun_layout)
     for path in result.removed:
         say(f"--overwrite: removed {path}")
     if result.recording:
@@ -73,8 +73,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from loadersim.replay import replay
+    from loadersim.replay import replay, serve_web
 
+    if args.web:
+        return serve_web(args.file, web_port=args.web_port, grpc_port=args.grpc_port)
     return replay(args.file)
 
 
@@ -154,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="Rerun recording to write (default <out>/recording.rrd)")
     run.add_argument("--no-rerun", action="store_true", help="write no Rerun recording")
     run.add_argument("--spawn", action="store_true", help="also stream to a live viewer on 127.0.0.1")
+    run.add_argument("--rerun-layout", choices=("overlay", "tabs", "side-by-side"), default="overlay",
+                     help="the recording's 3D view: all machines in one view (default), one "
+                          "controller per tab, or one view each")
     run.add_argument("--skip-model-check", action="store_true",
                      help="run even if the model fails the per-drive check (results may mean nothing)")
     run.set_defaults(func=_run)
@@ -168,6 +173,11 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.set_defaults(func=_sweep)
     replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
     replay.add_argument("file", help=".rrd file written by loadersim run")
+    replay.add_argument("--web", action="store_true",
+                        help="serve it to Rerun's web viewer on 127.0.0.1 and print the URL (no GPU "
+                             "or display needed); Ctrl-C stops")
+    replay.add_argument("--web-port", type=int, default=9090, help="web viewer HTTP port (default 9090)")
+    replay.add_argument("--grpc-port", type=int, default=9876, help="its data (gRPC) port (default 9876)")
     replay.set_defaults(func=_replay)
     listing = sub.add_parser("list", help="the controllers (and which package provides each) and bundled scenarios")
     listing.set_defaults(func=_list)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from loadersim import controllers as registry
-from loadersim.exceptions import LoaderSimError, ModelError, ScenarioError
+from loadersim.exceptions import LoaderSimError, ModelError, OutputError, ScenarioError
 from loadersim.outputs import (RUN_FILES, check_recording_path, prepare_folder, scenario_manifest,
                                write_manifest)
 from loadersim.plant import Plant
@@ -86,7 +86,8 @@ def controller_names(scenario: Scenario, requested: Sequence[str] | None) -> lis
 def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | None = None,
                  out: str | Path | None = None, recording: bool | str | Path = True,
                  spawn: bool = False, overwrite: bool = False, check_model: bool = True,
-                 say: Callable[[str], None] | None = None, every: float | None = None) -> Comparison:
+                 say: Callable[[str], None] | None = None, every: float | None = None,
+                 layout: str = "overlay") -> Comparison:
     """Runs a scenario's controllers on its machine and writes what a user keeps.
 
     Args:
@@ -100,12 +101,18 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
         say: where progress lines go (default: nowhere).
         every: also say the simulated time and path progress every this many seconds [s]
             of simulated time (default: only when each controller starts and fails).
+        layout: the recording's 3D layout: "overlay", "tabs" (one controller at a time) or
+            "side-by-side".
     Raises:
         LoaderSimError: bad scenario, controller, model, trajectory or output path — before any run.
     """
     say = say or (lambda message: None)
     scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     names = controller_names(scenario, controllers)
+    from loadersim.recording import LAYOUTS
+
+    if layout not in LAYOUTS:
+        raise OutputError(f"recording layout {layout!r} unknown; choose one of {', '.join(LAYOUTS)}")
     plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
     if check_model:
         from loadersim.model_check import drive_checks
@@ -131,7 +138,7 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
         result.folder = Path(out)
         result.removed = prepare_folder(result.folder, [*names, *RUN_FILES], overwrite=overwrite)
         _manifest(result, plant, names)
-    recorder = _open_recording(rrd, scenario, trajectory, spawn, say) if rrd else None
+    recorder = _open_recording(rrd, scenario, trajectory, spawn, say, layout) if rrd else None
     for name in names:
         say(f"running {name} on {scenario.name} ...")
         try:
@@ -174,14 +181,16 @@ def _progress_lines(name: str, every: float, say: Callable[[str], None]) -> Call
     return observe
 
 
-def _open_recording(rrd: Path, scenario, trajectory, spawn: bool, say):
+def _open_recording(rrd: Path, scenario, trajectory, spawn: bool, say, layout: str):
     from loadersim.recording import open_recording
 
     try:
-        return open_recording(rrd, scenario, trajectory, spawn=spawn)
+        return open_recording(rrd, scenario, trajectory, spawn=spawn, layout=layout)
     except LoaderSimError as exc:  # no live viewer: still write the file, lose nothing
+        if not spawn:
+            raise
         say(f"no live viewer: {exc}; writing {rrd} only")
-        return open_recording(rrd, scenario, trajectory)
+        return open_recording(rrd, scenario, trajectory, layout=layout)
 
 
 def _manifest(result: Comparison, plant: Plant, names: list[str]) -> None:

@@ -36,8 +36,25 @@ from loadersim.trajectory import Trajectory
 
 APP_ID = "loadersim"
 TIMELINE = "sim_time"
-REFERENCE_RGB = (90, 90, 90)  # grey: drive-space references
 Y = 0.0  # the mechanism plane is MuJoCo's x-z plane
+TARGET_RGB = (235, 170, 30)  # amber: the target path and positions, visible on dark and light
+LIMIT_RGB = (230, 90, 20)  # orange-red: input limits
+PILE_RGB = (150, 115, 70)  # the pile's cross-section
+TRAIL_POINTS = 200  # at most about this many points in a tip's trail at one time
+TINT = 0.65  # how much of a controller's colour its machine's bodies take [-]
+LAYOUTS = ("overlay", "tabs", "side-by-side")
+"""Blueprint layouts: every machine in one 3D view, one controller per tab, or one view each."""
+
+
+def lighter(rgb, amount: float = 0.45) -> tuple[int, int, int]:
+    """A colour moved `amount` toward white: a controller's reference and prediction."""
+    return tuple(int(round(c + (255 - c) * amount)) for c in rgb)
+
+
+def tinted(rgba, rgb) -> tuple[int, int, int]:
+    """A geom's model colour blended with a controller's colour (TINT of the latter)."""
+    base = np.asarray(rgba[:3], dtype=float) * 255
+    return tuple(int(round(v)) for v in (1 - TINT) * base + TINT * np.asarray(rgb, float))
 
 
 def _xz(points) -> np.ndarray:
@@ -58,9 +75,10 @@ class Recorder:
         path: `.rrd` file to write, or None.
         spawn: also start a local viewer (bound to 127.0.0.1) and stream to it.
         scenario: the scenario recorded (its name goes into the recording's properties).
+        layout: the blueprint's 3D layout, one of LAYOUTS.
     """
 
-    def __init__(self, path: str | Path | None, spawn: bool = False, scenario=None):
+    def __init__(self, path: str | Path | None, spawn: bool = False, scenario=None, layout: str = "overlay"):
         if path is None and not spawn:
             raise LoaderSimError("a recording needs a file, a live viewer, or both")
         self.path = Path(path) if path else None
@@ -80,6 +98,10 @@ class Recorder:
             scenario=scenario.name if scenario else ""))
         self.scenario = scenario
         self.stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.controllers: list[str] = []  # as logged, in order
+        if layout not in LAYOUTS:
+            raise LoaderSimError(f"recording layout {layout!r} unknown; choose one of {LAYOUTS}")
+        self.layout = layout
 
     # ---- static -----------------------------------------------------------------------------
     def log_scene(self, trajectory: Trajectory) -> None:
@@ -89,12 +111,16 @@ class Recorder:
         log("scene/ground", rr.LineStrips3D([_xz([[x0, 0.0], [x1, 0.0]])], colors=[(120, 100, 80)]), static=True)
         log("scene/pile", rr.LineStrips3D([_xz(trajectory.pile_outline())], colors=[(160, 130, 90)],
                                           radii=0.01), static=True)
-        log("scene/target_path", rr.LineStrips3D([_xz(trajectory.positions)], colors=[(0, 0, 0)],
+        toe, top = trajectory.pile_outline()
+        pile = _xz([toe, top, [top[0], toe[1]]])  # the cross-section the path's fill area assumes
+        log("scene/pile_section", rr.Mesh3D(vertex_positions=pile, triangle_indices=[[0, 1, 2]],
+                                            vertex_colors=[PILE_RGB] * 3), static=True)
+        log("scene/target_path", rr.LineStrips3D([_xz(trajectory.positions)], colors=[TARGET_RGB],
                                                  radii=0.008), static=True)
         log("scene/positions", rr.Points3D(_xz(trajectory.positions), radii=0.04,
-                                           labels=[str(i) for i in range(6)], colors=[(0, 0, 0)]), static=True)
+                                           labels=[str(i) for i in range(6)], colors=[TARGET_RGB]), static=True)
 
-    def _log_mechanism_geometry(self, plant: Plant, root: str, rgb) -> list[str]:
+    def _log_mechanism_geometry(self, plant: Plant, root: str, rgb, labelled: bool) -> list[str]:
         m = plant.model
         bodies = []
         for b in range(1, m.nbody):
@@ -114,7 +140,7 @@ class Recorder:
                     quats.append(_xyzw(m.geom_quat[g]))
                     lengths.append(2 * half)
                     radii.append(m.geom_size[g][0])
-                    colors.append((np.asarray(m.geom_rgba[g][:3]) * 255).astype(int))
+                    colors.append(tinted(m.geom_rgba[g], rgb))
                 self.stream.log(f"{path}/capsules", rr.Capsules3D(
                     lengths=lengths, radii=radii, translations=trans, quaternions=quats,
                     colors=colors), static=True)
@@ -122,14 +148,14 @@ class Recorder:
                 self.stream.log(f"{path}/boxes", rr.Boxes3D(
                     half_sizes=[m.geom_size[g] for g in boxes], centers=[m.geom_pos[g] for g in boxes],
                     quaternions=[_xyzw(m.geom_quat[g]) for g in boxes],
-                    colors=[(np.asarray(m.geom_rgba[g][:3]) * 255).astype(int) for g in boxes]), static=True)
+                    colors=[tinted(m.geom_rgba[g], rgb) for g in boxes]), static=True)
             sites = [s for s in range(m.nsite) if m.site_bodyid[s] == b]
             named = [(s, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s)) for s in sites]
             pins = [(s, n) for s, n in named if n in PIN_NAMES]
-            if pins:
+            if pins:  # labels on the first machine only: stacked machines would stack them
                 self.stream.log(f"{path}/pins", rr.Points3D(
-                    [m.site_pos[s] for s, _ in pins], labels=[n for _, n in pins], radii=0.035,
-                    colors=[rgb]), static=True)
+                    [m.site_pos[s] for s, _ in pins], labels=[n for _, n in pins] if labelled else None,
+                    radii=0.035, colors=[rgb]), static=True)
         return bodies
 
     # ---- per run ------------------------------------------------------------------------------
@@ -142,19 +168,23 @@ class Recorder:
         """
         name, rgb = result.controller, controller_rgb(result.controller)
         root = f"runs/{name}"
-        bodies = self._log_mechanism_geometry(plant, root, rgb)
+        bodies = self._log_mechanism_geometry(plant, root, rgb, labelled=not self.controllers)
+        self.controllers.append(name)
         n = len(result.t)
         chunk = chunk or n
-        self.stream.log(f"{root}/trail", rr.LineStrips3D([_xz(result.xi[:, :2])], colors=[rgb], radii=0.01),
-                        static=True)
-        styles = [(f"plots/e_d/{name}", rgb, "displacement error [m]"),
-                  (f"plots/e_theta/{name}", rgb, "bucket-angle error [deg]")]
+        styles = [(f"plots/e_d/{name}", rgb, "displacement error [m]", 2.0),
+                  (f"plots/e_theta/{name}", rgb, "bucket-angle error [deg]", 2.0)]
         for drive in DRIVES:
-            styles += [(f"plots/u/{drive}/{name}", rgb, "u [m/s]"), (f"plots/q/{drive}/{name}", rgb, "q [m]"),
-                       (f"plots/q/{drive}/{name}_ref", REFERENCE_RGB, "reference [m]")]
+            styles += [(f"plots/u/{drive}/{name}", rgb, f"{drive} u [m/s]", 2.0),
+                       (f"plots/q/{drive}/{name}", rgb, f"{drive} q [m]", 2.0),
+                       (f"plots/q/{drive}/{name}_ref", lighter(rgb), f"{drive} reference [m]", 1.0)]
+        styles += [(f"plots/force/{cyl}/{name}", rgb, f"{cyl} cylinder force [kN]", 2.0) for cyl in ("lift", "tilt")]
+        if "solve_time" in result.diagnostics:
+            styles.append((f"plots/solve_time_ms/{name}", rgb, "solve time [ms]", 1.5))
         flag = "" if result.metrics.completed else " (INCOMPLETE)"
-        for path, color, label in styles:  # series styles, once per run
-            self.stream.log(path, rr.SeriesLines(colors=[color], names=[f"{name}{flag} {label}"]), static=True)
+        for path, color, label, width in styles:  # series styles, once per run: one scheme everywhere
+            self.stream.log(path, rr.SeriesLines(colors=[color], names=[f"{name}{flag} {label}"],
+                                                 widths=[width]), static=True)
         m = result.metrics
         self.stream.log(f"{root}/status", rr.TextDocument(
             f"{name}: {'complete' if m.completed else 'INCOMPLETE (did not reach position 5)'}; "
@@ -162,6 +192,10 @@ class Recorder:
             f"{'never' if m.time_to_position_5 is None else f'{m.time_to_position_5:.2f} s'}, "
             f"max e_d {m.max_e_d * 1e3:.1f} mm"), static=True)
         prediction = result.diagnostics.get("predicted_tip")  # what the controller published
+        self.stream.log(f"{root}/trail", rr.LineStrips3D.from_fields(colors=[rgb], radii=[0.01]), static=True)
+        if prediction is not None:  # thick and light, so it stands out from the trail
+            self.stream.log(f"{root}/prediction", rr.LineStrips3D.from_fields(
+                colors=[lighter(rgb, 0.3)], radii=[0.02]), static=True)
         for start in range(0, n, chunk):
             self._send_rows(result, slice(start, min(start + chunk, n)), root, bodies, prediction)
 
@@ -175,6 +209,11 @@ class Recorder:
         count = len(r.t[rows])
         send(f"{root}/tip", indexes=times, columns=rr.Points3D.columns(
             positions=_xz(r.xi[rows, :2])).partition([1] * count))
+        start = rows.start or 0
+        stride = max(1, len(r.t) // TRAIL_POINTS)  # long runs: a thinned trail, ends kept
+        trails = [_xz(r.xi[list(range(0, k, stride)) + [k], :2]) for k in range(start, start + count)]
+        send(f"{root}/trail", indexes=times, columns=rr.LineStrips3D.columns(
+            strips=trails).partition([1] * count))
         scalars = {f"plots/e_d/{name}": r.e_d[rows], f"plots/e_theta/{name}": np.degrees(r.e_theta[rows])}
         for i, drive in enumerate(DRIVES):
             scalars[f"plots/u/{drive}/{name}"] = r.u[rows, i]
@@ -187,7 +226,7 @@ class Recorder:
         for path, values in scalars.items():
             send(path, indexes=times, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
         if prediction is not None:
-            strips = [_xz(p) for p in prediction[rows]]
+            strips = [_xz(np.vstack([r.xi[k, :2], p])) for k, p in zip(range(start, start + count), prediction[rows])]
             send(f"{root}/prediction", indexes=times, columns=rr.LineStrips3D.columns(
                 strips=strips).partition([1] * count))
 
@@ -202,20 +241,40 @@ class Recorder:
             for key, value in (("u_min", c.u_min[i]), ("u_max", c.u_max[i])):
                 if np.isfinite(value):
                     path = f"plots/u/{drive}/{key}"
-                    self.stream.log(path, rr.SeriesLines(colors=[(0, 0, 0)], names=[key]), static=True)
+                    self.stream.log(path, rr.SeriesLines(colors=[LIMIT_RGB], names=[f"{drive} {key}"], widths=[1.5]),
+                                    static=True)
                     self.stream.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=[value, value]))
 
     def blueprint(self) -> rrb.Blueprint:
-        """One 3D view with every controller overlaid, error and input plots side by side."""
-        return rrb.Blueprint(rrb.Horizontal(
-            rrb.Spatial3DView(name="mechanism", origin="/", contents=["/scene/**", "/runs/**"]),
-            rrb.Vertical(rrb.TimeSeriesView(name="displacement error [m]", origin="/plots/e_d"),
-                         rrb.TimeSeriesView(name="bucket-angle error [deg]", origin="/plots/e_theta"),
-                         rrb.Tabs(rrb.TimeSeriesView(name="cylinder force [kN]", origin="/plots/force"),
-                                  rrb.TimeSeriesView(name="NMPC solve time [ms]", origin="/plots/solve_time_ms"))),
-            rrb.Vertical(*(rrb.TimeSeriesView(name=f"{d} input [m/s]", origin=f"/plots/u/{d}") for d in DRIVES),
-                         rrb.Tabs(*(rrb.TimeSeriesView(name=f"{d} drive [m]", origin=f"/plots/q/{d}") for d in DRIVES))),
-            column_shares=[2, 1, 1]), collapse_panels=False)
+        """The mechanism in 3D (`layout`: overlaid, one controller per tab, or side by side),
+        beside a 2-column grid of plots, legends top left; paused on `sim_time`."""
+        def view(name: str | None) -> rrb.Spatial3DView:
+            runs = "/runs/**" if name is None else f"/runs/{name}/**"
+            return rrb.Spatial3DView(name="mechanism" if name is None else name, origin="/",
+                                     contents=["/scene/**", runs])
+
+        names = self.controllers or []
+        if self.layout == "overlay" or not names:
+            mechanism = view(None)
+        elif self.layout == "tabs":
+            mechanism = rrb.Tabs(*(view(n) for n in names))
+        else:
+            mechanism = rrb.Vertical(*(view(n) for n in names))
+        legend = rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop, visible=True)
+
+        def plot(name: str, origin: str) -> rrb.TimeSeriesView:
+            return rrb.TimeSeriesView(name=name, origin=origin, plot_legend=legend)
+
+        plots = [plot("displacement error e_d [m]", "/plots/e_d"),
+                 plot("bucket-angle error e_theta [deg]", "/plots/e_theta")]
+        plots += [plot(f"{d} input u [m/s]", f"/plots/u/{d}") for d in DRIVES]
+        plots += [plot("cylinder force [kN]", "/plots/force")]
+        plots += [plot(f"{d} drive q and reference [m]", f"/plots/q/{d}") for d in DRIVES]
+        plots += [plot("solve time [ms]", "/plots/solve_time_ms")]
+        return rrb.Blueprint(
+            rrb.Horizontal(mechanism, rrb.Grid(*plots, grid_columns=2), column_shares=[2, 3]),
+            rrb.TimePanel(timeline=TIMELINE, play_state="paused", state="expanded"),
+            collapse_panels=False)
 
     def close(self) -> None:
         """Sends the blueprint and flushes every sink. A live viewer that went away (it needs a
@@ -280,19 +339,19 @@ def _spawn_local_viewer() -> tuple[str, subprocess.Popen]:
 
 
 def open_recording(path: str | Path | None, scenario, trajectory: Trajectory,
-                   spawn: bool = False) -> Recorder:
+                   spawn: bool = False, layout: str = "overlay") -> Recorder:
     """A recording of one scenario with its static scene and input limits already logged;
     add each run with `add_run` as it finishes (a live viewer shows it then), then `close()`."""
-    rec = Recorder(path, spawn=spawn, scenario=scenario)
+    rec = Recorder(path, spawn=spawn, scenario=scenario, layout=layout)
     rec.log_scene(trajectory)
     rec.log_limits(scenario.constraints, run_length_limit(scenario, trajectory))
     return rec
 
 
 def record_runs(path: str | Path | None, results: Sequence[RunResult], plant: Plant, scenario,
-                spawn: bool = False) -> Path | None:
+                spawn: bool = False, layout: str = "overlay") -> Path | None:
     """Writes a recording of several runs of one scenario; returns its path."""
-    rec = open_recording(path, scenario, results[0].trajectory, spawn)
+    rec = open_recording(path, scenario, results[0].trajectory, spawn, layout)
     for r in results:
         rec.add_run(r, plant)
     rec.close()
