@@ -37,7 +37,7 @@ def test_expected_entities_exist(recorded):
                      "/runs/nmpc/bodies/boom", "/runs/pid/bodies/bucket/capsules",
                      "/runs/smc/bodies/lift_rod", "/runs/nmpc/tip", "/runs/nmpc/trail",
                      "/runs/nmpc/prediction", "/plots/e_d/pid", "/plots/e_theta/smc",
-                     "/plots/u/lift/nmpc", "/plots/u/lift/u_max", "/plots/q/tilt/pid_ref",
+                     "/plots/u/lift/nmpc", "/plots/u/lift/u_max", "/plots/q/tilt/reference",
                      "/plots/force/lift/nmpc", "/plots/solve_time_ms/nmpc",
                      "/runs/nmpc/bodies/bucket/pins"]:
         assert expected in entities, expected

@@ -168,7 +168,8 @@ class Recorder:
         """
         name, rgb = result.controller, controller_rgb(result.controller)
         root = f"runs/{name}"
-        bodies = self._log_mechanism_geometry(plant, root, rgb, labelled=not self.controllers)
+        first = not self.controllers
+        bodies = self._log_mechanism_geometry(plant, root, rgb, labelled=first)
         self.controllers.append(name)
         n = len(result.t)
         chunk = chunk or n
@@ -176,12 +177,14 @@ class Recorder:
                   (f"plots/e_theta/{name}", rgb, "bucket-angle error [deg]", 2.0)]
         for drive in DRIVES:
             styles += [(f"plots/u/{drive}/{name}", rgb, f"{drive} u [m/s]", 2.0),
-                       (f"plots/q/{drive}/{name}", rgb, f"{drive} q [m]", 2.0),
-                       (f"plots/q/{drive}/{name}_ref", lighter(rgb), f"{drive} reference [m]", 1.0)]
+                       (f"plots/q/{drive}/{name}", rgb, f"{drive} q [m]", 2.0)]
         styles += [(f"plots/force/{cyl}/{name}", rgb, f"{cyl} cylinder force [kN]", 2.0) for cyl in ("lift", "tilt")]
         if "solve_time" in result.diagnostics:
             styles.append((f"plots/solve_time_ms/{name}", rgb, "solve time [ms]", 1.5))
         flag = "" if result.metrics.completed else " (INCOMPLETE)"
+        for drive in DRIVES if first else ():  # the same Φk⁻¹(ξr(t)) for every controller: once
+            self.stream.log(f"plots/q/{drive}/reference", rr.SeriesLines(
+                colors=[TARGET_RGB], names=[f"reference {drive} q_r(t) [m]"], widths=[1.0]), static=True)
         for path, color, label, width in styles:  # series styles, once per run: one scheme everywhere
             self.stream.log(path, rr.SeriesLines(colors=[color], names=[f"{name}{flag} {label}"],
                                                  widths=[width]), static=True)
@@ -197,9 +200,10 @@ class Recorder:
             self.stream.log(f"{root}/prediction", rr.LineStrips3D.from_fields(
                 colors=[lighter(rgb, 0.3)], radii=[0.02]), static=True)
         for start in range(0, n, chunk):
-            self._send_rows(result, slice(start, min(start + chunk, n)), root, bodies, prediction)
+            self._send_rows(result, slice(start, min(start + chunk, n)), root, bodies, prediction, first)
 
-    def _send_rows(self, r: RunResult, rows: slice, root: str, bodies: list[str], prediction) -> None:
+    def _send_rows(self, r: RunResult, rows: slice, root: str, bodies: list[str], prediction,
+                   reference: bool = False) -> None:
         send, name = self.stream.send_columns, r.controller
         times = [rr.TimeColumn(TIMELINE, duration=r.t[rows])]
         xpos, xquat = r.body_xpos[rows], r.body_xquat[rows]
@@ -218,7 +222,8 @@ class Recorder:
         for i, drive in enumerate(DRIVES):
             scalars[f"plots/u/{drive}/{name}"] = r.u[rows, i]
             scalars[f"plots/q/{drive}/{name}"] = r.q[rows, i]
-            scalars[f"plots/q/{drive}/{name}_ref"] = r.q_ref[rows, i]
+            if reference:
+                scalars[f"plots/q/{drive}/reference"] = r.q_ref[rows, i]
         for j, cyl in enumerate(("lift", "tilt")):
             scalars[f"plots/force/{cyl}/{name}"] = r.cylinder_force[rows, j] / 1e3
         if "solve_time" in r.diagnostics:
@@ -247,7 +252,8 @@ class Recorder:
 
     def blueprint(self) -> rrb.Blueprint:
         """The mechanism in 3D (`layout`: overlaid, one controller per tab, or side by side),
-        beside a 2-column grid of plots, legends top left; paused on `sim_time`."""
+        beside a 2-column grid of plots, legends in corners the data seldom uses, side panels folded; paused on
+        `sim_time` at t = 0 (checked in the web viewer)."""
         def view(name: str | None) -> rrb.Spatial3DView:
             runs = "/runs/**" if name is None else f"/runs/{name}/**"
             return rrb.Spatial3DView(name="mechanism" if name is None else name, origin="/",
@@ -260,21 +266,24 @@ class Recorder:
             mechanism = rrb.Tabs(*(view(n) for n in names))
         else:
             mechanism = rrb.Vertical(*(view(n) for n in names))
-        legend = rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop, visible=True)
+        corner = rrb.components.Corner2D
 
-        def plot(name: str, origin: str) -> rrb.TimeSeriesView:
-            return rrb.TimeSeriesView(name=name, origin=origin, plot_legend=legend)
+        def plot(name: str, origin: str, where=corner.LeftTop) -> rrb.TimeSeriesView:
+            # legends where that plot's data seldom is: errors start small, inputs end at zero,
+            # drives rise from bottom left to top right
+            return rrb.TimeSeriesView(name=name, origin=origin, plot_legend=rrb.PlotLegend(corner=where, visible=True))
 
         plots = [plot("displacement error e_d [m]", "/plots/e_d"),
                  plot("bucket-angle error e_theta [deg]", "/plots/e_theta")]
-        plots += [plot(f"{d} input u [m/s]", f"/plots/u/{d}") for d in DRIVES]
-        plots += [plot("cylinder force [kN]", "/plots/force")]
-        plots += [plot(f"{d} drive q and reference [m]", f"/plots/q/{d}") for d in DRIVES]
+        plots += [plot(f"{d} input u [m/s]", f"/plots/u/{d}", corner.RightTop) for d in DRIVES]
+        plots += [rrb.Tabs(*(plot(f"{c} force [kN]", f"/plots/force/{c}") for c in ("lift", "tilt")))]
+        plots += [rrb.Tabs(*(plot(f"{d} q [m]", f"/plots/q/{d}", corner.RightBottom)
+                             for d in DRIVES))]  # a tab each: taller plots, whole legends
         plots += [plot("solve time [ms]", "/plots/solve_time_ms")]
-        return rrb.Blueprint(
+        return rrb.Blueprint(  # side panels folded away: the plots get the width
             rrb.Horizontal(mechanism, rrb.Grid(*plots, grid_columns=2), column_shares=[2, 3]),
-            rrb.TimePanel(timeline=TIMELINE, play_state="paused", state="expanded"),
-            collapse_panels=False)
+            rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+            rrb.TimePanel(timeline=TIMELINE, play_state="paused", state="expanded"))
 
     def close(self) -> None:
         """Sends the blueprint and flushes every sink. A live viewer that went away (it needs a
