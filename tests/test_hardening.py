@@ -33,6 +33,7 @@ def _main(capsys, *args):
     ("[simulation]\nsettle_time = inf", "settle_time: expected a finite number"),
     ("[simulation]\ncontrol_period = 10.0", "control_period must be in (0, 1.0] s"),
     ("[simulation]\ntimeout = -1.0", "timeout must be in (0, 3600] s"),
+    ("[simulation]\ncontrol_period = 1.0\n[trajectory]\nspeed = 10.0", "fewer than 10 control periods"),
     ("[trajectory]\nrun_up = inf", "run_up: expected a finite number"),
     ("[trajectory]\nspeed = 1e-300", "speed must be in [0.001, 10.0] m/s"),
     ("[trajectory]\nspeed = inf", "speed: expected a finite number"),

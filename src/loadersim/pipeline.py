@@ -11,6 +11,7 @@ reported with its message and the others still run; each finished run is written
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,8 @@ from loadersim.plant import Plant
 from loadersim.results import comparison as comparison_sentence
 from loadersim.results import format_table, status_word, write_run
 from loadersim.scenario import Scenario, load_scenario
-from loadersim.simulation import RunResult, build_trajectory, run_controller
+from loadersim.simulation import (RunResult, build_trajectory, check_run_length, run_controller,
+                                  run_length_limit)
 
 
 @dataclass
@@ -126,6 +128,8 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     else:
         say(f"warning: the model check was skipped: {plant.model_path} is not known to be consistent")
     trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
+    T = plant.control_period
+    check_run_length(trajectory, T, int(math.ceil(run_length_limit(scenario, trajectory) / T - 1e-9)))
     result = Comparison(scenario, conflicts=trajectory.rate_conflicts(plant.kinematics, scenario.constraints))
     if result.conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
         say("note: the target path demands drive rates the constraints forbid:\n  "
