@@ -9,12 +9,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Callable
 
 from loadersim import __version__
 from loadersim.exceptions import LoaderSimError, OutputError, ScenarioError
+from loadersim.style import LAYOUTS
 
 
-def _say(args) -> callable:
+def _say(args) -> Callable[[str], None]:
     if args.quiet:
         return lambda message: None
     return lambda message: print(message, file=sys.stderr, flush=True)
@@ -87,8 +89,6 @@ def _sweep(args: argparse.Namespace) -> int:
 
     if args.scheduler and args.executor != "dask":
         raise ScenarioError("--scheduler needs --executor dask")
-    if args.workers is not None and args.workers < 1:
-        raise ScenarioError(f"--workers must be >= 1, got {args.workers}")
     say = _say(args)
     sweep = load_sweep(args.sweep)
     out = Path(args.out) if args.out else default_folder(sweep.name)
@@ -156,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="Rerun recording to write (default <out>/recording.rrd)")
     run.add_argument("--no-rerun", action="store_true", help="write no Rerun recording")
     run.add_argument("--spawn", action="store_true", help="also stream to a live viewer on 127.0.0.1")
-    run.add_argument("--rerun-layout", choices=("overlay", "tabs", "side-by-side"), default="overlay",
+    run.add_argument("--rerun-layout", choices=LAYOUTS, default="overlay",
                      help="the recording's 3D view: all machines in one view (default), one "
                           "controller per tab, or one view each")
     run.add_argument("--skip-model-check", action="store_true",

@@ -66,7 +66,7 @@ def grid_targets(plant: Plant, n: int = 5, margin_deg: float = 3.0,
 
 
 QUICK_MOVE = 0.02  # [m] how far `drive_checks` moves each drive alone
-QUICK_STEPS = 8
+QUICK_STEPS = 8  # control periods per move (0.4 s at T = 0.05 s: 50 mm/s)
 MOVE_TOLERANCE = 0.2  # [-] a drive must travel its commanded distance within ±20 %
 CROSS_TOLERANCE_M = 1e-3  # [m] the drives not commanded may move this much
 
@@ -81,7 +81,7 @@ def drive_checks(plant: Plant) -> list[str]:
     kin, T = plant.kinematics, plant.control_period
     m = plant.model
     failures = []
-    for i, name in enumerate(ACTUATOR_NAMES):  # wiring first: stepping a miswired model is chaos
+    for name in ACTUATOR_NAMES:  # wiring first: stepping a miswired model is chaos
         act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
         driven = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.actuator_trnid[act][0]))
         if m.actuator_trntype[act] != mujoco.mjtTrn.mjTRN_JOINT or driven != name:
@@ -101,11 +101,11 @@ def drive_checks(plant: Plant) -> list[str]:
             moved = meas.q - start.q
             if abs(moved[i] - sign * QUICK_MOVE) > MOVE_TOLERANCE * QUICK_MOVE:
                 mine.append(f"actuator {name!r}: commanded {sign * QUICK_MOVE * 1e3:+.1f} mm, joint "
-                                f"{name!r} moved {moved[i] * 1e3:+.2f} mm (gear, joint range or wiring)")
+                            f"{name!r} moved {moved[i] * 1e3:+.2f} mm (gear, joint range or wiring)")
             others = [(ACTUATOR_NAMES[j], moved[j]) for j in range(3) if j != i and abs(moved[j]) > CROSS_TOLERANCE_M]
             for other, d in others:
                 mine.append(f"actuator {name!r} also moved joint {other!r} by {d * 1e3:+.2f} mm "
-                                "(actuators swapped, or the joints coupled)")
+                            "(actuators swapped, or the joints coupled)")
             predicted = kin.forward(meas.q, check=False)
             tip_error = float(np.hypot(*(meas.xi[:2] - predicted[:2])))
             angle_error = abs(float(meas.xi[2] - predicted[2]))

@@ -11,7 +11,6 @@ reported with its message and the others still run; each finished run is written
 
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,8 +24,8 @@ from loadersim.plant import Plant
 from loadersim.results import comparison as comparison_sentence
 from loadersim.results import format_table, status_word, write_run
 from loadersim.scenario import Scenario, load_scenario
-from loadersim.simulation import (RunResult, build_trajectory, check_run_length, run_controller,
-                                  run_length_limit)
+from loadersim.style import LAYOUTS
+from loadersim.simulation import RunResult, build_trajectory, run_controller, run_steps
 
 
 @dataclass
@@ -111,8 +110,6 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     say = say or (lambda message: None)
     scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     names = controller_names(scenario, controllers)
-    from loadersim.recording import LAYOUTS
-
     if layout not in LAYOUTS:
         raise OutputError(f"recording layout {layout!r} unknown; choose one of {', '.join(LAYOUTS)}")
     plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
@@ -128,8 +125,7 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     else:
         say(f"warning: the model check was skipped: {plant.model_path} is not known to be consistent")
     trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
-    T = plant.control_period
-    check_run_length(trajectory, T, int(math.ceil(run_length_limit(scenario, trajectory) / T - 1e-9)))
+    run_steps(scenario, trajectory, plant.control_period)  # too coarse or too long: say so now
     result = Comparison(scenario, conflicts=trajectory.rate_conflicts(plant.kinematics, scenario.constraints))
     if result.conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
         say("note: the target path demands drive rates the constraints forbid:\n  "

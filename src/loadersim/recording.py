@@ -31,7 +31,7 @@ from loadersim.exceptions import LoaderSimError
 from loadersim.geometry import PIN_NAMES
 from loadersim.plant import Plant
 from loadersim.simulation import RunResult, run_length_limit
-from loadersim.style import controller_rgb
+from loadersim.style import LAYOUTS, controller_rgb
 from loadersim.trajectory import Trajectory
 
 APP_ID = "loadersim"
@@ -42,8 +42,6 @@ LIMIT_RGB = (230, 90, 20)  # orange-red: input limits
 PILE_RGB = (150, 115, 70)  # the pile's cross-section
 TRAIL_POINTS = 200  # at most about this many points in a tip's trail at one time
 TINT = 0.65  # how much of a controller's colour its machine's bodies take [-]
-LAYOUTS = ("overlay", "tabs", "side-by-side")
-"""Blueprint layouts: every machine in one 3D view, one controller per tab, or one view each."""
 
 
 def lighter(rgb, amount: float = 0.45) -> tuple[int, int, int]:
@@ -321,30 +319,47 @@ def viewer_command() -> list[str]:
 VIEWER_START_TIMEOUT = 15.0  # [s]
 
 
+def port_open(port: int) -> bool:
+    """Whether something listens on 127.0.0.1:port."""
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def start_viewer(args: list[str], ports: list[int], what: str,
+                 timeout: float = VIEWER_START_TIMEOUT) -> subprocess.Popen:
+    """Starts `rerun ARGS` in its own process group and waits until it listens on every port.
+
+    Raises:
+        LoaderSimError: it exited at once, or did not open the ports within `timeout` [s]
+            (the SDK would otherwise wait for it forever).
+    """
+    proc = subprocess.Popen([*viewer_command(), *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise LoaderSimError(f"the Rerun {what} exited at once (code {proc.returncode})")
+        if all(port_open(p) for p in ports):
+            return proc
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGTERM)  # the viewer leads its own process group
+    raise LoaderSimError(f"the Rerun {what} did not open port(s) {', '.join(map(str, ports))} "
+                         f"within {timeout:.0f} s")
+
+
 def _spawn_local_viewer() -> tuple[str, subprocess.Popen]:
     """Starts a Rerun viewer bound to loopback; returns the gRPC address to stream to and the
     viewer's process (left running for the user when the run ends).
 
     Raises:
-        LoaderSimError: no display, or the viewer did not come up (the SDK would otherwise wait
-            for it forever).
+        LoaderSimError: no display, or the viewer did not come up.
     """
     if not has_display():
         raise LoaderSimError("--spawn needs a display (none here: DISPLAY and WAYLAND_DISPLAY "
                              "are unset); open the .rrd file on a machine that has one")
     port = _free_port()
-    proc = subprocess.Popen([*viewer_command(), "--bind", "127.0.0.1", "--port", str(port)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.monotonic() + VIEWER_START_TIMEOUT
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise LoaderSimError(f"the Rerun viewer exited at once (code {proc.returncode})")
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return f"rerun+http://127.0.0.1:{port}/proxy", proc
-        time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGTERM)  # the viewer leads its own process group
-    raise LoaderSimError(f"the Rerun viewer did not open port {port} within {VIEWER_START_TIMEOUT:.0f} s")
+    proc = start_viewer(["--bind", "127.0.0.1", "--port", str(port)], [port], "viewer")
+    return f"rerun+http://127.0.0.1:{port}/proxy", proc
 
 
 def open_recording(path: str | Path | None, scenario, trajectory: Trajectory,

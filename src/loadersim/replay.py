@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import time
 from pathlib import Path
@@ -19,7 +18,7 @@ from urllib.parse import quote
 import rerun as rr
 
 from loadersim.exceptions import LoaderSimError
-from loadersim.recording import has_display, viewer_command
+from loadersim.recording import has_display, port_open, start_viewer, viewer_command
 
 WEB_START_TIMEOUT = 20.0  # [s]
 
@@ -56,11 +55,6 @@ def web_url(web_port: int, grpc_port: int) -> str:
     return f"http://127.0.0.1:{web_port}/?url={data}&renderer=webgl"
 
 
-def _port_free(port: int) -> bool:
-    with socket.socket() as s:
-        return s.connect_ex(("127.0.0.1", port)) != 0
-
-
 def start_web(path: str | Path, web_port: int = 9090, grpc_port: int = 9876) -> tuple[subprocess.Popen, str]:
     """Starts Rerun's web viewer serving `path`, bound to 127.0.0.1; returns (process, URL).
 
@@ -69,21 +63,11 @@ def start_web(path: str | Path, web_port: int = 9090, grpc_port: int = 9876) -> 
     """
     path = check_recording(path)
     for port in (web_port, grpc_port):
-        if not 0 < port < 65536 or not _port_free(port):
+        if not 0 < port < 65536 or port_open(port):
             raise LoaderSimError(f"port {port} on 127.0.0.1 is not free; choose --web-port / --grpc-port")
-    proc = subprocess.Popen([*viewer_command(), str(path), "--serve-web", "--bind", "127.0.0.1",
-                             "--web-viewer-port", str(web_port), "--port", str(grpc_port)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.monotonic() + WEB_START_TIMEOUT
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise LoaderSimError(f"the Rerun web viewer exited at once (code {proc.returncode})")
-        if not _port_free(web_port) and not _port_free(grpc_port):
-            return proc, web_url(web_port, grpc_port)
-        time.sleep(0.1)
-    stop_web(proc)
-    raise LoaderSimError(f"the Rerun web viewer did not open ports {web_port}, {grpc_port} "
-                         f"within {WEB_START_TIMEOUT:.0f} s")
+    proc = start_viewer([str(path), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
+                         "--port", str(grpc_port)], [web_port, grpc_port], "web viewer", WEB_START_TIMEOUT)
+    return proc, web_url(web_port, grpc_port)
 
 
 def stop_web(proc: subprocess.Popen) -> None:

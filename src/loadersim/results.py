@@ -15,6 +15,7 @@ import numpy as np
 from loadersim.exceptions import OutputError
 from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
+from loadersim.outputs import plain
 from loadersim.simulation import RunResult
 
 TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", "u_l", "u_t",
@@ -65,7 +66,7 @@ def write_run(result: RunResult, directory: Path) -> Path:
                "status": status_word(result).lower(), "metrics": result.metrics.as_dict(),
                "positions": result.trajectory.positions.tolist(),
                "position_times": result.trajectory.times.tolist()}
-    write_atomic(folder / "metrics.json", json.dumps(payload, indent=2, default=_json_default))
+    write_atomic(folder / "metrics.json", json.dumps(plain(payload), indent=2))
     return folder
 
 
@@ -114,12 +115,6 @@ def load_run(folder: str | Path) -> dict[str, SavedRun]:
     if not out:
         raise OutputError(f"{folder} holds no run (no <controller>/metrics.json)")
     return out
-
-
-def _json_default(value):
-    if isinstance(value, (np.integer, np.floating, np.bool_)):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {value!r}")
 
 
 def _fmt(value, spec: str, missing: str = "-") -> str:

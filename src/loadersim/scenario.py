@@ -27,7 +27,9 @@ from loadersim.exceptions import (ControllerNotFound, LoaderSimError, ScenarioEr
 from loadersim.paths import scenarios_dir
 from loadersim.trajectory import TrajectorySettings
 
-TOP_LEVEL_KEYS = ("name", "description", "trajectory", "constraints", "simulation", "controllers", "paper")
+SECTIONS = ("trajectory", "constraints", "simulation", "controllers", "paper")
+"""The tables of a scenario file (what a dotted override's first part may name)."""
+TOP_LEVEL_KEYS = ("name", "description", *SECTIONS)
 PAPER_KEYS = {"max_e_d": "number", "max_e_theta_deg": "number", "where": "string"}
 MAX_CONTROL_PERIOD = 1.0
 """[s] a longer zero-order hold cannot track a dig path of a few metres."""
@@ -193,9 +195,9 @@ def load_scenario(path_or_name: str | Path, overrides: Mapping[str, Any] | None 
 def set_dotted(table: dict, key: str, value: Any, where: str) -> None:
     """Sets `section.key` (or `controllers.<name>.key`) in a scenario table."""
     parts = key.split(".")
-    if len(parts) < 2 or not all(parts) or parts[0] not in TOP_LEVEL_KEYS[2:]:
+    if len(parts) < 2 or not all(parts) or parts[0] not in SECTIONS:
         raise ScenarioError(f"{where}: override {key!r}: give section.key with a section of "
-                            f"{list(TOP_LEVEL_KEYS[2:])}, e.g. trajectory.speed")
+                            f"{list(SECTIONS)}, e.g. trajectory.speed")
     node = table
     for part in parts[:-1]:
         node = node.setdefault(part, {})
@@ -228,7 +230,7 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
     name = table.get("name", path.stem if path else "scenario")
     if not isinstance(name, str) or not name.strip():
         raise ScenarioError(f"{where}: name must be a non-empty string, got {brief(name)}")
-    for section in ("trajectory", "constraints", "simulation", "controllers", "paper"):
+    for section in SECTIONS:
         _table(table.get(section, {}), f"{where}: [{section}]")
     description = table.get("description", "")
     if not isinstance(description, str):

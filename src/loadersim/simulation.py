@@ -115,8 +115,13 @@ MAX_STEPS = 1_000_000
 """More control steps than this in one run is a typo (hours of simulated time at T = 0.05 s)."""
 
 
-def check_run_length(trajectory: Trajectory, period: float, steps: int) -> None:
-    """Raises SettingsError for a run too coarse to track or too long to be meant."""
+def run_steps(scenario: Scenario, trajectory: Trajectory, period: float) -> int:
+    """The most control steps a run may take (its timeout / T), checked.
+
+    Raises:
+        SettingsError: a run too coarse to track or too long to be meant.
+    """
+    steps = int(math.ceil(run_length_limit(scenario, trajectory) / period - 1e-9))
     t5 = float(trajectory.times[-1])
     if t5 < MIN_STEPS_PER_PATH * period:
         raise SettingsError(f"the nominal trajectory lasts {t5:.3g} s, fewer than {MIN_STEPS_PER_PATH} "
@@ -124,6 +129,7 @@ def check_run_length(trajectory: Trajectory, period: float, steps: int) -> None:
     if steps > MAX_STEPS:
         raise SettingsError(f"the run could last {steps} control steps (timeout / control_period), "
                             f"more than {MAX_STEPS}: raise trajectory speed or lower [simulation] timeout")
+    return steps
 
 
 def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
@@ -151,8 +157,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     controller = controller or build_controller(scenario, name, plant)
     controller.reset()
     reference = Reference(trajectory, plant.kinematics)
-    n = int(math.ceil(run_length_limit(scenario, trajectory) / T - 1e-9))  # at most
-    check_run_length(trajectory, T, n)
+    n = run_steps(scenario, trajectory, T)  # at most
     settle_steps = int(math.ceil(sim.settle_time / T - 1e-9))
     reached_at: int | None = None  # the step after which the tip was at position 5
     meas = plant.reset()

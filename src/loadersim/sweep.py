@@ -38,10 +38,10 @@ from loadersim.constraints import SystemConstraints
 from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, brief
 from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
-from loadersim.outputs import plain, sha256
+from loadersim.outputs import plain, sha256, write_manifest
 from loadersim.paths import default_model_path
 from loadersim.scenario import (SimulationSettings, coerce_setting, read_toml, resolve_scenario_path,
-                                scenario_from_table)
+                                scenario_from_table, set_dotted)
 from loadersim.trajectory import TrajectorySettings
 
 SWEEP_KEYS = ("name", "description", "base", "controller", "grid", "skip_invalid")
@@ -231,14 +231,8 @@ def cells(sweep: Sweep) -> list[Cell]:
         table.pop("paper", None)
         values = {}
         for axis, value in zip(sweep.axes, combo):
-            if axis.key == SCENARIO_AXIS:
-                values[axis.column] = value
-                continue
-            node = table
-            *parents, leaf = axis.key.split(".")
-            for part in parents:
-                node = node.setdefault(part, {})
-            node[leaf] = value
+            if axis.key != SCENARIO_AXIS:
+                set_dotted(table, axis.key, value, str(base.path))
             values[axis.column] = value
         table["name"] = f"{sweep.name}[{index}]"
         identity = {"settings": {k: v for k, v in table.items() if k not in ("name", "description")},
@@ -292,6 +286,12 @@ class CellRecord:
     reused_solver: bool | None = None
     wall_time: float | None = None
 
+    @classmethod
+    def of(cls, cell: Cell, controller: str, status: str, **fields) -> "CellRecord":
+        """The record of `cell` with `status` and any further fields."""
+        return cls(key=cell.key, index=cell.index, values=cell.values, controller=controller,
+                   status=status, **fields)
+
     @property
     def ok(self) -> bool:
         return self.status == "ok"
@@ -318,17 +318,15 @@ class CellRecord:
         return cls(**{**d, "metrics": metrics})
 
 
-def run_cell(cell: Cell, base_path: str, controller: str) -> CellRecord:
+def run_cell(cell: Cell, controller: str) -> CellRecord:
     """Runs one cell and returns its record; never raises for a failing cell."""
     from loadersim.plant import Plant
     from loadersim.simulation import build_controller, run_controller
 
     start = time.perf_counter()
-    common = dict(key=cell.key, index=cell.index, values=cell.values, controller=controller,
-                  worker=os.getpid())
     reused = None
     try:
-        scenario = scenario_from_table(cell.table, Path(base_path))
+        scenario = scenario_from_table(cell.table, cell.base_path)
         sim = scenario.simulation
         plant, _ = _cached(("plant", str(sim.model), sim.control_period),
                            lambda: Plant(sim.model, sim.control_period))
@@ -338,10 +336,10 @@ def run_cell(cell: Cell, base_path: str, controller: str) -> CellRecord:
              sim.control_period), lambda: build_controller(scenario, controller, plant))
         result = run_controller(scenario, controller, plant, controller=ctrl)
     except Exception as exc:  # a failing cell is a result too: keep it, go on with the others
-        return CellRecord(**common, status="failed", error=f"{type(exc).__name__}: {exc}",
-                          reused_solver=reused, wall_time=time.perf_counter() - start)
-    return CellRecord(**common, status="ok", metrics=result.metrics, reused_solver=reused,
-                      wall_time=time.perf_counter() - start)
+        return CellRecord.of(cell, controller, "failed", error=f"{type(exc).__name__}: {exc}",
+                             worker=os.getpid(), reused_solver=reused, wall_time=time.perf_counter() - start)
+    return CellRecord.of(cell, controller, "ok", metrics=result.metrics, worker=os.getpid(),
+                         reused_solver=reused, wall_time=time.perf_counter() - start)
 
 
 # ---- the store -----------------------------------------------------------------------------
@@ -394,12 +392,12 @@ def _pool(workers: int) -> ProcessPoolExecutor:
 def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[CellRecord], None]) -> None:
     if workers <= 1:
         for cell in todo:
-            on_done(run_cell(cell, str(cell.base_path), sweep.controller))
+            on_done(run_cell(cell, sweep.controller))
         return
     pending = list(todo)
     while pending:
         with _pool(workers) as pool:
-            futures = {pool.submit(run_cell, c, str(c.base_path), sweep.controller): c for c in pending}
+            futures = {pool.submit(run_cell, c, sweep.controller): c for c in pending}
             pending = []
             for fut in as_completed(futures):
                 try:
@@ -410,15 +408,14 @@ def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[
             for cell in pending:
                 with _pool(1) as solo:
                     try:
-                        on_done(solo.submit(run_cell, cell, str(cell.base_path), sweep.controller).result())
+                        on_done(solo.submit(run_cell, cell, sweep.controller).result())
                     except BrokenProcessPool as exc:
                         on_done(_crashed(cell, sweep, exc))
             pending = []
 
 
 def _crashed(cell: Cell, sweep: Sweep, exc: BaseException) -> CellRecord:
-    return CellRecord(key=cell.key, index=cell.index, values=cell.values, controller=sweep.controller,
-                      status="failed", error=f"worker crashed: {type(exc).__name__}: {exc}")
+    return CellRecord.of(cell, sweep.controller, "failed", error=f"worker crashed: {type(exc).__name__}: {exc}")
 
 
 DASK_CONNECT_TIMEOUT = 8.0  # [s]
@@ -440,7 +437,7 @@ def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: in
         raise ScenarioError(f"cannot reach the Dask scheduler {scheduler!r} within "
                             f"{DASK_CONNECT_TIMEOUT:.0f} s: {exc}") from exc
     with client:
-        futures = {client.submit(run_cell, c, str(c.base_path), sweep.controller, pure=False): c
+        futures = {client.submit(run_cell, c, sweep.controller, pure=False): c
                    for c in todo}
         for fut in dask_completed(futures):
             try:
@@ -454,10 +451,10 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     """Runs every cell not already in the store; returns all records in grid order."""
     if executor not in ("local", "dask"):
         raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
+    if workers is not None and workers < 1:  # before anything is written
+        raise ScenarioError(f"--workers must be >= 1, got {workers}")
     all_cells = cells(sweep)
     store = ResultStore(out)
-    from loadersim.outputs import write_manifest
-
     write_manifest(out, kind="sweep", name=sweep.name, description=sweep.description,
                    bases={b.name: str(b.path) for b in sweep.bases}, controller=sweep.controller,
                    model_sha256={b.name: _model_digest(b.table, b.path) for b in sweep.bases},
@@ -466,8 +463,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     records = {}
     for c in all_cells:
         if c.skip:
-            records[c.key] = CellRecord(key=c.key, index=c.index, values=c.values, controller=sweep.controller,
-                                        status="skipped", error=c.skip)
+            records[c.key] = CellRecord.of(c, sweep.controller, "skipped", error=c.skip)
             continue
         old = store.get(c.key)
         if old is not None and old.ok:
@@ -490,8 +486,6 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
         say(f"[{done['n']:3d}/{len(todo)}] {vals}: {record.status}  "
             f"({elapsed:.0f} s elapsed, ~{eta:.0f} s left)")
 
-    if workers is not None and workers < 1:
-        raise ScenarioError(f"--workers must be >= 1, got {workers}")
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))  # never more than cells
     if todo:
         if executor == "dask":

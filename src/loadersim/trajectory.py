@@ -111,12 +111,12 @@ class Trajectory:
         return np.stack([x, y, th])
 
     def segment_table(self) -> np.ndarray:
-        """The path as data, (5, 5): per segment its start arc a_i [m], length ℓ_i [m] and slope
+        """The path as data, (5 segments, 5): per segment its start arc a_i [m], length ℓ_i [m] and slope
         dξ/ds (x, y [-], θ_P [rad/m]); zero slope on an empty segment. With ξ_0 the pose at
         position 0, ξ(s) = ξ_0 + Σ_i slope_i · clip(s − a_i, 0, ℓ_i), which is `at_arc` and
         what the NMPC evaluates symbolically."""
         poses = np.column_stack([self.positions, self.angles])  # (6, 3)
-        slopes = np.zeros((5, 3))
+        slopes = np.zeros((len(self.lengths), 3))
         keep = self.lengths > 0
         slopes[keep] = np.diff(poses, axis=0)[keep] / self.lengths[keep, None]
         return np.column_stack([self.arc[:-1], self.lengths, slopes])

@@ -38,9 +38,10 @@ def _entry_points() -> dict:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
-def _provider(ep) -> str:
+def _package(ep) -> str | None:
+    """'name version' of the distribution that declares an entry point, if known."""
     dist = getattr(ep, "dist", None)
-    return f", package {dist.name} {dist.version}" if dist is not None else ""
+    return f"{dist.name} {dist.version}" if dist is not None else None
 
 
 def provider(name: str) -> str:
@@ -52,8 +53,7 @@ def provider(name: str) -> str:
     ep = _entry_points().get(name)
     if ep is None:
         raise ControllerNotFound(f"no controller named {name!r}; available: {', '.join(available())}")
-    dist = getattr(ep, "dist", None)
-    return f"{dist.name} {dist.version}" if dist is not None else ep.value
+    return _package(ep) or ep.value
 
 
 def default_settings(name: str):
@@ -91,8 +91,9 @@ def controller_class(name: str) -> type[Controller]:
         try:
             cls = ep.load()
         except Exception as exc:  # a broken plugin must not crash loadersim with a traceback
-            raise PluginError(f"controller plugin {name!r} (entry point {ep.value!r}"
-                              f"{_provider(ep)}) cannot be loaded: {type(exc).__name__}: {exc}") from exc
+            where = f"entry point {ep.value!r}" + (f", package {_package(ep)}" if _package(ep) else "")
+            raise PluginError(f"controller plugin {name!r} ({where}) cannot be loaded: "
+                              f"{type(exc).__name__}: {exc}") from exc
         if not (isinstance(cls, type) and issubclass(cls, Controller)):
             raise PluginError(f"controller plugin {name!r} (entry point {ep.value!r}) is "
                               f"{cls!r}, not a loadersim.controllers.Controller subclass")

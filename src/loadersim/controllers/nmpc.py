@@ -35,7 +35,8 @@ class NMPCSettings:
 
     Attributes:
         n_p: prediction horizon Np [steps] (Table 2: 10).
-        n_c: control horizon Nc [steps]: inputs free for Nc steps, then held (Table 2: 2).
+        n_c: control horizon Nc [steps]: inputs free for Nc steps, then the last move plus the
+            tail (see `tail`; Table 2: 2).
         q1: tip-error weights (x, y, θ_P): (1/(1 cm)², 1/(1 cm)², 1/(0.5°)²) — a 1 cm miss
             costs as much as a 0.5° miss, the ratio of the paper's reported displacement and
             angle errors (0.052 m vs 2.58°).
@@ -53,7 +54,7 @@ class NMPCSettings:
             the constraints forbid following the path, see docs/nmpc.md).
         q_v: contouring only, weight of the progress-speed deficit (v − v_r)² per step
             [s²/m²]: 1e3 ≈ 1/(3 cm/s)², so running 3 cm/s slow costs as much as a 1 cm miss.
-            Larger: later never, but corners cut harder; smaller: closer to the path, later
+            Larger: less late, but corners cut harder; smaller: closer to the path, later
             (docs/nmpc.md has the trade-off measured).
         progress_max: contouring only, the largest progress speed as a multiple of v_r [-].
         progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
@@ -104,14 +105,14 @@ class NMPCSettings:
                                 f"of v_r), got {self.progress_min} and {self.progress_max}")
 
 
-def predicted_drive(q0, plan, schedule, period: float, shape=None) -> np.ndarray:
+def predicted_drive(q0, plan, schedule, period: float, tail=None) -> np.ndarray:
     """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, …) predicts from q0
-    (Eq. 22, move `schedule[k]` plus `shape[k]` at step k, see `ProblemShape.schedule` and
-    `NMPC._tail_shape`), shape (3, Np) [m]."""
+    (Eq. 22, move `schedule[k]` plus `tail[k]` at step k, see `ProblemShape.schedule` and
+    `NMPC._tail`), shape (3, Np) [m]."""
     schedule = np.asarray(schedule)
     n_c = int(schedule.max()) + 1
     u = np.asarray(plan)[:3 * n_c].reshape(n_c, 3)
-    steps = u[schedule] + (0.0 if shape is None else np.asarray(shape))
+    steps = u[schedule] + (0.0 if tail is None else np.asarray(tail))
     return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
 
 
@@ -145,6 +146,7 @@ class NMPC(Controller):
     def reset(self) -> None:
         self._plan: np.ndarray | None = None  # z of the previous step
         self._progress: float | None = None  # contouring: the path progress s_0 [m]
+        self._path: tuple | None = None  # (trajectory, ξ at position 0, segment table): per run
         self.fallbacks = 0
         self._failed_in_a_row = 0
         self.last_params: np.ndarray | None = None
@@ -168,16 +170,17 @@ class NMPC(Controller):
         v = self._plan[shape.n_u:shape.n_u + shape.n_v]
         return np.concatenate([u[1:].ravel(), u[-1], v[1:], v[-1:], self._plan[-1:]])
 
-    def _feasible(self, z: np.ndarray, previous: np.ndarray, p: np.ndarray) -> bool:
+    def _feasible(self, z: np.ndarray, previous: np.ndarray, v_ref: float) -> bool:
         """Whether a QP answer is finite and inside every hard bound (within round-off)."""
-        u = z[:self.problem.shape.n_u].reshape(self.settings.n_c, 3)
+        s = self.settings
+        u = z[:self.problem.shape.n_u].reshape(s.n_c, 3)
         du = np.diff(np.vstack([previous, u]), axis=0)
-        _, _, du_min, du_max = self._bounds
-        lo, hi = self.problem.z_bounds(p)
+        u_min, u_max, du_min, du_max = self._bounds
+        lo, hi = self.problem.z_bounds(u_min, u_max, s.progress_min * v_ref, s.progress_max * v_ref)
         worst = max((lo - z).max(), (z - hi).max(), (du_min - du).max(), (du - du_max).max())
         return bool(np.isfinite(z).all() and worst <= FEASIBILITY_TOLERANCE)
 
-    def _tail_shape(self, trajectory, s0: float, speeds: np.ndarray) -> np.ndarray | None:
+    def _tail(self, trajectory, s0: float, speeds: np.ndarray) -> np.ndarray | None:
         """How each predicted step's input differs from its move's first step, (Np, 3) [m/s];
         None for held inputs.
 
@@ -193,9 +196,7 @@ class NMPC(Controller):
         inputs = path_inputs(self.context.kinematics, trajectory, arcs, T, self.settings.q1, self._bounds)
         if inputs is None:
             return None
-        schedule = self.problem.shape.schedule
-        starts = np.array([schedule.index(i) for i in schedule])  # each step's move's first step
-        return inputs - inputs[starts]
+        return inputs - inputs[list(self.problem.shape.move_starts)]
 
     def _expected_speeds(self, z0: np.ndarray, v_ref: float) -> np.ndarray:
         """Progress speed at each prediction step [m/s]: the warm start's in contouring, v_r
@@ -220,14 +221,16 @@ class NMPC(Controller):
         v_ref = trajectory.settings.speed
         s0 = self._start_of_horizon(measurement, trajectory)
         z0 = self._shifted(previous, v_ref)
-        tail = self._tail_shape(trajectory, s0, self._expected_speeds(z0, v_ref))
+        tail = self._tail(trajectory, s0, self._expected_speeds(z0, v_ref))
+        if self._path is None or self._path[0] is not trajectory:  # the path as data, once a run
+            self._path = (trajectory, trajectory.at_arc(0.0), trajectory.segment_table())
         p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
-                                trajectory.at_arc(0.0), trajectory.segment_table(), self._bounds, tail)
+                                *self._path[1:], self._bounds, tail)
         start = time.perf_counter()
         z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
         status = "ok"
-        if not (self._feasible(z, previous, p) and np.isfinite(cost)):
+        if not (self._feasible(z, previous, v_ref) and np.isfinite(cost)):
             z, status = z0, "fallback"  # the shifted plan satisfies every hard bound
             self.fallbacks += 1
             self._failed_in_a_row += 1

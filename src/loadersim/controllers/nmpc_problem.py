@@ -1,7 +1,9 @@
 """The NMPC's optimisation problem (Eqs. 20–30), built once as CasADi functions.
 
 Prediction model: the drive coordinates are the state, q_{k+1} = q_k + T·u_k, ξ_k = Φk(q_k) — the
-paper's kinematic model discretised exactly. Inputs u_0 … u_{Nc−1} are free, then held.
+paper's kinematic model discretised exactly (Eq. 22). Moves u_0 … u_{Nc−1} are free; after the
+last one each step's input is that move plus a tail offset given as a parameter (zero: the
+paper's held input; see `NMPC._tail`).
 
 Reference: the path ξ(s) of arc length s, passed as data (`Trajectory.segment_table`) and
 evaluated symbolically, so one compiled function serves every trajectory. Where on the path the
@@ -34,15 +36,15 @@ import casadi as ca
 import numpy as np
 
 from loadersim.kinematics import Kinematics
+from loadersim.trajectory import SEGMENT_NAMES
 
 BIG = 1e6
 """Stand-in for an infinite bound in the QP, in the bound's unit ([m/s] for inputs, [m] for the
 strokes and ε): DAQP and the generated C dislike inf."""
 TRACKING_MODES = ("contouring", "paper")
 TAILS = ("feedforward", "held")
-
-
-SEGMENTS = 5  # the dig path's segments 0→1 … 4→5
+SEGMENTS = len(SEGMENT_NAMES)  # the dig path's segments 0→1 … 4→5
+TABLE_COLUMNS = 5  # per segment in `Trajectory.segment_table`: a_i, ℓ_i, dx/ds, dy/ds, dθ/ds
 
 
 @dataclass(frozen=True)
@@ -57,8 +59,13 @@ class ProblemShape:
     @property
     def schedule(self) -> tuple[int, ...]:
         """The move applied at each prediction step: moves 0 … Nc−1 at steps 0 … Nc−1, the
-        last one to the end of the horizon (plus the tail shape, a parameter)."""
+        last one to the end of the horizon (plus the tail, a parameter)."""
         return tuple(min(k, self.n_c - 1) for k in range(self.n_p))
+
+    @property
+    def move_starts(self) -> tuple[int, ...]:
+        """The first step of the move applied at each prediction step."""
+        return self.schedule  # held blocking: move i starts at step i
 
     @property
     def n_u(self) -> int:
@@ -77,10 +84,10 @@ def parameter_blocks(n_p: int) -> tuple[tuple[str, int], ...]:
     """The parameter vector's named blocks, in order: state q0 [m], previous command [m/s],
     progress s_0 [m], nominal, smallest and largest progress speed [m/s], the pose at position 0
     and the path table (`Trajectory.segment_table`, row-major), the Eq. 19 bounds [m/s], and the
-    tail shape (Np × 3) [m/s]: what each step's input adds to its move's (zero: held inputs)."""
+    tail (Np × 3) [m/s]: what each step's input adds to its move's (zero: held inputs)."""
     return (("q0", 3), ("u_prev", 3), ("s0", 1), ("v_ref", 1), ("v_min", 1), ("v_max", 1), ("xi0", 3),
-            ("path", 5 * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3),
-            ("shape", 3 * n_p))
+            ("path", TABLE_COLUMNS * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3),
+            ("tail", 3 * n_p))
 
 
 def parameter_slices(n_p: int) -> dict[str, slice]:
@@ -93,7 +100,8 @@ def parameter_slices(n_p: int) -> dict[str, slice]:
 
 
 def path_expr(s, xi0, table) -> ca.SX:
-    """ξ(s) of a path table (5, 5) as a CasADi expression: ξ_0 + Σ slope_i·clip(s − a_i, 0, ℓ_i)."""
+    """ξ(s), the path of Eq. 18 as a function of arc length s [m], from a path table (5, 5), as a
+    CasADi expression: ξ_0 + Σ slope_i·clip(s − a_i, 0, ℓ_i)."""
     xi = xi0
     for i in range(SEGMENTS):
         a, length, slope = table[i, 0], table[i, 1], table[i, 2:5].T
@@ -119,10 +127,10 @@ class NMPCProblem:
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
         self.slices = parameter_slices(s.n_p)
-        p = ca.SX.sym("p", self.slices["shape"].stop)
+        p = ca.SX.sym("p", self.slices["tail"].stop)
         par = {name: p[sl] for name, sl in self.slices.items()}
-        shape = ca.reshape(par["shape"], 3, s.n_p)  # column k: step k's input minus its move's
-        table = ca.reshape(par["path"], 5, SEGMENTS).T  # row-major (segment, column)
+        tail = ca.reshape(par["tail"], 3, s.n_p)  # column k: step k's input minus its move's
+        table = ca.reshape(par["path"], TABLE_COLUMNS, SEGMENTS).T  # row-major (segment, column)
         u = [z[3 * i:3 * i + 3] for i in range(s.n_c)]
         v = [z[s.n_u + i] for i in range(s.n_v)]
         eps = z[-1]
@@ -130,7 +138,7 @@ class NMPCProblem:
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
         for k, i in enumerate(s.schedule):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k = move i
-            q = q + s.period * (u[i] + shape[:, k])
+            q = q + s.period * (u[i] + tail[:, k])
             arc = arc + s.period * (v[i] if s.contouring else par["v_ref"])  # Eqs. 25-26 if paper
             target = path_expr(arc, par["xi0"], table)
             residuals.append(w1 * (kinematics.forward_expr(q) - target))  # Eq. 27, 1st term
@@ -151,7 +159,6 @@ class NMPCProblem:
         self._z, self._p, self._r, self._g = z, p, r, g
         self._bounds = (lba, uba, lbx, ubx)
         self._ipopt_bounds = ca.Function("ipopt_bounds", [p], [lba, uba, lbx, ubx])
-        self._z_bounds = ca.Function("z_bounds", [p], [lbx, ubx])
         self.step = self._gauss_newton(gn_iterations)
 
     def _gauss_newton(self, iterations: int) -> ca.Function:
@@ -182,19 +189,22 @@ class NMPCProblem:
         return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
 
     def params(self, q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
-               bounds: tuple, shape=None) -> np.ndarray:
-        """Packs the parameter vector in the order of `parameter_blocks` (units there); `shape`
+               bounds: tuple, tail=None) -> np.ndarray:
+        """Packs the parameter vector in the order of `parameter_blocks` (units there); `tail`
         (Np, 3) defaults to zeros (held inputs)."""
         u_min, u_max, du_min, du_max = (np.clip(b, -BIG, BIG) for b in bounds)
-        shape = np.zeros((self.shape.n_p, 3)) if shape is None else np.asarray(shape, float)
+        tail = np.zeros((self.shape.n_p, 3)) if tail is None else np.asarray(tail, float)
         parts = [q0, u_prev, [s0], [v_ref], [v_min], [min(v_max, BIG)], xi0, np.asarray(table, float).ravel(),
-                 u_min, u_max, du_min, du_max, shape.ravel()]
+                 u_min, u_max, du_min, du_max, tail.ravel()]
         return np.concatenate([np.asarray(x, float).ravel() for x in parts])
 
-    def z_bounds(self, p) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper) bounds of z for parameters p."""
-        lo, hi = self._z_bounds(p)
-        return np.array(lo).ravel(), np.array(hi).ravel()
+    def z_bounds(self, u_min, u_max, v_min: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) bounds of z [m/s, m/s, m]: the `lbx`/`ubx` of the problem, in NumPy
+        (a CasADi call per step would cost more than the compiled solve)."""
+        s = self.shape
+        lo = np.concatenate([np.tile(np.clip(u_min, -BIG, BIG), s.n_c), np.full(s.n_v, v_min), [0.0]])
+        hi = np.concatenate([np.tile(np.clip(u_max, -BIG, BIG), s.n_c), np.full(s.n_v, min(v_max, BIG)), [BIG]])
+        return lo, hi
 
     def ipopt(self, tol: float = 1e-6) -> ca.Function:
         """The same problem for IPOPT with the exact Hessian, tuned for warm-started re-solves
