@@ -8,6 +8,36 @@
 
   <custom>
     <numeric name="loadersim_bucket_floor_angle" data="0.3490658503988659"/>
+    <numeric name="loadersim_hydraulics_main_relief" data="18000000"/>
+    <numeric name="loadersim_hydraulics_pump_flow" data="0.00425"/>
+    <numeric name="loadersim_hydraulics_ls_margin" data="2000000"/>
+    <numeric name="loadersim_hydraulics_tank_pressure" data="200000"/>
+    <numeric name="loadersim_hydraulics_beta_oil" data="1500000000"/>
+    <numeric name="loadersim_hydraulics_beta_hose" data="150000000"/>
+    <numeric name="loadersim_hydraulics_beta_wall" data="31500000000"/>
+    <numeric name="loadersim_hydraulics_hose_volume" data="0.002"/>
+    <numeric name="loadersim_hydraulics_dead_length" data="0.02"/>
+    <numeric name="loadersim_hydraulics_spool_time_constant" data="0.08"/>
+    <numeric name="loadersim_hydraulics_laminar_pressure" data="200000"/>
+    <numeric name="loadersim_hydraulics_leakage" data="0"/>
+    <numeric name="loadersim_hydraulics_viscous_friction" data="100000"/>
+    <numeric name="loadersim_hydraulics_coulomb_fraction" data="0.02"/>
+    <numeric name="loadersim_hydraulics_cushion_length" data="0.03"/>
+    <numeric name="loadersim_hydraulics_cushion_damping" data="2000000"/>
+    <numeric name="loadersim_hydraulics_rated_payload" data="5000"/>
+    <numeric name="loadersim_hydraulics_traction_coefficient" data="0.6"/>
+    <numeric name="loadersim_cylinder_lift_count" data="2"/>
+    <numeric name="loadersim_cylinder_lift_bore" data="0.125"/>
+    <numeric name="loadersim_cylinder_lift_rod" data="0.07"/>
+    <numeric name="loadersim_cylinder_lift_port_relief_cap" data="20500000"/>
+    <numeric name="loadersim_cylinder_lift_port_relief_rod" data="20500000"/>
+    <numeric name="loadersim_cylinder_lift_valve_flow" data="0.004909"/>
+    <numeric name="loadersim_cylinder_tilt_count" data="1"/>
+    <numeric name="loadersim_cylinder_tilt_bore" data="0.23"/>
+    <numeric name="loadersim_cylinder_tilt_rod" data="0.11"/>
+    <numeric name="loadersim_cylinder_tilt_port_relief_cap" data="20500000"/>
+    <numeric name="loadersim_cylinder_tilt_port_relief_rod" data="12000000"/>
+    <numeric name="loadersim_cylinder_tilt_valve_flow" data="0.00831"/>
   </custom>
 
   <default>

@@ -27,6 +27,10 @@ class Measurement:
         loop_opening: largest gap of a closed loop (pin equality) [m].
         cylinder_force: axial force of the lift and tilt cylinders [N], + = pushing.
         stops: names of the strokes or bucket stops the machine sits at (`loadersim.plant.STOP_NAMES`).
+        drive_signals: what the lag and hydraulic drive levels add, by name (none on the
+            kinematic plant): chamber pressures ``p_lift_cap`` … [Pa], ``q_pump`` [m³/s],
+            forces ``f_lift``, ``f_tilt``, ``f_vehicle`` [N], ``slip`` [-], and running totals
+            ``time_at_relief`` … [s], ``hydraulic_energy`` [J] (docs/hydraulics.md).
     """
 
     t: float
@@ -35,6 +39,7 @@ class Measurement:
     loop_opening: float
     cylinder_force: np.ndarray
     stops: tuple[str, ...]
+    drive_signals: Mapping[str, float] = field(default_factory=dict)
 
 
 class Reference:

@@ -18,6 +18,8 @@ from loadersim.geometry import ACTUATOR_NAMES, BUCKET_JOINT, Geometry
 from loadersim.interface import Measurement
 from loadersim.kinematics import Kinematics
 from loadersim.paths import default_model_path
+from loadersim.plant.drives import GRAVITY, HydraulicDrives, LagDrives, PlantSettings
+from loadersim.plant.hydraulic_machine import HydraulicMachine
 
 STOP_TOLERANCE_M = 0.5e-3
 """A cylinder within this distance of a stroke end counts as at its stop [m]."""
@@ -36,9 +38,11 @@ class Plant:
     Args:
         model_path: MJCF file with the sites and actuators of `loadersim.geometry`.
         control_period: T, how long one command is held [s]; a multiple of the physics step.
+        settings: drive level, dead time and payload (default: the paper's kinematic drives).
     """
 
-    def __init__(self, model_path: str | Path | None = None, control_period: float = 0.05):
+    def __init__(self, model_path: str | Path | None = None, control_period: float = 0.05,
+                 settings: PlantSettings | None = None):
         self.model_path = Path(model_path) if model_path else default_model_path()
         if not self.model_path.is_file():
             raise ModelError(f"model file not found: {self.model_path}")
@@ -75,7 +79,54 @@ class Plant:
         self._loop_sites = (m.eq_obj1id[self._loops], m.eq_obj2id[self._loops])
         bucket_jid = name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)
         self._bucket_sign = -float(np.sign(m.jnt_axis[bucket_jid][1]))
+        self._bucket_body = int(m.jnt_bodyid[bucket_jid])
+        self._drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
+        self.settings = settings or PlantSettings()
+        self.drives = None
+        if self.settings.drives != "kinematic":
+            level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
+            self.drives = level(m, self.data, self.hydraulic_machine(), self.settings)
         self.reset()
+
+    def hydraulic_machine(self) -> HydraulicMachine:
+        """The cylinders, pump and valves the model carries.
+
+        Raises:
+            ModelError: the model has no hydraulics (its custom numerics are missing).
+        """
+        lim = self.geometry.limits
+        return HydraulicMachine.from_model(self.model, {"lift": (lim.lift.lo, lim.lift.hi),
+                                                        "tilt": (lim.tilt.lo, lim.tilt.hi)})
+
+    def static_drive_forces(self) -> np.ndarray:
+        """Forces the vehicle, lift and tilt drives must exert [N] (+ extending) to hold the
+        machine still in its current pose under gravity and the applied loads (payload).
+
+        Statics of the closed chain: qfrc_bias − J_eᵀ·xfrc = J_cᵀ·λ + S·f, solved in the least-squares
+        sense (the out-of-plane loop rows carry nothing), J_c the loop closures' site Jacobians.
+        """
+        m, d = self.model, self.data
+        saved_qvel = d.qvel.copy()
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        load = d.qfrc_bias.copy()
+        jac = np.zeros((3, m.nv))
+        for body in np.flatnonzero(np.any(d.xfrc_applied[:, :3] != 0, axis=1)):
+            mujoco.mj_jacBodyCom(m, d, jac, None, int(body))
+            load -= jac.T @ d.xfrc_applied[body, :3]
+        rows = []
+        j1, j2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        for i in self._loops:
+            mujoco.mj_jacSite(m, d, j1, None, m.eq_obj1id[i])
+            mujoco.mj_jacSite(m, d, j2, None, m.eq_obj2id[i])
+            rows.append(j1 - j2)
+        select = np.zeros((m.nv, 3))
+        select[self._drive_dofs, [0, 1, 2]] = 1.0
+        a = np.hstack([np.vstack(rows).T, select])
+        x = np.linalg.lstsq(a, load, rcond=None)[0]
+        d.qvel[:] = saved_qvel
+        mujoco.mj_forward(m, d)
+        return x[-3:]
 
     def _loop_to(self, site: int) -> int:
         for i in self._loops:
@@ -92,7 +143,12 @@ class Plant:
     def reset(self) -> Measurement:
         """Puts the machine at rest in its `home` keyframe (the flat dig pose) at t = 0."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
+        self.data.xfrc_applied[self._bucket_body, 2] = -self.settings.payload * GRAVITY  # at its COM
         mujoco.mj_forward(self.model, self.data)
+        if self.drives is not None:
+            self.drives.reset()
+            if isinstance(self.drives, HydraulicDrives):  # the oil holds the load from t = 0
+                self.drives.hold(self.static_drive_forces()[1:])
         self._bucket_ref = float(self.data.qpos[self._bucket_qpos])
         self._th3_ref = float(self.kinematics.drive_points(self._q(), check=False)["th3"])
         return self.measure()
@@ -106,8 +162,13 @@ class Plant:
         u = np.asarray(command, dtype=float)
         if u.shape != (3,) or not np.all(np.isfinite(u)):
             raise SimulationError(f"command must be 3 finite velocities [m/s], got {brief(command)}")
-        self.data.ctrl[:3] = u
-        mujoco.mj_step(self.model, self.data, self._nstep)
+        if self.drives is None:
+            self.data.ctrl[:3] = u
+            mujoco.mj_step(self.model, self.data, self._nstep)
+        else:
+            self.drives.begin_period(u)
+            for _ in range(self._nstep):
+                self.drives.physics_step()
         mujoco.mj_forward(self.model, self.data)  # site positions at the end of the period
         self._check_warnings()
         return self.measure()
@@ -144,7 +205,7 @@ class Plant:
         return Measurement(
             t=float(d.time), xi=np.array([tip[0], tip[1], theta_P]), q=q,
             loop_opening=self._loop_opening(), cylinder_force=self._axial_forces(),
-            stops=self._stops(q))
+            stops=self._stops(q), drive_signals=self.drives.signals() if self.drives else {})
 
     def _loop_opening(self) -> float:
         if not self._loops:

@@ -1,0 +1,208 @@
+"""The machine's hydraulics: cylinders, pump, valves and oil, as the plant reads them from the model.
+
+The numbers live in the geometry table (`[cylinders.*]`, `[hydraulics]`, with provenance tags);
+the model generator writes them into the MJCF as custom numerics named
+``loadersim_hydraulics_<key>`` and ``loadersim_cylinder_<lift|tilt>_<key>``, and the plant reads
+them back from the compiled model, so no number is typed twice. Units are SI: [m], [m²], [m³],
+[m³/s], [Pa], [s], [N·s/m], [kg].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from loadersim.exceptions import ModelError, SettingsError
+
+CYLINDERS = ("lift", "tilt")
+NUMERIC_PREFIX = "loadersim_hydraulics_"
+CYLINDER_KEYS = ("count", "bore", "rod", "port_relief_cap", "port_relief_rod", "valve_flow")
+CYLINDER_PREFIX = "loadersim_cylinder_"
+
+
+def _positive(obj, names) -> None:
+    for name in names:
+        v = getattr(obj, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise SettingsError(f"{type(obj).__name__}.{name} must be a positive number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """One hydraulic function: `count` identical cylinders in parallel (areas multiply).
+
+    Attributes:
+        count: cylinders in parallel [-].
+        bore, rod: piston and rod diameter [m].
+        port_relief_cap, port_relief_rod: the port relief settings of the two sides [Pa].
+        valve_flow: Q_rated, the valve's flow at full spool with the load-sensing margin across
+            it [m³/s]; a velocity command u opens the spool by u·A/Q_rated.
+        stroke_min, stroke_max: cylinder length at the stroke ends [m] (the model's slide range).
+    """
+
+    count: int
+    bore: float
+    rod: float
+    port_relief_cap: float
+    port_relief_rod: float
+    valve_flow: float
+    stroke_min: float
+    stroke_max: float
+
+    def __post_init__(self) -> None:
+        _positive(self, CYLINDER_KEYS)
+        if not self.rod < self.bore:
+            raise SettingsError(f"cylinder rod {self.rod} m must be thinner than its bore {self.bore} m")
+        if not self.stroke_min < self.stroke_max:
+            raise SettingsError(f"cylinder stroke [{self.stroke_min}, {self.stroke_max}] m is empty")
+
+    @property
+    def area_cap(self) -> float:
+        """A_A = n·πD²/4 [m²]: what the cap side pushes with."""
+        return self.count * math.pi * self.bore ** 2 / 4
+
+    @property
+    def area_rod(self) -> float:
+        """A_B = A_A − n·πd²/4 [m²]."""
+        return self.area_cap - self.count * math.pi * self.rod ** 2 / 4
+
+    @property
+    def stroke(self) -> float:
+        return self.stroke_max - self.stroke_min
+
+    def area(self, speed: float) -> float:
+        """The area whose flow sets a speed of this sign [m²]: cap to extend, rod to retract."""
+        return self.area_cap if speed >= 0 else self.area_rod
+
+    def flow(self, speed: float) -> float:
+        """Supply flow a cylinder speed takes, |ṡ|·A of its side [m³/s]."""
+        return abs(speed) * self.area(speed)
+
+
+@dataclass(frozen=True)
+class Hydraulics:
+    """Pump, valves, oil and friction of the machine (PHYSICS of docs/hydraulics.md).
+
+    Attributes:
+        main_relief: pump relief: the most the pump can push against [Pa].
+        pump_flow: Q_P, the pump's largest delivery [m³/s].
+        ls_margin: load-sensing margin: pump pressure over the highest load [Pa].
+        tank_pressure: return pressure; make-up valves keep every chamber at or above it [Pa].
+        beta_oil, beta_hose, beta_wall: bulk moduli of oil, hose and cylinder wall [Pa].
+        hose_volume: oil in the hose of each chamber [m³].
+        dead_length: oil length left in a chamber at its stroke end [m].
+        spool_time_constant: τ of the valve spool (and of the "lag" level's velocity) [s].
+        laminar_pressure: below this pressure drop an orifice flow is linear [Pa].
+        leakage: internal leakage across the piston [m³/(s·Pa)].
+        viscous_friction: cylinder viscous friction [N·s/m].
+        coulomb_fraction: Coulomb friction as a share of the force at main relief [-].
+        cushion_length, cushion_damping: end cushion length [m] and its damping at the end [N·s/m].
+        rated_payload: rated bucket load [kg] (the raise-time check carries it).
+        traction_coefficient: μ of the wheels on the ground [-].
+    """
+
+    main_relief: float
+    pump_flow: float
+    ls_margin: float
+    tank_pressure: float
+    beta_oil: float
+    beta_hose: float
+    beta_wall: float
+    hose_volume: float
+    dead_length: float
+    spool_time_constant: float
+    laminar_pressure: float
+    leakage: float
+    viscous_friction: float
+    coulomb_fraction: float
+    cushion_length: float
+    cushion_damping: float
+    rated_payload: float
+    traction_coefficient: float
+
+    def __post_init__(self) -> None:
+        _positive(self, ("main_relief", "pump_flow", "ls_margin", "beta_oil", "beta_hose", "beta_wall",
+                         "hose_volume", "dead_length", "spool_time_constant", "laminar_pressure",
+                         "traction_coefficient"))
+        for name in ("tank_pressure", "leakage", "viscous_friction", "coulomb_fraction", "cushion_length",
+                     "cushion_damping", "rated_payload"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise SettingsError(f"Hydraulics.{name} must be >= 0 and finite, got {v!r}")
+        if not self.tank_pressure < self.main_relief:
+            raise SettingsError("the tank pressure must be below the main relief")
+
+
+@dataclass(frozen=True)
+class HydraulicMachine:
+    """Both hydraulic functions and the circuit that feeds them."""
+
+    lift: Cylinder
+    tilt: Cylinder
+    circuit: Hydraulics
+
+    def cylinder(self, name: str) -> Cylinder:
+        return getattr(self, name)
+
+    def pump_flow_share(self, lift_speed: float, tilt_speed: float) -> float:
+        """Σ A_i·|u_i| / Q_P: the share of the pump two cylinder speeds [m/s] ask for [-]."""
+        return (self.lift.flow(lift_speed) + self.tilt.flow(tilt_speed)) / self.circuit.pump_flow
+
+    @classmethod
+    def from_table(cls, table: dict) -> "HydraulicMachine":
+        """From a parsed geometry table (`models/loader_geometry.toml`)."""
+        try:
+            cyl = {}
+            for name in CYLINDERS:
+                t = table["cylinders"][name]
+                values = {k: float(t[k]) for k in CYLINDER_KEYS}
+                cyl[name] = Cylinder(**values | {"count": int(values["count"])},
+                                     stroke_min=float(t["L_min"]), stroke_max=float(t["L_max"]))
+            h = table["hydraulics"]
+            circuit = Hydraulics(**{f.name: float(h[f.name]) for f in fields(Hydraulics)})
+        except KeyError as exc:
+            raise SettingsError(f"geometry table lacks hydraulic value {exc}") from exc
+        return cls(circuit=circuit, **cyl)
+
+    def numerics(self) -> dict[str, float]:
+        """The MJCF custom numerics (name → value) that carry this machine in a model."""
+        out = {f"{NUMERIC_PREFIX}{f.name}": float(getattr(self.circuit, f.name)) for f in fields(Hydraulics)}
+        for name in CYLINDERS:
+            c = self.cylinder(name)
+            for key in CYLINDER_KEYS:
+                out[f"{CYLINDER_PREFIX}{name}_{key}"] = float(getattr(c, key))
+        return out
+
+    @classmethod
+    def from_model(cls, model, strokes: dict[str, tuple[float, float]]) -> "HydraulicMachine":
+        """From a compiled MuJoCo model's custom numerics; strokes [m] from its slide ranges.
+
+        Raises:
+            ModelError: the model does not carry the hydraulics (names the missing numerics).
+        """
+        import mujoco
+
+        def read(name: str) -> float | None:
+            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+            return None if i < 0 else float(model.numeric_data[model.numeric_adr[i]])
+
+        wanted = [f"{NUMERIC_PREFIX}{f.name}" for f in fields(Hydraulics)]
+        wanted += [f"{CYLINDER_PREFIX}{n}_{k}" for n in CYLINDERS
+                   for k in CYLINDER_KEYS]
+        values = {name: read(name) for name in wanted}
+        missing = [n for n, v in values.items() if v is None]
+        if missing:
+            raise ModelError(f"the model carries no hydraulics for the 'lag' and 'hydraulic' drives: "
+                             f"missing custom numerics {missing[:4]}{' …' if len(missing) > 4 else ''} "
+                             "(generate the model from a geometry table with a [hydraulics] section, "
+                             "or run with [plant] drives = \"kinematic\")")
+        try:
+            circuit = Hydraulics(**{f.name: values[f"{NUMERIC_PREFIX}{f.name}"] for f in fields(Hydraulics)})
+            cyl = {}
+            for name in CYLINDERS:
+                v = {k: values[f"{CYLINDER_PREFIX}{name}_{k}"] for k in CYLINDER_KEYS}
+                cyl[name] = Cylinder(count=int(round(v.pop("count"))), **v, stroke_min=strokes[name][0],
+                                     stroke_max=strokes[name][1])
+        except SettingsError as exc:
+            raise ModelError(f"the model's hydraulics are invalid: {exc}") from exc
+        return cls(circuit=circuit, **cyl)

@@ -1,0 +1,191 @@
+"""Valve-controlled hydraulic cylinders fed by one load-sensing pump (the "hydraulic" level).
+
+Per cylinder: a proportional valve whose spool follows its command through a first-order lag,
+orifice flows Q = C_v·x_v·√Δp (linear below the laminar pressure), two chamber pressures
+integrated by backward Euler with the orifices linearised (a 2×2 solve; the pressure–flow pole,
+≈ 10³–10⁴ 1/s, is far too fast for an explicit step of 1 ms), port reliefs and make-up valves
+as clamps whose flows are recorded, and a piston force p_A·A_A − p_B·A_B. One pump feeds both:
+the pump pressure is the highest load plus the load-sensing margin, capped at the main relief;
+each valve's pressure compensator holds the margin across its spool, so a function's flow is
+load-independent until its load nears the main relief (then it stalls); when the demands exceed
+Q_P every demand is scaled by Q_P / ΣQ_dem (post-compensated flow sharing). Equations and
+sources: docs/hydraulics.md.
+
+Scalar Python on purpose: two cylinders of a dozen numbers each cost less as floats than as
+NumPy arrays, and this runs every physics step.
+"""
+
+from __future__ import annotations
+
+import math
+
+from loadersim.plant.hydraulic_machine import Cylinder, Hydraulics
+
+
+def orifice(dp: float, laminar: float) -> tuple[float, float]:
+    """sign(Δp)·√|Δp| with a linear blend below `laminar` [Pa], and its derivative d/dΔp."""
+    if dp >= laminar:
+        r = math.sqrt(dp)
+        return r, 0.5 / r
+    if dp <= -laminar:
+        r = math.sqrt(-dp)
+        return -r, 0.5 / r
+    k = 1.0 / math.sqrt(laminar)
+    return dp * k, k
+
+
+def effective_bulk_modulus(volume: float, hose_volume: float, circuit: Hydraulics) -> float:
+    """β_e of a chamber [Pa]: oil, cylinder wall and hose in series, by volume share."""
+    wall = max(volume - hose_volume, 0.0)
+    return 1.0 / (1.0 / circuit.beta_oil + (wall / volume) / circuit.beta_wall
+                  + (hose_volume / volume) / circuit.beta_hose)
+
+
+class CylinderState:
+    """Spool position x_v [-], chamber pressures p_A (cap), p_B (rod) [Pa] and flow tallies of
+    one cylinder, with the constants its update needs."""
+
+    def __init__(self, cylinder: Cylinder, circuit: Hydraulics):
+        self.cylinder, self.circuit = cylinder, circuit
+        self.area_cap, self.area_rod = cylinder.area_cap, cylinder.area_rod
+        self.rated_flow = cylinder.valve_flow  # [m³/s] at full spool with the margin across it
+        self.c_v = self.rated_flow / math.sqrt(circuit.ls_margin)  # [m³/(s·√Pa)]
+        self.relief_cap = cylinder.port_relief_cap
+        self.relief_rod = cylinder.port_relief_rod
+        self.x = 0.0
+        self.p_cap = self.p_rod = circuit.tank_pressure
+        self.clear_tallies()
+
+    def clear_tallies(self) -> None:
+        """Zeroes the integrated flows [m³] (for the volume balance)."""
+        self.supplied = 0.0  # from the pump
+        self.returned = 0.0  # to tank through the valve
+        self.relieved = 0.0  # out through the port reliefs
+        self.made_up = 0.0  # in through the make-up valves
+
+    def volumes(self, s: float) -> tuple[float, float]:
+        """Chamber plus hose volumes V_A, V_B [m³] at length s [m]."""
+        c, h = self.cylinder, self.circuit
+        return (h.hose_volume + self.area_cap * (s - c.stroke_min + h.dead_length),
+                h.hose_volume + self.area_rod * (c.stroke_max - s + h.dead_length))
+
+    def set_holding(self, force: float) -> None:
+        """Pressures that hold an axial force [N] (+ pushing) with the other side at tank."""
+        tank = self.circuit.tank_pressure
+        if force >= 0:
+            self.p_rod, self.p_cap = tank, (force + tank * self.area_rod) / self.area_cap
+        else:
+            self.p_cap, self.p_rod = tank, (tank * self.area_cap - force) / self.area_rod
+
+    @property
+    def load_pressure(self) -> float:
+        """Pressure of the side the spool feeds [Pa] (the cap side at rest)."""
+        return self.p_rod if self.x < 0 else self.p_cap
+
+    @property
+    def force(self) -> float:
+        """Piston force p_A·A_A − p_B·A_B [N], + pushing."""
+        return self.p_cap * self.area_cap - self.p_rod * self.area_rod
+
+    def update(self, s: float, s_dot: float, supply: float, pump_pressure: float, h: float) -> bool:
+        """Advances both pressures by one step h [s] at length s [m] and rate ṡ [m/s], the spool
+        fed with `supply` (its share of the pump, [-]) at `pump_pressure` [Pa]. Returns whether a
+        port relief opened."""
+        circuit = self.circuit
+        tank, lam = circuit.tank_pressure, circuit.laminar_pressure
+        v_a, v_b = self.volumes(s)
+        c_a = v_a / (effective_bulk_modulus(v_a, circuit.hose_volume, circuit) * h)
+        c_b = v_b / (effective_bulk_modulus(v_b, circuit.hose_volume, circuit) * h)
+        x = self.x
+        q_a = d_a = q_b = d_b = 0.0  # net inflow to each chamber [m³/s] and d/dp [m³/(s·Pa)]
+        if x != 0.0:
+            opening = abs(x) * self.c_v
+            feed_p = self.p_cap if x > 0 else self.p_rod
+            drain_p = self.p_rod if x > 0 else self.p_cap
+            # meter in: the compensator holds the margin across the spool while the pump can
+            # (then the flow is x·Q_rated), less near the main relief, none against a higher load
+            head = min(circuit.ls_margin, pump_pressure - feed_p)
+            q_in = d_in = 0.0
+            if head > 0:
+                r, dr = orifice(head, lam)
+                q_in = supply * opening * r
+                d_in = -supply * opening * dr if head < circuit.ls_margin else 0.0
+            r, dr = orifice(drain_p - tank, lam)  # meter out to tank
+            q_out, d_out = opening * r, opening * dr
+            if x > 0:
+                q_a, d_a, q_b, d_b = q_in, d_in, -q_out, -d_out
+            else:
+                q_b, d_b, q_a, d_a = q_in, d_in, -q_out, -d_out
+        leak = circuit.leakage
+        dp = self.p_cap - self.p_rod
+        # backward Euler: c·δp = q + (dq/dp)·δp − A·ṡ ∓ leakage, for both chambers at once
+        a11, a12 = c_a - d_a + leak, -leak
+        a21, a22 = -leak, c_b - d_b + leak
+        b1 = q_a - self.area_cap * s_dot - leak * dp
+        b2 = q_b + self.area_rod * s_dot + leak * dp
+        det = a11 * a22 - a12 * a21
+        delta_a = (b1 * a22 - a12 * b2) / det
+        delta_b = (a11 * b2 - a21 * b1) / det
+        # the flows over the step as the update used them
+        flow_a, flow_b = q_a + d_a * delta_a, q_b + d_b * delta_b
+        if x > 0:
+            self.supplied += flow_a * h
+            self.returned -= flow_b * h
+        elif x < 0:
+            self.supplied += flow_b * h
+            self.returned -= flow_a * h
+        p_a, p_b = self.p_cap + delta_a, self.p_rod + delta_b
+        relief = False
+        for side in (0, 1):
+            p, c, top = (p_a, c_a, self.relief_cap) if side == 0 else (p_b, c_b, self.relief_rod)
+            if p > top:  # the port relief passes what would raise the pressure further
+                self.relieved += c * (p - top) * h
+                p, relief = top, True
+            elif p < tank:  # the make-up valve refills from tank instead of cavitating
+                self.made_up += c * (tank - p) * h
+                p = tank
+            if side == 0:
+                p_a = p
+            else:
+                p_b = p
+        self.p_cap, self.p_rod = p_a, p_b
+        return relief
+
+    def meter_in_flow(self, supply: float, pump_pressure: float) -> float:
+        """Flow the pump delivers to this cylinder at the current pressures [m³/s]."""
+        if self.x == 0.0:
+            return 0.0
+        head = min(self.circuit.ls_margin, pump_pressure - self.load_pressure)
+        if head <= 0:
+            return 0.0
+        return supply * abs(self.x) * self.c_v * orifice(head, self.circuit.laminar_pressure)[0]
+
+
+def pump_state(cylinders, circuit: Hydraulics) -> tuple[float, float, bool]:
+    """(share, pump pressure [Pa], saturated) for the spools' demands: the share [-] scales every
+    demand when they add up to more than Q_P; the pump pressure is the highest load plus the
+    margin, at most the main relief."""
+    demand, load = 0.0, None
+    for c in cylinders:
+        if c.x != 0.0:
+            demand += abs(c.x) * c.rated_flow
+            p = c.load_pressure
+            load = p if load is None or p > load else load
+    if load is None:
+        return 1.0, circuit.tank_pressure, False
+    pressure = min(load + circuit.ls_margin, circuit.main_relief)
+    if demand > circuit.pump_flow:
+        return circuit.pump_flow / demand, pressure, True
+    return 1.0, pressure, False
+
+
+def oil_column_frequency(cylinder: Cylinder, circuit: Hydraulics, s: float, mass: float,
+                         beta: float | None = None) -> float:
+    """Oil-column natural frequency f = ω_h/2π [Hz] at length s [m] for a mass [kg] reflected
+    to the rod: ω_h² = β_e/M·(A_A²/V_A + A_B²/V_B), β_e per chamber unless `beta` [Pa] is given."""
+    state = CylinderState(cylinder, circuit)
+    v_a, v_b = state.volumes(s)
+    b_a = beta or effective_bulk_modulus(v_a, circuit.hose_volume, circuit)
+    b_b = beta or effective_bulk_modulus(v_b, circuit.hose_volume, circuit)
+    k = b_a * cylinder.area_cap ** 2 / v_a + b_b * cylinder.area_rod ** 2 / v_b
+    return math.sqrt(k / mass) / (2 * math.pi)
