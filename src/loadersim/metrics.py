@@ -56,6 +56,7 @@ class RunMetrics:
         solve_time_ms: median, p95 and max of the controller's solve time [ms], if it reports one.
         solver_status, solver_fallbacks: counts of the controller's solver statuses, if reported;
             fallbacks count the steps without a new plan ("fallback" and "braking").
+        hydraulics: on the lag and hydraulic plants (`drive_metrics`), None on the kinematic one.
     """
 
     max_e_d: float
@@ -88,6 +89,7 @@ class RunMetrics:
     solve_time_ms: dict[str, float] | None = None
     solver_status: dict[str, int] | None = None
     solver_fallbacks: int | None = None
+    hydraulics: dict[str, float] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values."""
@@ -132,6 +134,38 @@ def longest_run(flags: np.ndarray) -> int:
         current = current + 1 if f else 0
         best = max(best, current)
     return best
+
+
+def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
+                  duration: float) -> dict[str, float] | None:
+    """What the lag and hydraulic drives did over a run (None on the kinematic plant).
+
+    Args:
+        signals: the drive signals at the start of every control step (`Measurement.drive_signals`).
+        final: the signals after the last step (their running totals are the run's).
+        duration: the run's simulated time [s].
+    Returns:
+        peak chamber pressures ``peak_p_<lift|tilt>_<cap|rod>_MPa`` (hydraulic level), the
+        seconds and shares of the run at a relief, with the pump saturated and with traction at
+        its limit, the pump's hydraulic energy [kJ], the largest pump flow [L/min], the peak
+        cylinder and vehicle forces [kN] and the largest slip [-].
+    """
+    if not final:
+        return None
+    out: dict[str, float] = {}
+    for name in ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod"):
+        if name in signals:
+            out[f"peak_{name}_MPa"] = float(max(np.max(signals[name]), final[name]) / 1e6)
+    for key, total in (("relief", "time_at_relief"), ("pump_saturated", "time_pump_saturated"),
+                       ("traction_limited", "time_traction_limited")):
+        out[f"time_{key}_s"] = float(final[total])
+        out[f"share_{key}"] = float(final[total] / duration) if duration > 0 else 0.0
+    out["hydraulic_energy_kJ"] = float(final["hydraulic_energy"] / 1e3)
+    out["peak_q_pump_lpm"] = float(np.max(signals["q_pump"]) * 60e3)
+    for name in ("f_lift", "f_tilt", "f_vehicle"):
+        out[f"peak_{name}_kN"] = float(np.max(np.abs(signals[name])) / 1e3)
+    out["max_slip"] = float(np.max(signals["slip"]))
+    return out
 
 
 def compute_metrics(trajectory: Trajectory, t: np.ndarray, xi: np.ndarray, u: np.ndarray,

@@ -25,7 +25,7 @@ from loadersim.results import comparison as comparison_sentence
 from loadersim.results import format_table, status_word, write_run
 from loadersim.scenario import Scenario, load_scenario
 from loadersim.style import LAYOUTS
-from loadersim.simulation import RunResult, build_trajectory, run_controller, run_steps
+from loadersim.simulation import RunResult, build_plant, build_trajectory, run_controller, run_steps
 
 
 @dataclass
@@ -112,11 +112,13 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     names = controller_names(scenario, controllers)
     if layout not in LAYOUTS:
         raise OutputError(f"recording layout {layout!r} unknown; choose one of {', '.join(LAYOUTS)}")
-    plant = Plant(scenario.simulation.model, scenario.simulation.control_period)
+    plant = build_plant(scenario)
     if check_model:
         from loadersim.model_check import drive_checks
 
-        faults = drive_checks(plant)
+        # the model's consistency, checked on its kinematic drives whatever the run uses
+        faults = drive_checks(plant if plant.drives is None else
+                              Plant(scenario.simulation.model, scenario.simulation.control_period))
         if faults:
             raise ModelError(f"{plant.model_path} fails the model check, so its results would mean "
                              "nothing:\n  " + "\n  ".join(faults)

@@ -21,17 +21,25 @@ from loadersim.simulation import RunResult
 TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", "u_l", "u_t",
                       "x_r", "y_r", "theta_r", "e_d", "e_theta")
 """Columns of timeseries.csv, SI units, theta columns in degrees; row = one control step."""
+DRIVE_SIGNAL_COLUMNS = ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod", "q_pump", "f_lift", "f_tilt",
+                        "f_vehicle", "traction_limit", "slip")
+"""Columns the lag and hydraulic plants add where they have them: pressures [Pa], pump flow
+delivered [m³/s], forces [N], slip [-]."""
 
 
 def series(result: RunResult) -> dict[str, np.ndarray]:
     """A run's time series by the column names of timeseries.csv (SI units, theta columns in
-    degrees as everywhere a name is read by people; docs/conventions.md), then its scalar
-    diagnostics (e.g. solve_time [s])."""
+    degrees as everywhere a name is read by people; docs/conventions.md), then the drive signals
+    of the lag and hydraulic plants (`DRIVE_SIGNAL_COLUMNS`), then its scalar diagnostics (e.g.
+    solve_time [s])."""
     deg = np.degrees
     columns = [result.t, result.xi[:, 0], result.xi[:, 1], deg(result.xi[:, 2]), *result.q.T,
                *result.u.T, result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]),
                result.e_d, deg(result.e_theta)]
     out = dict(zip(TIMESERIES_COLUMNS, columns))
+    for k in DRIVE_SIGNAL_COLUMNS:
+        if k in result.drive_signals:
+            out[k] = result.drive_signals[k]
     for k in sorted(result.diagnostics):
         v = result.diagnostics[k]
         if v.dtype != object and v.ndim == 1:

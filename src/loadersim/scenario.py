@@ -6,7 +6,8 @@ choices; relative paths resolve against the scenario file. Format::
     name = "group2"
     [trajectory]      # TrajectorySettings: s1, theta_p3_deg, ...
     [constraints]     # SystemConstraints: u_min, u_max, a_min, a_max; omit for none
-    [simulation]      # SimulationSettings: control_period, settle_time, model
+    [simulation]      # SimulationSettings: control_period, settle_time, timeout, model
+    [plant]           # PlantSettings: drives ("kinematic" | "lag" | "hydraulic"), dead_time, payload
     [controllers]     # run = ["nmpc", "pid", "smc"]; [controllers.<name>] = its settings
     [paper.<name>]    # the paper's reported maxima, printed beside ours: max_e_d, max_e_theta_deg
 """
@@ -25,9 +26,10 @@ from loadersim.constraints import SystemConstraints
 from loadersim.exceptions import (ControllerNotFound, LoaderSimError, ScenarioError, SettingsError,
                                   brief)
 from loadersim.paths import scenarios_dir
+from loadersim.plant.drives import PlantSettings
 from loadersim.trajectory import TrajectorySettings
 
-SECTIONS = ("trajectory", "constraints", "simulation", "controllers", "paper")
+SECTIONS = ("trajectory", "constraints", "simulation", "plant", "controllers", "paper")
 """The tables of a scenario file (what a dotted override's first part may name)."""
 TOP_LEVEL_KEYS = ("name", "description", *SECTIONS)
 PAPER_KEYS = {"max_e_d": "number", "max_e_theta_deg": "number", "where": "string"}
@@ -72,6 +74,7 @@ class Scenario:
     trajectory: TrajectorySettings = TrajectorySettings()
     constraints: SystemConstraints = SystemConstraints()
     simulation: SimulationSettings = SimulationSettings()
+    plant: PlantSettings = PlantSettings()
     controllers: tuple[str, ...] = ("nmpc", "pid", "smc")
     controller_settings: Mapping[str, Any] = field(default_factory=dict)
     paper: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -246,6 +249,7 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
             raise ScenarioError(f"{where}: [simulation].model: file not found: {model}")
         sim_table["model"] = model
     simulation = build_settings(SimulationSettings, sim_table, f"{where}: [simulation]")
+    plant = build_settings(PlantSettings, table.get("plant", {}), f"{where}: [plant]")
     ctrl_table = dict(table.get("controllers", {}))
     run = ctrl_table.pop("run", ["nmpc", "pid", "smc"])
     if not isinstance(run, list) or not run or not all(isinstance(n, str) for n in run):
@@ -272,6 +276,6 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
             coerce_setting("float" if PAPER_KEYS[key] == "number" else "str", value, f"{here}.{key}")
         paper[ctrl] = dict(values)
     return Scenario(name=name,
-                    trajectory=trajectory, constraints=constraints, simulation=simulation,
+                    trajectory=trajectory, constraints=constraints, simulation=simulation, plant=plant,
                     controllers=tuple(run), controller_settings=settings, paper=paper,
                     description=description, source=path)

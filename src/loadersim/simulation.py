@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -19,7 +19,7 @@ from loadersim import controllers
 from loadersim.controllers import Command, ControlContext, Reference
 from loadersim.interface import Measurement
 from loadersim.exceptions import ControllerError, LoaderSimError, PluginError, SettingsError, brief
-from loadersim.metrics import RunMetrics, compute_metrics, path_errors, reached_end
+from loadersim.metrics import RunMetrics, compute_metrics, drive_metrics, path_errors, reached_end
 from loadersim.plant import Plant
 from loadersim.scenario import Scenario
 from loadersim.trajectory import Trajectory
@@ -33,7 +33,8 @@ class RunResult:
     [t_k, t_k + T). Arrays: t (n,) [s]; xi, xi_ref (n, 3) [m, m, rad]; q, q_ref (n, 3) [m];
     u (n, 3) [m/s]; e_d (n,) [m]; e_theta (n,) [rad]; cylinder_force (n, 2) [N];
     body_xpos (n, nbody, 3) [m] and body_xquat (n, nbody, 4) (w, x, y, z) as MuJoCo has them;
-    final_xi, the tip pose after the last step.
+    final_xi, the tip pose after the last step; drive_signals, the lag and hydraulic levels'
+    signals by name (n,) (`Measurement.drive_signals`; empty on the kinematic plant).
     """
 
     scenario: str
@@ -56,6 +57,7 @@ class RunResult:
     final_xi: np.ndarray
     body_xpos: np.ndarray
     body_xquat: np.ndarray
+    drive_signals: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def completed(self) -> bool:
@@ -71,9 +73,16 @@ def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
     return trajectory
 
 
+def build_plant(scenario: Scenario) -> Plant:
+    """The plant a scenario asks for: its model, control period and drive level."""
+    return Plant(scenario.simulation.model, scenario.simulation.control_period, scenario.plant)
+
+
 def build_controller(scenario: Scenario, name: str, plant: Plant):
-    """The scenario's controller `name`, designed with the plant's analytic model."""
-    context = ControlContext(plant.kinematics, scenario.constraints, plant.control_period)
+    """The scenario's controller `name`, designed with the plant's analytic model (and its
+    hydraulics, when the drives have some)."""
+    machine = plant.drives.machine if plant.drives is not None else None
+    context = ControlContext(plant.kinematics, scenario.constraints, plant.control_period, machine)
     cls, settings = controllers.controller_class(name), scenario.settings_for(name)
     try:
         return cls(settings, context)
@@ -148,10 +157,12 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         SimulationError: MuJoCo warned, or the controller gave a non-finite command.
     """
     sim = scenario.simulation
-    plant = plant or Plant(sim.model, sim.control_period)
+    plant = plant or build_plant(scenario)
     if abs(plant.control_period - sim.control_period) > 1e-12:
         raise SettingsError(f"the plant holds commands for {plant.control_period} s but the scenario "
                             f"asks for {sim.control_period} s")
+    if plant.settings != scenario.plant:
+        raise SettingsError(f"the plant runs {plant.settings} but the scenario asks for {scenario.plant}")
     trajectory = trajectory or build_trajectory(scenario, plant)
     T = plant.control_period
     controller = controller or build_controller(scenario, name, plant)
@@ -161,7 +172,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     settle_steps = int(math.ceil(sim.settle_time / T - 1e-9))
     reached_at: int | None = None  # the step after which the tip was at position 5
     meas = plant.reset()
-    rows = {k: [] for k in ("t", "xi", "q", "u", "loop", "force", "stops", "xpos", "xquat")}
+    rows = {k: [] for k in ("t", "xi", "q", "u", "loop", "force", "stops", "xpos", "xquat", "signals")}
     diag: dict[str, list] = {}
     previous = np.zeros(3)
     start = time.perf_counter()
@@ -180,6 +191,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         rows["loop"].append(meas.loop_opening)
         rows["force"].append(meas.cylinder_force)
         rows["stops"].append(meas.stops)
+        rows["signals"].append(meas.drive_signals)
         xpos, xquat = plant.body_poses()  # for the recording: the mechanism as MuJoCo has it
         rows["xpos"].append(xpos)
         rows["xquat"].append(xquat)
@@ -192,7 +204,8 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         if reached_at is not None and k + 1 >= reached_at + settle_steps:
             break  # the task is done and the machine has settled
     wall = time.perf_counter() - start
-    arr = {k: np.array(v) for k, v in rows.items() if k != "stops"}
+    arr = {k: np.array(v) for k, v in rows.items() if k not in ("stops", "signals")}
+    signals = {k: np.array([s[k] for s in rows["signals"]]) for k in meas.drive_signals}
     arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
     arr["q_ref"] = plant.kinematics.inverse(arr["xi_ref"].T).T
     diagnostics = {k: _as_array(v) for k, v in diag.items()}
@@ -201,13 +214,14 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     metrics = compute_metrics(
         trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, meas.xi, diagnostics,
         errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
-        steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall)
+        steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall,
+        hydraulics=drive_metrics(signals, meas.drive_signals, float(meas.t)))
     return RunResult(
         scenario=scenario.name, controller=name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
         q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,
         loop_opening=arr["loop"], cylinder_force=arr["force"], stops=rows["stops"],
         diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=meas.xi,
-        body_xpos=arr["xpos"], body_xquat=arr["xquat"])
+        body_xpos=arr["xpos"], body_xquat=arr["xquat"], drive_signals=signals)
 
 
 def _command(controller, name: str, meas, reference, previous) -> Command:

@@ -320,20 +320,19 @@ class CellRecord:
 
 def run_cell(cell: Cell, controller: str) -> CellRecord:
     """Runs one cell and returns its record; never raises for a failing cell."""
-    from loadersim.plant import Plant
-    from loadersim.simulation import build_controller, run_controller
+    from loadersim.simulation import build_controller, build_plant, run_controller
 
     start = time.perf_counter()
     reused = None
     try:
         scenario = scenario_from_table(cell.table, cell.base_path)
         sim = scenario.simulation
-        plant, _ = _cached(("plant", str(sim.model), sim.control_period),
-                           lambda: Plant(sim.model, sim.control_period))
+        plant, _ = _cached(("plant", str(sim.model), sim.control_period, repr(scenario.plant)),
+                           lambda: build_plant(scenario))
         settings = scenario.settings_for(controller)
         ctrl, reused = _cached(
             ("controller", controller, repr(settings), repr(scenario.constraints), str(sim.model),
-             sim.control_period), lambda: build_controller(scenario, controller, plant))
+             sim.control_period, repr(scenario.plant)), lambda: build_controller(scenario, controller, plant))
         result = run_controller(scenario, controller, plant, controller=ctrl)
     except Exception as exc:  # a failing cell is a result too: keep it, go on with the others
         return CellRecord.of(cell, controller, "failed", error=f"{type(exc).__name__}: {exc}",

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from loadersim.constraints import SystemConstraints
 from loadersim.interface import Command, Measurement, Reference
 from loadersim.kinematics import Kinematics
+
+if TYPE_CHECKING:
+    from loadersim.plant.hydraulic_machine import HydraulicMachine
 
 
 @dataclass(frozen=True)
@@ -26,11 +29,15 @@ class ControlContext:
         kinematics: the analytic model Φk, Φk⁻¹ of the machine.
         constraints: the system constraints of Eq. 19.
         period: control period T [s].
+        hydraulics: the machine's cylinders and pump when the plant's drives are hydraulic
+            ("lag" or "hydraulic"), None on the kinematic plant; a controller may plan within
+            the pump's flow with it.
     """
 
     kinematics: Kinematics
     constraints: SystemConstraints
     period: float
+    hydraulics: "HydraulicMachine | None" = None
 
 
 class Controller(ABC):

@@ -4,14 +4,15 @@
   whole control period in C. No object here: `Plant` steps it itself.
 - ``lag`` (L1, `LagDrives`): each cylinder's velocity follows the command through the valve's
   first-order lag (updated exactly), optionally after a dead time; the pump's flow is shared
-  when the two ask for more than Q_P; the servo's force range is the relief pressure × area,
-  so a cylinder stalls where a relief would open.
+  when the two ask for more than Q_P; a stiff servo (an oil column's stiffness) makes the
+  cylinder follow that velocity with its force bounded by the relief pressure × area, so it
+  stalls where a relief would open.
 - ``hydraulic`` (L2, `HydraulicDrives`): valves, chamber pressures and the pump of
   `plant.hydraulics`; the piston force goes into MuJoCo as a joint force.
 
-In both L1 and L2 the vehicle is a velocity servo whose force is limited to ±μ·N, N the machine's
-weight with its payload, reset every control period (`Traction`): it slips instead of pushing
-harder. Commands stay velocities [m/s]: a cylinder's command opens its valve by u·A/Q_rated,
+In both L1 and L2 the vehicle is a velocity servo (`ForceServo`) whose force is limited to ±μ·N,
+N the machine's weight with its payload, reset every control period (`Traction`): it slips
+instead of pushing harder. Commands stay velocities [m/s]: a cylinder's command opens its valve by u·A/Q_rated,
 Q_rated the valve's rated flow (the machine table sets it to A_A·u_max of Eq. 19), so every
 controller runs unchanged on every level. In L1 the same mapping is exact: the lagged velocity
 is the command itself, capped only by the pump.
@@ -31,9 +32,10 @@ from loadersim.plant.hydraulics import CylinderState, pump_state
 
 DRIVE_LEVELS = ("kinematic", "lag", "hydraulic")
 GRAVITY = 9.81  # [m/s²]
-AT_LIMIT = 0.999  # a servo force above this share of its range counts as at the limit [-]
 LAG_SERVO_KP = 5e7  # [N/m] the order of an oil column's stiffness β·A/L (docs/hydraulics.md)
-LAG_SERVO_KV = 2e5  # [N·s/m] light damping, like an oil column; it acts on the absolute rate, so more would eat the relief force
+LAG_SERVO_KV = 1e6  # [N·s/m] about half-critical with the ~20 t reflected to the lift rod
+VEHICLE_SERVO_KP = 2e6  # [N/m] with KV: ≈ 1.8 Hz, damping ratio ≈ 0.9 on the 15 t machine
+VEHICLE_SERVO_KV = 3e5  # [N·s/m]
 SLIP_MIN_COMMAND = 0.01  # [m/s] below this vehicle command the slip is reported as 0
 
 
@@ -63,57 +65,77 @@ class PlantSettings:
 
 
 class DriveIndex:
-    """Where the vehicle, lift and tilt live in a MuJoCo model: joint qpos/dof, actuator, act."""
+    """Where the vehicle, lift and tilt live in a MuJoCo model: joint qpos and dof, actuator."""
 
     def __init__(self, model, names=("vehicle", "lift", "tilt")):
         jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
         self.qpos = [int(model.jnt_qposadr[j]) for j in jid]
         self.dof = [int(model.jnt_dofadr[j]) for j in jid]
         self.actuator = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in names]
-        self.act = [int(model.actuator_actadr[a]) for a in self.actuator]
-        self.kp = [float(model.actuator_gainprm[a, 0]) for a in self.actuator]
+
+
+def disable_servo(model, actuator: int) -> None:
+    """Zeroes a model servo's gains: the drive level applies that joint's force itself."""
+    model.actuator_gainprm[actuator, 0] = 0.0
+    model.actuator_biasprm[actuator, 1:3] = 0.0
+
+
+class ForceServo:
+    """A velocity servo with a bounded force, computed here and applied as a joint force:
+    F = clip(k_p·(x_r − s) + k_v·(u − ṡ), lo, hi), x_r = ∫u, the setpoint held back while the
+    force is at a bound (no wind-up). MuJoCo's own servos under the `discrete` integrator
+    report forces that are not what a bound would have to cap (docs/platform.md), so L1 and L2
+    do not use them.
+
+    Args:
+        kp: stiffness [N/m]; kv: damping on the tracking error [N·s/m].
+    """
+
+    def __init__(self, kp: float, kv: float):
+        self.kp, self.kv = kp, kv
+        self.setpoint = 0.0
+        self.force = 0.0
+        self.at_bound = False
+
+    def reset(self, position: float) -> None:
+        self.setpoint, self.force, self.at_bound = position, 0.0, False
+
+    def step(self, u: float, s: float, s_dot: float, lo: float, hi: float, h: float) -> float:
+        """The force [N] over the next step h [s] for speed command u [m/s] at s [m], ṡ [m/s]."""
+        self.setpoint += u * h
+        damping = self.kv * (u - s_dot)
+        f = self.kp * (self.setpoint - s) + damping
+        self.at_bound = f >= hi or f <= lo
+        if self.at_bound:
+            f = hi if f >= hi else lo
+            self.setpoint = s + (f - damping) / self.kp
+        self.force = f
+        return f
 
 
 class Traction:
-    """The vehicle servo's force limited to ±μ·N [N], N = (machine + payload)·g + the soil's
+    """The vehicle's crowd force limited to ±μ·N [N], N = (machine + payload)·g + the soil's
     downward force, set once per control period; slip = 1 − ṡ_v/u_v."""
 
-    def __init__(self, model, index: DriveIndex, mu: float, payload: float):
-        self.model, self.index, self.mu = model, index, mu
+    def __init__(self, model, mu: float, payload: float):
+        self.mu = mu
         self.machine_mass = float(model.body_subtreemass[0])  # [kg], everything on the wheels
         self.payload = payload
-        a = index.actuator[0]
-        model.actuator_forcelimited[a] = 1
         self.limit = 0.0
         self.set_normal_force()
 
     def set_normal_force(self, soil_vertical: float = 0.0) -> None:
-        """Resets the force range from the weight and a downward soil force [N]."""
+        """Resets the force bound from the weight and a downward soil force [N]."""
         normal = (self.machine_mass + self.payload) * GRAVITY + soil_vertical
         self.limit = self.mu * max(normal, 0.0)
-        self.model.actuator_forcerange[self.index.actuator[0]] = (-self.limit, self.limit)
 
-    def limited(self, data) -> bool:
-        return abs(float(data.actuator_force[self.index.actuator[0]])) >= AT_LIMIT * self.limit
-
-    def slip(self, data, command: float) -> float:
-        """1 − ṡ_v/u_v [-] (0 for a standing command)."""
-        if abs(command) < SLIP_MIN_COMMAND:
+    @staticmethod
+    def slip(speed: float, command: float, limited: bool) -> float:
+        """1 − ṡ_v/u_v [-] while the force is at the traction limit; 0 otherwise (the wheels
+        grip, and a speed short of the command is the drive's lag) and for a standing command."""
+        if not limited or abs(command) < SLIP_MIN_COMMAND:
             return 0.0
-        return 1.0 - float(data.qvel[self.index.dof[0]]) / command
-
-
-def clamp_windup(data, index: DriveIndex, i: int, lo: float, hi: float) -> None:
-    """Keeps an integrating servo's setpoint within the force range of its joint: while the force
-    is saturated the setpoint would run away and make the drive jump when the load drops."""
-    q = float(data.qpos[index.qpos[i]])
-    a = index.act[i]
-    kp = index.kp[i]
-    act = float(data.act[a])
-    if act > q + hi / kp:
-        data.act[a] = q + hi / kp
-    elif act < q + lo / kp:
-        data.act[a] = q + lo / kp
+        return 1.0 - speed / command
 
 
 class Tallies:
@@ -129,7 +151,7 @@ class Tallies:
 
 
 class _Drives:
-    """What L1 and L2 share: the dead-time queue, the traction, the tallies and the command."""
+    """What L1 and L2 share: the dead-time queue, the traction-limited vehicle, the tallies."""
 
     def __init__(self, model, data, machine: HydraulicMachine, settings: PlantSettings):
         self.model, self.data, self.machine, self.settings = model, data, machine, settings
@@ -140,7 +162,9 @@ class _Drives:
             raise SettingsError(f"[plant] dead_time {settings.dead_time} s must be a multiple of the "
                                 f"physics step {self.h} s")
         self.delay_steps = int(round(steps))
-        self.traction = Traction(model, self.index, machine.circuit.traction_coefficient, settings.payload)
+        self.traction = Traction(model, machine.circuit.traction_coefficient, settings.payload)
+        self.vehicle = ForceServo(VEHICLE_SERVO_KP, VEHICLE_SERVO_KV)
+        disable_servo(model, self.index.actuator[0])
 
     def reset(self) -> None:
         self.queue = deque([(0.0, 0.0, 0.0)] * self.delay_steps)
@@ -148,6 +172,7 @@ class _Drives:
         self.held = (0.0, 0.0, 0.0)  # the command of this control period
         self.tallies = Tallies()
         self.q_pump = 0.0
+        self.vehicle.reset(float(self.data.qpos[self.index.qpos[0]]))
 
     def begin_period(self, u) -> None:
         """A new control period: the command to hold [m/s], and the traction limit."""
@@ -160,38 +185,46 @@ class _Drives:
             return self.queue.popleft()
         return self.held
 
-    def _after_step(self, saturated: bool, relief: bool) -> None:
+    def _push_vehicle(self, u: float) -> None:
+        """The vehicle's traction-limited force over the coming step, into qfrc_applied."""
+        d, i, lim = self.data, self.index, self.traction.limit
+        f = self.vehicle.step(u, float(d.qpos[i.qpos[0]]), float(d.qvel[i.dof[0]]), -lim, lim, self.h)
+        d.qfrc_applied[i.dof[0]] = f
+
+    def _after_step(self, saturated: bool, relief: bool, pressure: float) -> None:
         t = self.tallies
         if saturated:
             t.pump_saturated += self.h
         if relief:
             t.relief += self.h
-        if self.traction.limited(self.data):
+        if self.vehicle.at_bound:
             t.traction_limited += self.h
+        t.energy += pressure * self.q_pump * self.h
 
     def signals(self) -> dict[str, float]:
         d = self.data
-        return {"q_pump": self.q_pump, "f_vehicle": float(d.actuator_force[self.index.actuator[0]]),
-                "traction_limit": self.traction.limit,
-                "slip": self.traction.slip(d, self.command[0]), **self.tallies.as_signals()}
+        return {"q_pump": self.q_pump, "f_vehicle": self.vehicle.force, "traction_limit": self.traction.limit,
+                "slip": self.traction.slip(float(d.qvel[self.index.dof[0]]), self.command[0],
+                                           self.vehicle.at_bound),
+                **self.tallies.as_signals()}
 
 
 class LagDrives(_Drives):
-    """L1: first-order velocity lag, flow sharing and relief-limited servo forces."""
+    """L1: first-order velocity lag, flow sharing and relief-limited cylinder forces."""
 
     def __init__(self, model, data, machine, settings):
         super().__init__(model, data, machine, settings)
         tau = machine.circuit.spool_time_constant
         self.alpha = 1.0 - math.exp(-self.h / tau)  # exact for a command held over the step
+        self.servos = [ForceServo(LAG_SERVO_KP, LAG_SERVO_KV), ForceServo(LAG_SERVO_KP, LAG_SERVO_KV)]
         for a in self.index.actuator[1:]:
-            model.actuator_forcelimited[a] = 1
-            model.actuator_gainprm[a, 0] = LAG_SERVO_KP
-            model.actuator_biasprm[a, 1:3] = (-LAG_SERVO_KP, -LAG_SERVO_KV)
-        self.index = DriveIndex(model)  # with the new gains
+            disable_servo(model, a)
 
     def reset(self) -> None:
         super().reset()
         self.w = [0.0, 0.0]  # lagged cylinder velocities [m/s]
+        for servo, q in zip(self.servos, self.index.qpos[1:]):
+            servo.reset(float(self.data.qpos[q]))
 
     def physics_step(self) -> None:
         m, d, idx, c = self.model, self.data, self.index, self.machine.circuit
@@ -202,38 +235,24 @@ class LagDrives(_Drives):
             self.w[i] += (u[i + 1] - self.w[i]) * self.alpha
             demand += cyl[i].flow(self.w[i])
         share = min(1.0, c.pump_flow / demand) if demand > 0 else 1.0
-        d.ctrl[idx.actuator[0]] = u[0]
-        ranges, power = [], 0.0
+        self._push_vehicle(u[0])
+        relief, load = False, 0.0
         for i in (0, 1):
-            w, a = self.w[i] * share, idx.actuator[i + 1]
-            d.ctrl[a] = w
+            w, servo, dof = self.w[i] * share, self.servos[i], idx.dof[i + 1]
             # pumping: the main relief limits; holding against a load: the port relief
             hi = (c.main_relief if w > 0 else cyl[i].port_relief_cap) * cyl[i].area_cap
             lo = -(c.main_relief if w < 0 else cyl[i].port_relief_rod) * cyl[i].area_rod
-            m.actuator_forcerange[a] = (lo, hi)
-            ranges.append((lo, hi))
-        mujoco.mj_step(m, d)
-        relief = False
-        load = 0.0
-        for i in (0, 1):
-            lo, hi = ranges[i]
-            f = float(d.actuator_force[idx.actuator[i + 1]])
-            relief = relief or f >= AT_LIMIT * hi or f <= AT_LIMIT * lo
-            w = self.w[i] * share
+            f = servo.step(w, float(d.qpos[idx.qpos[i + 1]]), float(d.qvel[dof]), lo, hi, self.h)
+            d.qfrc_applied[dof] = f
+            relief = relief or servo.at_bound
             if w != 0.0:
                 load = max(load, abs(f) / cyl[i].area(w))
-            clamp_windup(d, idx, i + 1, lo, hi)
-        lim = self.traction.limit
-        clamp_windup(d, idx, 0, -lim, lim)
+        mujoco.mj_step(m, d)
         self.q_pump = min(demand, c.pump_flow)
-        if self.q_pump > 0:
-            power = min(load + c.ls_margin, c.main_relief) * self.q_pump
-        self.tallies.energy += power * self.h
-        self._after_step(demand > c.pump_flow, relief)
+        self._after_step(demand > c.pump_flow, relief, min(load + c.ls_margin, c.main_relief))
 
     def signals(self) -> dict[str, float]:
-        return {**super().signals(), "f_lift": float(self.data.actuator_force[self.index.actuator[1]]),
-                "f_tilt": float(self.data.actuator_force[self.index.actuator[2]])}
+        return {**super().signals(), "f_lift": self.servos[0].force, "f_tilt": self.servos[1].force}
 
 
 class HydraulicDrives(_Drives):
@@ -245,12 +264,9 @@ class HydraulicDrives(_Drives):
         self.alpha = 1.0 - math.exp(-self.h / c.spool_time_constant)
         idx = self.index
         for a in idx.actuator[1:]:  # the cylinders are pushed by their oil, not by a servo
-            model.actuator_gainprm[a, 0] = 0.0
-            model.actuator_biasprm[a, 1:3] = 0.0
-        self.friction = []
+            disable_servo(model, a)
         for i, name in ((1, "lift"), (2, "tilt")):
-            cyl = machine.cylinder(name)
-            coulomb = c.coulomb_fraction * c.main_relief * cyl.area_cap
+            coulomb = c.coulomb_fraction * c.main_relief * machine.cylinder(name).area_cap
             model.dof_frictionloss[idx.dof[i]] = coulomb  # MuJoCo's friction rows: implicit, no chatter
             model.dof_damping[idx.dof[i]] = c.viscous_friction
         self.cylinders = [CylinderState(machine.lift, c), CylinderState(machine.tilt, c)]
@@ -269,7 +285,7 @@ class HydraulicDrives(_Drives):
     def physics_step(self) -> None:
         m, d, idx, c = self.model, self.data, self.index, self.machine.circuit
         u = self.command = self._next_command()
-        d.ctrl[idx.actuator[0]] = u[0]
+        self._push_vehicle(u[0])
         mujoco.mj_step1(m, d)
         cylinders = self.cylinders
         for i, cyl in enumerate(cylinders):
@@ -287,11 +303,8 @@ class HydraulicDrives(_Drives):
             d.qfrc_applied[dof] = cyl.force
             m.dof_damping[dof] = c.viscous_friction + self._cushion(cyl, s, s_dot)
         mujoco.mj_step2(m, d)
-        lim = self.traction.limit
-        clamp_windup(d, idx, 0, -lim, lim)
         self.q_pump = q_pump
-        self.tallies.energy += pressure * q_pump * self.h
-        self._after_step(saturated, relief or pressure >= c.main_relief)
+        self._after_step(saturated, relief or pressure >= c.main_relief, pressure)
 
     def _cushion(self, cyl: CylinderState, s: float, s_dot: float) -> float:
         """Extra damping [N·s/m] inside the end cushions, when moving toward the end."""
