@@ -147,8 +147,7 @@ class Plant:
         mujoco.mj_forward(self.model, self.data)
         if self.drives is not None:
             self.drives.reset()
-            if isinstance(self.drives, HydraulicDrives):  # the oil holds the load from t = 0
-                self.drives.hold(self.static_drive_forces()[1:])
+            self.drives.hold(self.static_drive_forces()[1:])  # the load is carried from t = 0
         self._bucket_ref = float(self.data.qpos[self._bucket_qpos])
         self._th3_ref = float(self.kinematics.drive_points(self._q(), check=False)["th3"])
         return self.measure()

@@ -97,8 +97,9 @@ class ForceServo:
         self.force = 0.0
         self.at_bound = False
 
-    def reset(self, position: float) -> None:
-        self.setpoint, self.force, self.at_bound = position, 0.0, False
+    def reset(self, position: float, force: float = 0.0) -> None:
+        """At rest at `position` [m], already pushing `force` [N] (the static load)."""
+        self.setpoint, self.force, self.at_bound = position + force / self.kp, force, False
 
     def step(self, u: float, s: float, s_dot: float, lo: float, hi: float, h: float) -> float:
         """The force [N] over the next step h [s] for speed command u [m/s] at s [m], ṡ [m/s]."""
@@ -225,6 +226,12 @@ class LagDrives(_Drives):
         self.w = [0.0, 0.0]  # lagged cylinder velocities [m/s]
         for servo, q in zip(self.servos, self.index.qpos[1:]):
             servo.reset(float(self.data.qpos[q]))
+
+    def hold(self, forces) -> None:
+        """Servo setpoints that already carry the cylinders' static forces [N] (at reset), so
+        the machine does not sag by F/k_p when the run starts."""
+        for servo, q, f in zip(self.servos, self.index.qpos[1:], forces):
+            servo.reset(float(self.data.qpos[q]), float(f))
 
     def physics_step(self) -> None:
         m, d, idx, c = self.model, self.data, self.index, self.machine.circuit

@@ -1,0 +1,201 @@
+"""The drive levels: the hydraulic cylinder model alone (on a mass on a slide), and the machine.
+
+Single-cylinder checks drive `CylinderState` and `pump_state` on a small MJCF of their own, the
+way `HydraulicDrives` does on the loader (mj_step1 → pressures → force → mj_step2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from loadersim.plant import Plant
+from loadersim.plant.drives import PlantSettings
+from loadersim.plant.hydraulic_machine import Cylinder
+from loadersim.plant.hydraulics import (CylinderState, effective_bulk_modulus, oil_column_frequency,
+                                        pump_state)
+from loadersim.scenario import load_scenario
+from loadersim.simulation import run_controller
+
+IN, LBF, PSI = 0.0254, 4.4482216152605, 6894.757293168
+
+
+@pytest.fixture(scope="module")
+def machine():
+    return Plant(settings=PlantSettings(drives="hydraulic")).hydraulic_machine()
+
+
+def slides(masses, timestep=1e-4, gravity=0.0, ranges=None) -> tuple:
+    """A model of masses [kg] on independent vertical slides, one per cylinder."""
+    bodies = []
+    for i, m in enumerate(masses):
+        lo, hi = ranges[i] if ranges else (-10, 10)
+        bodies.append(f'<body name="b{i}" pos="{i} 0 0"><joint name="s{i}" type="slide" axis="0 0 1" '
+                      f'range="{lo} {hi}"/><inertial pos="0 0 0" mass="{m}" diaginertia="1 1 1"/></body>')
+    xml = (f'<mujoco><option timestep="{timestep}" gravity="0 0 {-gravity}"/><worldbody>'
+           + "".join(bodies) + "</worldbody></mujoco>")
+    model = mujoco.MjModel.from_xml_string(xml)
+    return model, mujoco.MjData(model)
+
+
+def simulate(model, data, cylinders, circuit, offsets, seconds, spool=None, trace=None):
+    """Steps the slides with each cylinder's force; s = offset + qpos. Returns the positions."""
+    h = model.opt.timestep
+    out = []
+    for _ in range(int(round(seconds / h))):
+        mujoco.mj_step1(model, data)
+        for c in cylinders:
+            if spool is not None:
+                c.x = spool
+        share, pressure, _ = pump_state(cylinders, circuit)
+        for i, c in enumerate(cylinders):
+            s, v = offsets[i] + data.qpos[i], data.qvel[i]
+            before = (c.p_cap, c.p_rod, *c.volumes(s))
+            c.update(s, v, share, pressure, h)
+            if trace is not None:
+                trace(c, before, share, pressure, h)
+            data.qfrc_applied[i] = c.force
+        mujoco.mj_step2(model, data)
+        out.append(data.qpos[: len(cylinders)] + np.asarray(offsets))
+    assert all(data.warning[k].number == 0 for k in range(len(data.warning)))
+    return np.array(out)
+
+
+def test_published_oil_column_example_analytic_and_simulated(machine):
+    # 4" bore, 2.5" rod, 12" stroke at mid-stroke, 1000 lb, beta = 180,000 psi -> 77.0 Hz
+    beta = 180_000 * PSI
+    circuit = dataclasses.replace(machine.circuit, hose_volume=1e-12, dead_length=1e-12, beta_oil=beta,
+                                  beta_hose=1e30, beta_wall=1e30, tank_pressure=0.0, main_relief=1e9)
+    cyl = Cylinder(count=1, bore=4 * IN, rod=2.5 * IN, port_relief_cap=1e9, port_relief_rod=1e9,
+                   valve_flow=1e-3, stroke_min=0.0, stroke_max=12 * IN)
+    mass = 1000 * LBF / 9.80665
+    analytic = oil_column_frequency(cyl, circuit, 6 * IN, mass, beta=beta)
+    assert analytic == pytest.approx(77.0, rel=0.005)
+
+    model, data = slides([mass])
+    state = CylinderState(cyl, circuit)
+    state.p_cap = 5e6
+    state.p_rod = state.p_cap * state.area_cap / state.area_rod  # no net force at rest
+    data.qvel[0] = 0.01  # a knock; the valve stays closed
+    s = simulate(model, data, [state], circuit, [6 * IN], 0.2)[:, 0]
+    x = s - s.mean()
+    crossings = np.flatnonzero(np.diff(np.sign(x)) > 0)  # upward zero crossings
+    period = np.diff(crossings).mean() * model.opt.timestep
+    assert 1 / period == pytest.approx(analytic, rel=0.03)
+
+
+def test_static_hold_on_the_machine_is_load_over_area():
+    plant = Plant(settings=PlantSettings(drives="hydraulic", payload=2000.0))
+    home = plant.reset()
+    forces = plant.static_drive_forces()
+    for _ in range(40):  # 2 s at zero command
+        m = plant.step([0.0, 0.0, 0.0])
+    machine, tank = plant.hydraulic_machine(), plant.hydraulic_machine().circuit.tank_pressure
+    for name, f in (("lift", forces[1]), ("tilt", forces[2])):
+        cyl = machine.cylinder(name)
+        expected = (f + tank * cyl.area_rod) / cyl.area_cap  # rod side at tank pressure
+        assert m.drive_signals[f"p_{name}_cap"] == pytest.approx(expected, rel=0.01)
+    assert np.abs(m.q - home.q).max() < 1e-3  # [m] it holds, within the oil's compliance
+
+
+def test_a_stalled_cylinder_settles_at_the_main_relief(machine):
+    c = machine.circuit
+    cyl = machine.lift
+    too_heavy = 1.3 * c.main_relief * cyl.area_cap / 9.81  # needs 1.3 x the relief to lift
+    model, data = slides([too_heavy], timestep=1e-3, gravity=9.81, ranges=[(-0.3, 0.5)])  # rests on its end
+    state = CylinderState(cyl, c)
+    state.set_holding(too_heavy * 9.81 * 0.5)
+    simulate(model, data, [state], c, [cyl.stroke_min + 0.3], 3.0, spool=1.0)
+    assert state.p_cap == pytest.approx(c.main_relief, rel=0.01)
+
+
+def test_pump_flow_limits_the_speed_and_sharing_scales_both(machine):
+    c = dataclasses.replace(machine.circuit, coulomb_fraction=0.0)
+    cyl = machine.tilt  # its valve (499 L/min) asks for more than the pump (255 L/min)
+    assert cyl.valve_flow > c.pump_flow
+    model, data = slides([500.0], timestep=1e-3)
+    state = CylinderState(cyl, c)
+    s = simulate(model, data, [state], c, [cyl.stroke_min + 0.05], 1.0, spool=1.0)[:, 0]
+    speed = (s[-1] - s[-201]) / 0.2
+    assert speed == pytest.approx(c.pump_flow / cyl.area_cap, rel=0.01)
+
+    # two functions at half spool ask for 0.5·(295 + 499) L/min > 255: both get Q_P / ΣQ_dem
+    model, data = slides([500.0, 500.0], timestep=1e-3)
+    both = [CylinderState(machine.lift, c), CylinderState(machine.tilt, c)]
+    s = simulate(model, data, both, c, [machine.lift.stroke_min + 0.05, machine.tilt.stroke_min + 0.05],
+                 1.0, spool=0.5)
+    share = c.pump_flow / (0.5 * (machine.lift.valve_flow + machine.tilt.valve_flow))
+    assert share < 1
+    for i, function in enumerate((machine.lift, machine.tilt)):
+        speed = (s[-1, i] - s[-201, i]) / 0.2
+        assert speed == pytest.approx(share * 0.5 * function.valve_flow / function.area_cap, rel=0.01)
+
+
+def test_volume_balance_of_an_extending_cylinder(machine):
+    c = machine.circuit
+    cyl = machine.lift
+    model, data = slides([3000.0], timestep=1e-3, gravity=9.81)
+    state = CylinderState(cyl, c)
+    state.set_holding(3000 * 9.81)
+    compressed = [0.0]
+
+    def tally(st, before, share, pressure, h):
+        p_a, p_b, v_a, v_b = before
+        compressed[0] += (v_a / effective_bulk_modulus(v_a, c.hose_volume, c) * (st.p_cap - p_a)
+                          + v_b / effective_bulk_modulus(v_b, c.hose_volume, c) * (st.p_rod - p_b))
+
+    s0 = cyl.stroke_min + 0.1
+    s = simulate(model, data, [state], c, [s0], 2.0, spool=0.6, trace=tally)[:, 0]
+    net_in = state.supplied - state.returned - state.relieved + state.made_up  # [m³]
+    swept = (cyl.area_cap - cyl.area_rod) * (s[-1] - s0)
+    # the update takes ṡ at the start of each step while MuJoCo integrates the position: the
+    # balance closes to O(h) of the volume moved, far inside 0.5 %
+    assert net_in == pytest.approx(swept + compressed[0], rel=0.005)
+    assert state.supplied > 0.005  # [m³] it really moved oil (0.6 · 295 L/min · 2 s = 5.9 L)
+
+
+def test_lag_level_step_response_follows_the_analytic_lag():
+    plant = Plant(settings=PlantSettings(drives="lag"))
+    tau = plant.hydraulic_machine().circuit.spool_time_constant
+    start = plant.reset().q[1]
+    u, times, moved = 0.1, [], []  # 0.1 m/s of lift needs 147 L/min: the pump is not the limit
+    for _ in range(12):
+        m = plant.step([0.0, u, 0.0])
+        times.append(m.t)
+        moved.append(m.q[1] - start)
+    t = np.array(times)
+    analytic = u * (t - tau * (1 - np.exp(-t / tau)))  # ∫ u·(1 − e^(−t/τ)) dt
+    error = np.abs(np.array(moved) - analytic)
+    # the servo's oil-column stiffness (5e7 N/m) lets the boom lag by ≈ 0.5 mm while it
+    # accelerates (the first 0.1 s), then follows the lag to within 0.2 mm
+    assert error.max() < 0.75e-3
+    assert error[t >= 0.3].max() < 0.2e-3
+
+
+@pytest.mark.parametrize("drives", ["kinematic", "lag", "hydraulic"])
+@pytest.mark.parametrize("group", ["group1", "group2", "group3"])
+def test_every_group_and_controller_runs_on_every_level(group, drives):
+    scenario = load_scenario(group, {"plant.drives": drives})
+    plant = Plant(scenario.simulation.model, scenario.simulation.control_period, scenario.plant)
+    for name in scenario.controllers:
+        result = run_controller(scenario, name, plant)  # raises on any MuJoCo warning
+        assert result.completed, (group, drives, name)
+        assert result.metrics.constraint_violation_count == 0, (group, drives, name)
+        if drives != "kinematic":
+            assert result.metrics.hydraulics["peak_q_pump_lpm"] <= 255.0 + 1e-6
+            assert "f_lift" in result.drive_signals
+
+
+def test_hydraulic_settings_are_checked():
+    from loadersim.exceptions import ScenarioError
+
+    with pytest.raises(ScenarioError, match="drives .* unknown; choose one of"):
+        load_scenario("group2", {"plant.drives": "pneumatic"})
+    with pytest.raises(ScenarioError, match="unknown key"):
+        load_scenario("group2", {"plant.bore": 0.2})
+    with pytest.raises(Exception, match="multiple of the physics step"):
+        Plant(settings=PlantSettings(drives="lag", dead_time=0.0005))
