@@ -9,7 +9,7 @@
   <custom>
     <numeric name="loadersim_bucket_floor_angle" data="0.3490658503988659"/>
     <numeric name="loadersim_hydraulics_main_relief" data="18000000"/>
-    <numeric name="loadersim_hydraulics_pump_flow" data="0.00425"/>
+    <numeric name="loadersim_hydraulics_pump_flow" data="0.0055"/>
     <numeric name="loadersim_hydraulics_ls_margin" data="2000000"/>
     <numeric name="loadersim_hydraulics_tank_pressure" data="200000"/>
     <numeric name="loadersim_hydraulics_beta_oil" data="1500000000"/>

@@ -115,7 +115,7 @@ def test_a_stalled_cylinder_settles_at_the_main_relief(machine):
 
 def test_pump_flow_limits_the_speed_and_sharing_scales_both(machine):
     c = dataclasses.replace(machine.circuit, coulomb_fraction=0.0)
-    cyl = machine.tilt  # its valve (499 L/min) asks for more than the pump (255 L/min)
+    cyl = machine.tilt  # its valve (499 L/min) asks for more than the pump (330 L/min)
     assert cyl.valve_flow > c.pump_flow
     model, data = slides([500.0], timestep=1e-3)
     state = CylinderState(cyl, c)
@@ -123,7 +123,7 @@ def test_pump_flow_limits_the_speed_and_sharing_scales_both(machine):
     speed = (s[-1] - s[-201]) / 0.2
     assert speed == pytest.approx(c.pump_flow / cyl.area_cap, rel=0.01)
 
-    # two functions at half spool ask for 0.5·(295 + 499) L/min > 255: both get Q_P / ΣQ_dem
+    # two functions at half spool ask for 0.5·(295 + 499) L/min > Q_P: both get Q_P / ΣQ_dem
     model, data = slides([500.0, 500.0], timestep=1e-3)
     both = [CylinderState(machine.lift, c), CylinderState(machine.tilt, c)]
     s = simulate(model, data, both, c, [machine.lift.stroke_min + 0.05, machine.tilt.stroke_min + 0.05],
@@ -186,7 +186,8 @@ def test_every_group_and_controller_runs_on_every_level(group, drives):
         assert result.completed, (group, drives, name)
         assert result.metrics.constraint_violation_count == 0, (group, drives, name)
         if drives != "kinematic":
-            assert result.metrics.hydraulics["peak_q_pump_lpm"] <= 255.0 + 1e-6
+            pump_lpm = plant.hydraulic_machine().circuit.pump_flow * 60e3
+            assert result.metrics.hydraulics["peak_q_pump_lpm"] <= pump_lpm * (1 + 1e-9)
             assert "f_lift" in result.drive_signals
 
 
@@ -199,3 +200,43 @@ def test_hydraulic_settings_are_checked():
         load_scenario("group2", {"plant.bore": 0.2})
     with pytest.raises(Exception, match="multiple of the physics step"):
         Plant(settings=PlantSettings(drives="lag", dead_time=0.0005))
+
+
+@pytest.mark.parametrize("factor, extends", [(0.95, True), (1.05, False)])
+def test_breakout_force_brackets_what_the_tilt_can_lift(factor, extends):
+    from loadersim.hydraulic_check import BREAKOUT_BEHIND_EDGE, breakout_force
+
+    plant = Plant(settings=PlantSettings(drives="hydraulic"))
+    force = breakout_force(plant)
+    home = plant.reset()
+    x, y, th = home.xi
+    point = (x - BREAKOUT_BEHIND_EDGE * math.cos(th), y - BREAKOUT_BEHIND_EDGE * math.sin(th))
+    plant.set_external_load(plant.point_load("bucket", point, (0.0, -factor * force)))
+    plant.reset()
+    for _ in range(20):  # 1 s of full curl against the load
+        m = plant.step([0.0, 0.0, 0.2])
+    moved = m.q[2] - home.q[2]
+    if extends:
+        assert moved > 0.02  # [m] it curls (unloaded it would go 0.17 m)
+    else:
+        assert moved < 1e-3  # stalled at the main relief
+        assert m.drive_signals["time_at_relief"] > 0.5
+
+
+def test_model_check_json_has_the_hydraulics(capsys):
+    import json
+
+    from loadersim.cli import main
+
+    assert main(["model", "check", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("breakout_force_kN", "raise_time_s", "pump_flow_lpm", "relief_pressure_MPa", "oil_column_hz",
+                "tip_error", "loop_opening"):
+        assert key in out
+    assert 127 <= out["breakout_force_kN"] <= 164  # the class bands the machine was sized for
+    assert 5.3 <= out["raise_time_s"] <= 6.3
+    for name in ("lift", "tilt"):
+        f = out["oil_column_hz"][name]
+        assert 3 < f["analytic"] < 20  # PHYSICS: 4-16 Hz for this class
+        # the ring-down has the other cylinder's oil in series and friction: a few per cent
+        assert f["simulated"] == pytest.approx(f["analytic"], rel=0.08)

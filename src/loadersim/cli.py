@@ -35,12 +35,34 @@ def _overrides(items: list[str] | None) -> dict:
 
 
 def _model_check(args: argparse.Namespace) -> int:
+    import json
+
+    from loadersim.exceptions import ModelError
+    from loadersim.hydraulic_check import check_hydraulics, format_hydraulics
     from loadersim.model_check import check_model, describe, format_report
+    from loadersim.outputs import plain
 
     plant, report = check_model(args.path, grid=args.grid)
+    try:
+        hydraulics, missing = check_hydraulics(plant.model_path), None
+    except ModelError as exc:  # a model without hydraulics is still a kinematic model
+        hydraulics, missing = None, str(exc)
+    ok = report.ok and (hydraulics is None or not hydraulics.failures)
+    if args.json:
+        measured = {k: v for k, v in vars(report).items()}
+        measured |= {"model": str(plant.model_path), "ok": ok,
+                     "hydraulics": None if hydraulics is None else hydraulics.as_dict()}
+        if hydraulics is not None:  # the headline numbers at the top level too
+            measured |= {k: getattr(hydraulics, k) for k in ("breakout_force_kN", "raise_time_s", "pump_flow_lpm",
+                                                              "relief_pressure_MPa", "oil_column_hz")}
+        print(json.dumps(plain(measured), indent=2))
+        return 0 if ok else 1
     print(describe(plant))
     print(format_report(report))
-    return 0 if report.ok else 1
+    print(format_hydraulics(hydraulics) if hydraulics else f"hydraulics: none ({missing})")
+    if hydraulics and hydraulics.failures:
+        print("hydraulics FAILED:\n  " + "\n  ".join(hydraulics.failures))
+    return 0 if ok else 1
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -139,6 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
                                  help="print pins, strokes, stops; check kinematics vs MuJoCo")
     check.add_argument("path", nargs="?", default=None, help="MJCF file (default: the reference loader)")
     check.add_argument("--grid", type=int, default=5, help="grid poses per axis, 2-50 (default 5)")
+    check.add_argument("--json", action="store_true",
+                       help="print everything measured as one JSON object (kinematics and hydraulics)")
     check.set_defaults(func=_model_check)
     run = sub.add_parser("run", parents=[common], help="run a scenario with some or all of its controllers")
     run.add_argument("scenario", help="scenario TOML file, or the name of a bundled one (group2)")

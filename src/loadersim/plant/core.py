@@ -82,6 +82,7 @@ class Plant:
         self._bucket_body = int(m.jnt_bodyid[bucket_jid])
         self._drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
         self.settings = settings or PlantSettings()
+        self._external = np.zeros(m.nv)
         self.drives = None
         if self.settings.drives != "kinematic":
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
@@ -98,18 +99,52 @@ class Plant:
         return HydraulicMachine.from_model(self.model, {"lift": (lim.lift.lo, lim.lift.hi),
                                                         "tilt": (lim.tilt.lo, lim.tilt.hi)})
 
+    def set_external_load(self, joint_forces) -> None:
+        """A generalised force (nv,) [N, N·m] applied on top of the drives from now on (zeros to
+        clear); see `point_load`."""
+        self._external[:] = np.asarray(joint_forces, dtype=float)
+        if self.drives is not None:
+            self.drives.external = self._external
+
+    def point_load(self, body: str, point, force) -> np.ndarray:
+        """The generalised force (nv,) of a planar force (F_x, F_y) [N] acting at a world point
+        (x, y) [m] of a body, at the current pose (Jᵀ·F, as mj_applyFT computes it)."""
+        m, d = self.model, self.data
+        bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0:
+            raise ModelError(f"model has no body {body!r}")
+        out = np.zeros(m.nv)
+        mujoco.mj_applyFT(m, d, np.array([force[0], 0.0, force[1]]), np.zeros(3),
+                          np.array([point[0], 0.0, point[1]]), bid, out)
+        return out
+
+    def sample(self, command, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Holds a command [m/s] for `duration` [s] and records the drive coordinates after every
+        physics step: times (n,) [s] and q (n, 3) [m] (for ring-downs; lag and hydraulic drives)."""
+        if self.drives is None:
+            raise SettingsError("sampling every physics step needs the lag or hydraulic drives")
+        self.drives.begin_period(np.asarray(command, dtype=float))
+        t, q = [], []
+        for _ in range(int(round(duration / self.timestep))):
+            self.drives.physics_step()
+            t.append(float(self.data.time))
+            q.append(self.data.qpos[self._drive_qpos].copy())
+        self._check_warnings()
+        mujoco.mj_forward(self.model, self.data)
+        return np.array(t), np.array(q)
+
     def static_drive_forces(self) -> np.ndarray:
         """Forces the vehicle, lift and tilt drives must exert [N] (+ extending) to hold the
         machine still in its current pose under gravity and the applied loads (payload).
 
-        Statics of the closed chain: qfrc_bias − J_eᵀ·xfrc = J_cᵀ·λ + S·f, solved in the least-squares
+        Statics of the closed chain: qfrc_bias − external − J_eᵀ·xfrc = J_cᵀ·λ + S·f, solved in the least-squares
         sense (the out-of-plane loop rows carry nothing), J_c the loop closures' site Jacobians.
         """
         m, d = self.model, self.data
         saved_qvel = d.qvel.copy()
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
-        load = d.qfrc_bias.copy()
+        load = d.qfrc_bias - self._external
         jac = np.zeros((3, m.nv))
         for body in np.flatnonzero(np.any(d.xfrc_applied[:, :3] != 0, axis=1)):
             mujoco.mj_jacBodyCom(m, d, jac, None, int(body))
@@ -163,6 +198,7 @@ class Plant:
             raise SimulationError(f"command must be 3 finite velocities [m/s], got {brief(command)}")
         if self.drives is None:
             self.data.ctrl[:3] = u
+            self.data.qfrc_applied[:] = self._external
             mujoco.mj_step(self.model, self.data, self._nstep)
         else:
             self.drives.begin_period(u)

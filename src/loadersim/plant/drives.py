@@ -25,6 +25,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import mujoco
+import numpy as np
 
 from loadersim.exceptions import SettingsError
 from loadersim.plant.hydraulic_machine import HydraulicMachine
@@ -166,6 +167,7 @@ class _Drives:
         self.traction = Traction(model, machine.circuit.traction_coefficient, settings.payload)
         self.vehicle = ForceServo(VEHICLE_SERVO_KP, VEHICLE_SERVO_KV)
         disable_servo(model, self.index.actuator[0])
+        self.external = np.zeros(model.nv)  # generalised external loads the plant applies [N, N·m]
 
     def reset(self) -> None:
         self.queue = deque([(0.0, 0.0, 0.0)] * self.delay_steps)
@@ -187,10 +189,12 @@ class _Drives:
         return self.held
 
     def _push_vehicle(self, u: float) -> None:
-        """The vehicle's traction-limited force over the coming step, into qfrc_applied."""
+        """Starts the step's joint forces from the external loads, adds the vehicle's
+        traction-limited force."""
         d, i, lim = self.data, self.index, self.traction.limit
+        d.qfrc_applied[:] = self.external
         f = self.vehicle.step(u, float(d.qpos[i.qpos[0]]), float(d.qvel[i.dof[0]]), -lim, lim, self.h)
-        d.qfrc_applied[i.dof[0]] = f
+        d.qfrc_applied[i.dof[0]] += f
 
     def _after_step(self, saturated: bool, relief: bool, pressure: float) -> None:
         t = self.tallies
@@ -250,7 +254,7 @@ class LagDrives(_Drives):
             hi = (c.main_relief if w > 0 else cyl[i].port_relief_cap) * cyl[i].area_cap
             lo = -(c.main_relief if w < 0 else cyl[i].port_relief_rod) * cyl[i].area_rod
             f = servo.step(w, float(d.qpos[idx.qpos[i + 1]]), float(d.qvel[dof]), lo, hi, self.h)
-            d.qfrc_applied[dof] = f
+            d.qfrc_applied[dof] += f
             relief = relief or servo.at_bound
             if w != 0.0:
                 load = max(load, abs(f) / cyl[i].area(w))
@@ -307,7 +311,7 @@ class HydraulicDrives(_Drives):
             dof = idx.dof[i + 1]
             s, s_dot = float(d.qpos[idx.qpos[i + 1]]), float(d.qvel[dof])
             relief = cyl.update(s, s_dot, share, pressure, self.h) or relief
-            d.qfrc_applied[dof] = cyl.force
+            d.qfrc_applied[dof] += cyl.force
             m.dof_damping[dof] = c.viscous_friction + self._cushion(cyl, s, s_dot)
         mujoco.mj_step2(m, d)
         self.q_pump = q_pump

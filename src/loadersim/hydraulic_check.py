@@ -1,0 +1,186 @@
+"""What the machine's hydraulics can do, measured: breakout force, raise time, oil-column modes.
+
+Run by `loadersim model check` next to the kinematic checks. The class bands it compares with
+are those of a 3 m³-bucket wheel loader (docs/hydraulics.md): breakout 127–164 kN, raise time
+with the rated load 5.3–6.3 s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from loadersim.plant import Plant
+from loadersim.plant.drives import PlantSettings
+from loadersim.plant.hydraulics import oil_column_frequency
+
+BREAKOUT_BAND_KN = (127.0, 164.0)
+RAISE_TIME_BAND_S = (5.3, 6.3)
+BREAKOUT_BEHIND_EDGE = 0.1  # [m] where breakout is measured (SAE J732): 100 mm behind the edge
+CURL_BEFORE_RAISE_DEG = 40.0  # the raise starts with the bucket rolled back this far [deg]
+RAISE_END_MARGIN = 0.01  # [m] the raise ends this close to the lift's stroke end
+LEVELLING_GAIN = 3.0  # [m/s per rad] of tilt command holding the roll-back during the raise
+HOLD_DRIFT_LIMIT = 1e-3  # [m] the hydraulic plant at rest at home may move this much in 1 s
+RESOLVED_STEPS_PER_PERIOD = 20  # an oil-column mode needs this many physics steps per period
+
+
+@dataclass
+class HydraulicReport:
+    """The hydraulics measured on the machine (units in the names)."""
+
+    relief_pressure_MPa: float = 0.0
+    pump_flow_lpm: float = 0.0
+    breakout_force_kN: float = 0.0
+    raise_time_s: float = 0.0
+    raise_stroke_m: tuple[float, float] = (0.0, 0.0)
+    hold_drift_mm: float = 0.0
+    oil_column_hz: dict[str, dict[str, float]] = field(default_factory=dict)
+    outside_class: list[str] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def breakout_force(plant: Plant) -> float:
+    """The largest downward force [N] at 100 mm behind the edge, bucket flat on the ground, that
+    the tilt cylinder lifts at the main relief: (p·A_A − F_static)/(∂y/∂l_t), the lever from the
+    kinematics, F_static the tilt's share of the bucket's own weight (statics of the model)."""
+    machine = plant.hydraulic_machine()
+    home = plant.reset()
+    kin = plant.kinematics
+
+    def height(q) -> float:
+        x, y, th = kin.forward(q, check=False)
+        return y - BREAKOUT_BEHIND_EDGE * math.sin(th)  # along the floor, back from the edge
+
+    dq = np.array([0.0, 0.0, 1e-6])
+    lever = (height(home.q + dq) - height(home.q - dq)) / 2e-6  # [m/m]
+    static = plant.static_drive_forces()[2]
+    return (machine.circuit.main_relief * machine.tilt.area_cap - static) / lever
+
+
+def _reflected_mass(plant: Plant, drive: int) -> float:
+    """Mass reflected to one drive's rod [kg] with the other drives locked: vᵀMv, v the joint
+    velocities per unit rod speed that keep every loop closed."""
+    import mujoco
+
+    m, d = plant.model, plant.data
+    mujoco.mj_forward(m, d)
+    rows = []
+    j1, j2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for i in plant._loops:
+        mujoco.mj_jacSite(m, d, j1, None, m.eq_obj1id[i])
+        mujoco.mj_jacSite(m, d, j2, None, m.eq_obj2id[i])
+        rows.append(j1 - j2)
+    fix = np.zeros((3, m.nv))
+    fix[[0, 1, 2], plant._drive_dofs] = 1.0
+    rhs = np.concatenate([np.zeros(3 * len(rows)), np.eye(3)[drive]])
+    v = np.linalg.lstsq(np.vstack([*rows, fix]), rhs, rcond=None)[0]
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full)  # MuJoCo 4: mj_fullM(m, d, dst)
+    return float(v @ full @ v)
+
+
+def _ring_down(plant: Plant, drive: int) -> float:
+    """Oil-column frequency of one cylinder [Hz] from a knock at rest: the zero crossings."""
+    knock = np.zeros(plant.model.nv)
+    knock[plant._drive_dofs[drive]] = 2e4  # [N] for 20 ms
+    plant.set_external_load(knock)
+    plant.sample(np.zeros(3), 0.02)
+    plant.set_external_load(np.zeros(plant.model.nv))
+    t, q = plant.sample(np.zeros(3), 1.0)
+    x = q[:, drive] - np.mean(q[len(q) // 2:, drive])
+    up = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    if len(up) < 3:
+        return float("nan")
+    return float(1.0 / np.mean(np.diff(t[up])))
+
+
+def _move_to(plant: Plant, lift_length: float, rollback_deg: float) -> None:
+    """Drives the lift to a length [m] holding the bucket near a roll-back angle [deg]."""
+    meas = plant.measure()
+    for _ in range(400):
+        if abs(meas.q[1] - lift_length) < 2e-3:
+            break
+        u_l = float(np.clip(2.0 * (lift_length - meas.q[1]), -0.15, 0.15))
+        u_t = float(np.clip(3.0 * (math.radians(rollback_deg) - meas.xi[2]), -0.1, 0.1))
+        meas = plant.step([0.0, u_l, u_t])
+    for _ in range(20):  # 1 s at rest: the spools close, the mechanism settles
+        meas = plant.step(np.zeros(3))
+
+
+def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
+    """Measures the machine's hydraulics; see the module docstring."""
+    report = HydraulicReport()
+    plant = Plant(model_path, settings=PlantSettings(drives="hydraulic"))
+    machine = plant.hydraulic_machine()
+    c = machine.circuit
+    report.relief_pressure_MPa = c.main_relief / 1e6
+    report.pump_flow_lpm = c.pump_flow * 60e3
+    report.breakout_force_kN = breakout_force(plant) / 1e3
+
+    start = plant.reset()
+    for _ in range(int(round(1.0 / plant.control_period))):
+        meas = plant.step(np.zeros(3))
+    report.hold_drift_mm = float(np.max(np.abs(meas.q - start.q)) * 1e3)
+    if report.hold_drift_mm > HOLD_DRIFT_LIMIT * 1e3:
+        report.failures.append(f"the hydraulic plant drifts {report.hold_drift_mm:.3f} mm in 1 s at rest "
+                               f"(limit {HOLD_DRIFT_LIMIT * 1e3} mm): its pressures do not hold the load")
+
+    loaded = Plant(model_path, settings=PlantSettings(drives="hydraulic", payload=c.rated_payload))
+    meas = loaded.reset()
+    while meas.xi[2] < math.radians(CURL_BEFORE_RAISE_DEG) and meas.t < 10:
+        meas = loaded.step([0.0, 0.0, 0.2])
+    t0, l0 = meas.t, meas.q[1]
+    top = machine.lift.stroke_max - RAISE_END_MARGIN
+    full = machine.lift.valve_flow / machine.lift.area_cap  # the command that opens the spool fully
+    hold = math.radians(CURL_BEFORE_RAISE_DEG)
+    while meas.q[1] < top and meas.t - t0 < 30:
+        # full lever on the lift; the tilt keeps the roll-back (this linkage does not self-level,
+        # so the tilt takes its share of the pump, as it would for an operator)
+        u_t = float(np.clip(LEVELLING_GAIN * (hold - meas.xi[2]), 0.0, 0.2))
+        meas = loaded.step([0.0, full, u_t])
+    report.raise_time_s = float(meas.t - t0) if meas.q[1] >= top else float("nan")
+    report.raise_stroke_m = (float(l0), float(meas.q[1]))
+
+    mid = {"lift": (machine.lift.stroke_min + machine.lift.stroke_max) / 2}
+    plant.reset()
+    _move_to(plant, mid["lift"], 25.0)
+    for drive, name in ((1, "lift"), (2, "tilt")):
+        cyl = machine.cylinder(name)
+        s = float(plant.measure().q[drive])
+        analytic = oil_column_frequency(cyl, c, s, _reflected_mass(plant, drive))
+        simulated = _ring_down(plant, drive)
+        report.oil_column_hz[name] = {"analytic": analytic, "simulated": simulated, "at_length_m": s}
+        if not analytic * RESOLVED_STEPS_PER_PERIOD * plant.timestep < 1.0:
+            report.failures.append(f"the {name} oil column ({analytic:.0f} Hz) is not resolved by the "
+                                   f"{plant.timestep * 1e3:g} ms physics step")
+    lo, hi = BREAKOUT_BAND_KN
+    if not lo <= report.breakout_force_kN <= hi:
+        report.outside_class.append(f"breakout {report.breakout_force_kN:.0f} kN outside {lo:g}-{hi:g} kN")
+    lo, hi = RAISE_TIME_BAND_S
+    if not lo <= report.raise_time_s <= hi:
+        report.outside_class.append(f"raise time {report.raise_time_s:.2f} s outside {lo:g}-{hi:g} s")
+    return report
+
+
+def format_hydraulics(r: HydraulicReport) -> str:
+    lines = [
+        "hydraulics (hydraulic drive level):",
+        f"  main relief {r.relief_pressure_MPa:.1f} MPa, pump {r.pump_flow_lpm:.0f} L/min",
+        f"  breakout force {r.breakout_force_kN:.1f} kN (100 mm behind the edge; class "
+        f"{BREAKOUT_BAND_KN[0]:g}-{BREAKOUT_BAND_KN[1]:g} kN)",
+        f"  raise time with the rated load {r.raise_time_s:.2f} s, lift {r.raise_stroke_m[0]:.3f} -> "
+        f"{r.raise_stroke_m[1]:.3f} m (class {RAISE_TIME_BAND_S[0]:g}-{RAISE_TIME_BAND_S[1]:g} s)",
+        f"  drift at rest, 1 s: {r.hold_drift_mm:.4f} mm",
+    ]
+    for name, f in r.oil_column_hz.items():
+        lines.append(f"  {name} oil column at {f['at_length_m']:.3f} m: {f['analytic']:.1f} Hz analytic, "
+                     f"{f['simulated']:.1f} Hz simulated ring-down")
+    if r.outside_class:
+        lines.append("  outside the class bands: " + "; ".join(r.outside_class))
+    return "\n".join(lines)
