@@ -240,3 +240,47 @@ def test_model_check_json_has_the_hydraulics(capsys):
         assert 3 < f["analytic"] < 20  # PHYSICS: 4-16 Hz for this class
         # the ring-down has the other cylinder's oil in series and friction: a few per cent
         assert f["simulated"] == pytest.approx(f["analytic"], rel=0.08)
+
+
+def test_nmpc_plans_within_the_pump_where_the_path_asks_for_more():
+    from loadersim.simulation import build_plant
+
+    worst = {}
+    for limit in ("off", "auto"):
+        scenario = load_scenario("group3", {"plant.drives": "lag", "trajectory.speed": 0.7,
+                                            "controllers.nmpc.pump_limit": limit})
+        plant = build_plant(scenario)
+        result = run_controller(scenario, "nmpc", plant)
+        m = plant.hydraulic_machine()
+        flows = [(m.lift.flow(u[1]) + m.tilt.flow(u[2])) / m.circuit.pump_flow for u in result.u]
+        worst[limit] = max(flows)
+        assert result.completed and result.metrics.solver_fallbacks == 0
+    assert worst["off"] > 1.1  # this path at 0.7 m/s asks the pump for more than it has
+    assert worst["auto"] <= 1 + 1e-6  # the NMPC's pump rows keep every command within Q_P
+
+
+def test_pump_limit_on_a_kinematic_plant_is_refused():
+    from loadersim.exceptions import SettingsError
+    from loadersim.simulation import build_controller, build_plant
+
+    scenario = load_scenario("group2", {"controllers.nmpc.pump_limit": "on"})
+    with pytest.raises(SettingsError, match="needs hydraulic drives"):
+        build_controller(scenario, "nmpc", build_plant(scenario))
+
+
+def test_offset_free_estimate_converges_to_a_constant_rate_error():
+    from loadersim.controllers import controller_class
+    from loadersim.controllers.base import ControlContext
+
+    plant = Plant()
+    nmpc_cls = controller_class("nmpc")
+    settings = nmpc_cls.Settings(disturbance="estimate", disturbance_gain=0.3)
+    scenario = load_scenario("group2")
+    ctrl = nmpc_cls(settings, ControlContext(plant.kinematics, scenario.constraints, 0.05))
+    ctrl.reset()
+    true_d, u, q = np.array([0.0, -0.02, 0.01]), np.array([0.1, 0.1, 0.1]), plant.reset().q
+    for _ in range(30):  # a drive that runs 0.02 m/s slow on the lift, 0.01 fast on the tilt
+        ctrl._estimate(q)
+        ctrl._last = (q.copy(), u)
+        q = q + 0.05 * (u + true_d)
+    assert ctrl._estimate(q) == pytest.approx(true_d, abs=1e-4)

@@ -18,6 +18,10 @@ from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProble
 from loadersim.exceptions import SettingsError, brief
 
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
+PUMP_LIMITS = ("auto", "on", "off")
+DISTURBANCES = ("none", "estimate")
+DISTURBANCE_LIMIT = 0.5
+"""[m/s] the estimate is kept within ±this: a larger rate error is a fault, not a disturbance."""
 MAX_FALLBACKS_IN_A_ROW = 5
 """After this many failed solves in a row the NMPC stops replaying its old plan and brakes
 toward zero within the rate limits (status "braking"), instead of driving on blind."""
@@ -60,6 +64,15 @@ class NMPCSettings:
         progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
             the reference moves on at least this fast whatever the tip does, so the NMPC cannot
             stall; 0.5 matches the default timeout (twice the nominal time).
+        pump_limit: "auto" (default): plan within the pump's flow, A_l·|u_l| + A_t·|u_t| ≤ Q_P
+            (four linear rows per move), when the plant's drives are hydraulic ("lag" or
+            "hydraulic") and none on the kinematic plant; "on" (an error on a kinematic plant,
+            which has no pump), "off".
+        disturbance: "none" (default, the paper's) or "estimate": offset-free MPC, a constant
+            drive-rate disturbance d [m/s] per drive estimated from how far each measured drive
+            differs from the prediction q_k + T·(u + d) and added to the prediction.
+        disturbance_gain: the estimator's gain per step, (0, 1] [-] (a steady-state Kalman
+            gain for a random-walk disturbance): 0.3 settles in about 10 periods.
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
@@ -79,6 +92,9 @@ class NMPCSettings:
     q_v: float = 1e3
     progress_max: float = 2.0
     progress_min: float = 0.5
+    pump_limit: str = "auto"
+    disturbance: str = "none"
+    disturbance_gain: float = 0.3
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -100,6 +116,12 @@ class NMPCSettings:
             raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
         if not 0 < self.q_v < float("inf"):
             raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
+        if self.pump_limit not in PUMP_LIMITS:
+            raise SettingsError(f"NMPC pump_limit {self.pump_limit!r} unknown; choose one of {PUMP_LIMITS}")
+        if self.disturbance not in DISTURBANCES:
+            raise SettingsError(f"NMPC disturbance {self.disturbance!r} unknown; choose one of {DISTURBANCES}")
+        if not 0 < self.disturbance_gain <= 1:
+            raise SettingsError(f"NMPC disturbance_gain must be in (0, 1], got {self.disturbance_gain}")
         if not 0 <= self.progress_min <= 1 <= self.progress_max < float("inf"):
             raise SettingsError("NMPC needs 0 <= progress_min <= 1 <= progress_max < inf (multiples "
                                 f"of v_r), got {self.progress_min} and {self.progress_max}")
@@ -129,6 +151,7 @@ class NMPC(Controller):
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring")
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v)
         self._bounds = context.constraints.arrays(context.period)
+        self._pump = self._pump_rows(s, context)
         self.backend = s.solver
         if s.solver == "ipopt":
             self._ipopt = self.problem.ipopt(tol=1e-6)
@@ -143,8 +166,23 @@ class NMPC(Controller):
             self._step = fn or codegen.interpreted(self.problem.step)
             self._solve = self._solve_fast
 
+    @staticmethod
+    def _pump_rows(settings: NMPCSettings, context) -> np.ndarray | None:
+        """A/Q_P of lift +, lift −, tilt +, tilt − [s/m], or None for no pump limit."""
+        machine = context.hydraulics
+        if settings.pump_limit == "off" or (settings.pump_limit == "auto" and machine is None):
+            return None
+        if machine is None:
+            raise SettingsError("NMPC pump_limit = \"on\" needs hydraulic drives ([plant] drives = "
+                                "\"lag\" or \"hydraulic\"): the kinematic plant has no pump")
+        q = machine.circuit.pump_flow
+        return np.array([machine.lift.area_cap, machine.lift.area_rod, machine.tilt.area_cap,
+                         machine.tilt.area_rod]) / q
+
     def reset(self) -> None:
         self._plan: np.ndarray | None = None  # z of the previous step
+        self._disturbance = np.zeros(3)  # d [m/s], offset-free option
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (q, u) of the previous step
         self._progress: float | None = None  # contouring: the path progress s_0 [m]
         self._path: tuple | None = None  # (trajectory, ξ at position 0, segment table): per run
         self.fallbacks = 0
@@ -178,6 +216,11 @@ class NMPC(Controller):
         u_min, u_max, du_min, du_max = self._bounds
         lo, hi = self.problem.z_bounds(u_min, u_max, s.progress_min * v_ref, s.progress_max * v_ref)
         worst = max((lo - z).max(), (z - hi).max(), (du_min - du).max(), (du - du_max).max())
+        if self._pump is not None:  # A_l|u_l| + A_t|u_t| <= Q_P, in units of Q_P
+            a = self._pump
+            flow = (np.where(u[:, 1] >= 0, a[0], a[1]) * np.abs(u[:, 1])
+                    + np.where(u[:, 2] >= 0, a[2], a[3]) * np.abs(u[:, 2]))
+            worst = max(worst, float(flow.max()) - 1.0)
         return bool(np.isfinite(z).all() and worst <= FEASIBILITY_TOLERANCE)
 
     def _tail(self, trajectory, s0: float, speeds: np.ndarray) -> np.ndarray | None:
@@ -214,6 +257,19 @@ class NMPC(Controller):
             return nearest
         return self._progress
 
+    def _estimate(self, q: np.ndarray) -> np.ndarray | None:
+        """The drive-rate disturbance d [m/s] updated from the last prediction's miss (offset-
+        free MPC): d += K·(q − q_k−1 − T·(u_k−1 + d))/T; None when the option is off."""
+        if self.settings.disturbance == "none":
+            return None
+        T = self.context.period
+        if self._last is not None:
+            q_prev, u_prev = self._last
+            miss = q - (q_prev + T * (u_prev + self._disturbance))
+            self._disturbance = np.clip(self._disturbance + self.settings.disturbance_gain * miss / T,
+                                        -DISTURBANCE_LIMIT, DISTURBANCE_LIMIT)
+        return self._disturbance
+
     def compute(self, measurement, reference, previous) -> Command:
         s, T = self.settings, self.context.period
         previous = np.asarray(previous, dtype=float)
@@ -225,7 +281,7 @@ class NMPC(Controller):
         if self._path is None or self._path[0] is not trajectory:  # the path as data, once a run
             self._path = (trajectory, trajectory.at_arc(0.0), trajectory.segment_table())
         p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
-                                *self._path[1:], self._bounds, tail)
+                                *self._path[1:], self._bounds, tail, self._pump, self._estimate(measurement.q))
         start = time.perf_counter()
         z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
@@ -245,7 +301,9 @@ class NMPC(Controller):
         self.last_params = p
         shape = self.problem.shape
         predicted = self.context.kinematics.forward(
-            predicted_drive(measurement.q, z, shape.schedule, T, tail), check=False)[:2].T  # (Np, 2) [m]
+            predicted_drive(measurement.q, z, shape.schedule, T,
+                            (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]]),
+            check=False)[:2].T  # (Np, 2) [m]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
                        "cost": cost, "progress": s0, "plan": z.copy(), "predicted_tip": predicted}
         if shape.contouring:
@@ -254,5 +312,8 @@ class NMPC(Controller):
             diagnostics["progress_speed"] = v0
         # Remove solver round-off (< FEASIBILITY_TOLERANCE) so no bound is ever exceeded.
         u = self.context.constraints.apply(z[:3], previous, T)  # the first move is applied
+        if s.disturbance == "estimate":
+            self._last = (np.asarray(measurement.q, float).copy(), u)
+            diagnostics["disturbance_lift"], diagnostics["disturbance_tilt"] = self._disturbance[1:]
         return Command(u, diagnostics)
 

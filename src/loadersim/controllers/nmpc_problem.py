@@ -1,7 +1,8 @@
 """The NMPC's optimisation problem (Eqs. 20–30), built once as CasADi functions.
 
-Prediction model: the drive coordinates are the state, q_{k+1} = q_k + T·u_k, ξ_k = Φk(q_k) — the
-paper's kinematic model discretised exactly (Eq. 22). Moves u_0 … u_{Nc−1} are free; after the
+Prediction model: the drive coordinates are the state, q_{k+1} = q_k + T·(u_k + d), ξ_k = Φk(q_k) —
+the paper's kinematic model discretised exactly (Eq. 22), d an estimated constant drive-rate
+disturbance (a parameter; zero unless the offset-free option estimates it). Moves u_0 … u_{Nc−1} are free; after the
 last one each step's input is that move plus a tail offset given as a parameter (zero: the
 paper's held input; see `NMPC._tail`).
 
@@ -22,6 +23,11 @@ constraint is linear in z:
     u_min ≤ u_i ≤ u_max,  Δu_min ≤ u_i − u_{i−1} ≤ Δu_max  (u_{−1} = previous command; hard)
     v_min ≤ v_i ≤ v_max                                      (contouring only; hard)
     L_min − ε ≤ l_{·,k} ≤ L_max + ε,  ε ≥ 0                 (cylinder strokes; soft)
+    Σ_i A_i(σ_i)/Q_P · σ_i·u_i ≤ 1 for the 4 sign patterns σ   (pump flow of lift + tilt, per move;
+                                                             hard; coefficients 0 = off)
+
+The four pump rows together say A_l|u_l| + A_t|u_t| ≤ Q_P, the extending side's area for u > 0
+and the retracting side's for u < 0.
 
 Cost (Eq. 27, plus the progress term): Σ_k ‖ξ_k − ξ(s_k)‖²_Q1 + Σ_i ‖Δu_i‖²_Q2
 + Σ_k q_v (v_k − v_r)² + Q3·ε². The fast path takes a fixed number of Gauss–Newton steps, each a
@@ -84,10 +90,15 @@ def parameter_blocks(n_p: int) -> tuple[tuple[str, int], ...]:
     """The parameter vector's named blocks, in order: state q0 [m], previous command [m/s],
     progress s_0 [m], nominal, smallest and largest progress speed [m/s], the pose at position 0
     and the path table (`Trajectory.segment_table`, row-major), the Eq. 19 bounds [m/s], and the
-    tail (Np × 3) [m/s]: what each step's input adds to its move's (zero: held inputs)."""
+    tail (Np × 3) [m/s]: what each step's input adds to its move's (zero: held inputs); the pump
+    row coefficients A/Q_P of lift extend, lift retract, tilt extend, tilt retract [s/m] (zeros:
+    no pump limit); the drive-rate disturbance d [m/s]."""
     return (("q0", 3), ("u_prev", 3), ("s0", 1), ("v_ref", 1), ("v_min", 1), ("v_max", 1), ("xi0", 3),
             ("path", TABLE_COLUMNS * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3),
-            ("tail", 3 * n_p))
+            ("tail", 3 * n_p), ("pump", 4), ("disturbance", 3))
+
+PUMP_SIGNS = ((1, 1), (1, -1), (-1, 1), (-1, -1))
+"""Sign patterns (lift, tilt) of the four pump rows."""
 
 
 def parameter_slices(n_p: int) -> dict[str, slice]:
@@ -127,7 +138,7 @@ class NMPCProblem:
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
         self.slices = parameter_slices(s.n_p)
-        p = ca.SX.sym("p", self.slices["tail"].stop)
+        p = ca.SX.sym("p", self.slices["disturbance"].stop)
         par = {name: p[sl] for name, sl in self.slices.items()}
         tail = ca.reshape(par["tail"], 3, s.n_p)  # column k: step k's input minus its move's
         table = ca.reshape(par["path"], TABLE_COLUMNS, SEGMENTS).T  # row-major (segment, column)
@@ -138,7 +149,7 @@ class NMPCProblem:
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
         for k, i in enumerate(s.schedule):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k = move i
-            q = q + s.period * (u[i] + tail[:, k])
+            q = q + s.period * (u[i] + tail[:, k] + par["disturbance"])
             arc = arc + s.period * (v[i] if s.contouring else par["v_ref"])  # Eqs. 25-26 if paper
             target = path_expr(arc, par["xi0"], table)
             residuals.append(w1 * (kinematics.forward_expr(q) - target))  # Eq. 27, 1st term
@@ -149,10 +160,15 @@ class NMPCProblem:
         residuals += [w2 * d for d in deltas] + progress
         residuals.append(ca.sqrt(q3) * eps)
         r = ca.vertcat(*residuals)
-        g = ca.vertcat(*deltas, *strokes)
+        pump = par["pump"]  # A/Q_P: lift +, lift −, tilt +, tilt −
+        flows = [sl * (pump[0] if sl > 0 else pump[1]) * u[i][1] + st * (pump[2] if st > 0 else pump[3]) * u[i][2]
+                 for i in range(s.n_c) for sl, st in PUMP_SIGNS]
+        g = ca.vertcat(*deltas, *strokes, *flows)
         # Eq. 29: hard rate rows, then soft stroke rows; hard input bounds and ε >= 0 on z itself
-        lba = ca.vertcat(*([par["du_min"]] * s.n_c), *([lim.lift.lo, -BIG, lim.tilt.lo, -BIG] * s.n_p))
-        uba = ca.vertcat(*([par["du_max"]] * s.n_c), *([BIG, lim.lift.hi, BIG, lim.tilt.hi] * s.n_p))
+        lba = ca.vertcat(*([par["du_min"]] * s.n_c), *([lim.lift.lo, -BIG, lim.tilt.lo, -BIG] * s.n_p),
+                         *([-BIG] * len(flows)))
+        uba = ca.vertcat(*([par["du_max"]] * s.n_c), *([BIG, lim.lift.hi, BIG, lim.tilt.hi] * s.n_p),
+                         *([1.0] * len(flows)))
         lbx = ca.vertcat(*([par["u_min"]] * s.n_c), *([par["v_min"]] * s.n_v), 0)
         ubx = ca.vertcat(*([par["u_max"]] * s.n_c), *([par["v_max"]] * s.n_v), BIG)
         self.cost = ca.Function("nmpc_cost", [z, p], [ca.sumsqr(r)])  # Eq. 27
@@ -189,13 +205,16 @@ class NMPCProblem:
         return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
 
     def params(self, q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
-               bounds: tuple, tail=None) -> np.ndarray:
+               bounds: tuple, tail=None, pump=None, disturbance=None) -> np.ndarray:
         """Packs the parameter vector in the order of `parameter_blocks` (units there); `tail`
-        (Np, 3) defaults to zeros (held inputs)."""
+        (Np, 3) defaults to zeros (held inputs), `pump` (4,) to zeros (no limit), `disturbance`
+        (3,) to zeros."""
         u_min, u_max, du_min, du_max = (np.clip(b, -BIG, BIG) for b in bounds)
         tail = np.zeros((self.shape.n_p, 3)) if tail is None else np.asarray(tail, float)
+        pump = np.zeros(4) if pump is None else pump
+        disturbance = np.zeros(3) if disturbance is None else disturbance
         parts = [q0, u_prev, [s0], [v_ref], [v_min], [min(v_max, BIG)], xi0, np.asarray(table, float).ravel(),
-                 u_min, u_max, du_min, du_max, tail.ravel()]
+                 u_min, u_max, du_min, du_max, tail.ravel(), pump, disturbance]
         return np.concatenate([np.asarray(x, float).ravel() for x in parts])
 
     def z_bounds(self, u_min, u_max, v_min: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
