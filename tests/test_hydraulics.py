@@ -284,3 +284,28 @@ def test_offset_free_estimate_converges_to_a_constant_rate_error():
         ctrl._last = (q.copy(), u)
         q = q + 0.05 * (u + true_d)
     assert ctrl._estimate(q) == pytest.approx(true_d, abs=1e-4)
+
+
+def test_a_hydraulic_run_writes_its_signals_to_the_csv_metrics_and_recording(tmp_path):
+    import json
+
+    from rerun.chunk import RrdReader
+
+    from loadersim.pipeline import run_scenario
+    from loadersim.results import DRIVE_SIGNAL_COLUMNS, load_run
+
+    scenario = load_scenario("group2", {"plant.drives": "hydraulic"})
+    run_scenario(scenario, ["pid"], out=tmp_path / "run")
+    saved = load_run(tmp_path / "run")["pid"]
+    for column in DRIVE_SIGNAL_COLUMNS:
+        assert column in saved.series and np.isfinite(saved.series[column]).all()
+    assert saved.series["p_lift_cap"].max() > 1e6  # [Pa] the lift carries the boom
+    h = saved.metrics.hydraulics
+    assert h["hydraulic_energy_kJ"] > 0 and h["peak_p_lift_cap_MPa"] > 1
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert manifest["scenario"]["plant"]["drives"] == "hydraulic"
+    entities = set(RrdReader(str(tmp_path / "run" / "recording.rrd")).store().schema().entity_paths())
+    assert "/plots/drives/p_lift_cap/pid" in entities and "/plots/drives/q_pump/pid" in entities
+
+    run_scenario("group2", ["pid"], out=tmp_path / "kinematic", recording=False)
+    assert "p_lift_cap" not in load_run(tmp_path / "kinematic")["pid"].series  # none on L0

@@ -44,6 +44,14 @@ TRAIL_POINTS = 200  # at most about this many points in a tip's trail at one tim
 TINT = 0.65  # how much of a controller's colour its machine's bodies take [-]
 
 
+DRIVE_PLOTS = {  # drive signal -> (scale to the plotted unit, label): the lag and hydraulic plants
+    "p_lift_cap": (1e-6, "lift cap pressure [MPa]"), "p_lift_rod": (1e-6, "lift rod pressure [MPa]"),
+    "p_tilt_cap": (1e-6, "tilt cap pressure [MPa]"), "p_tilt_rod": (1e-6, "tilt rod pressure [MPa]"),
+    "q_pump": (60e3, "pump flow delivered [L/min]"), "f_vehicle": (1e-3, "vehicle force [kN]"),
+    "slip": (1.0, "slip [-]"),
+}
+
+
 def lighter(rgb, amount: float = 0.45) -> tuple[int, int, int]:
     """A colour moved `amount` toward white: a controller's reference and prediction."""
     return tuple(int(round(c + (255 - c) * amount)) for c in rgb)
@@ -97,6 +105,7 @@ class Recorder:
         self.scenario = scenario
         self.stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self.controllers: list[str] = []  # as logged, in order
+        self.drive_signals: set[str] = set()  # the lag and hydraulic signals some run had
         if layout not in LAYOUTS:
             raise LoaderSimError(f"recording layout {layout!r} unknown; choose one of {LAYOUTS}")
         self.layout = layout
@@ -179,6 +188,9 @@ class Recorder:
         styles += [(f"plots/force/{cyl}/{name}", rgb, f"{cyl} cylinder force [kN]", 2.0) for cyl in ("lift", "tilt")]
         if "solve_time" in result.diagnostics:
             styles.append((f"plots/solve_time_ms/{name}", rgb, "solve time [ms]", 1.5))
+        signals = [k for k in DRIVE_PLOTS if k in result.drive_signals]
+        styles += [(f"plots/drives/{k}/{name}", rgb, DRIVE_PLOTS[k][1], 2.0) for k in signals]
+        self.drive_signals.update(signals)
         flag = "" if result.metrics.completed else " (INCOMPLETE)"
         for drive in DRIVES if first else ():  # the same Φk⁻¹(ξr(t)) for every controller: once
             self.stream.log(f"plots/q/{drive}/reference", rr.SeriesLines(
@@ -226,6 +238,9 @@ class Recorder:
             scalars[f"plots/force/{cyl}/{name}"] = r.cylinder_force[rows, j] / 1e3
         if "solve_time" in r.diagnostics:
             scalars[f"plots/solve_time_ms/{name}"] = r.diagnostics["solve_time"][rows] * 1e3
+        for k, (scale, _) in DRIVE_PLOTS.items():
+            if k in r.drive_signals:
+                scalars[f"plots/drives/{k}/{name}"] = r.drive_signals[k][rows] * scale
         for path, values in scalars.items():
             send(path, indexes=times, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
         if prediction is not None:
@@ -278,6 +293,9 @@ class Recorder:
         plots += [rrb.Tabs(*(plot(f"{d} q [m]", f"/plots/q/{d}", corner.RightBottom)
                              for d in DRIVES))]  # a tab each: taller plots, whole legends
         plots += [plot("solve time [ms]", "/plots/solve_time_ms")]
+        if self.drive_signals:  # the hydraulics, a tab each (pressures, pump, traction)
+            plots += [rrb.Tabs(*(plot(DRIVE_PLOTS[k][1], f"/plots/drives/{k}")
+                                 for k in DRIVE_PLOTS if k in self.drive_signals))]
         return rrb.Blueprint(  # side panels folded away: the plots get the width
             rrb.Horizontal(mechanism, rrb.Grid(*plots, grid_columns=2), column_shares=[2, 3]),
             rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),

@@ -172,6 +172,20 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
         ("solver fallbacks", lambda r: _fmt(r.metrics.solver_fallbacks, "d")),
         ("run wall time [s]", lambda r: _fmt(r.wall_time, ".2f")),
     ]
+    if any(r.metrics.hydraulics for r in results):  # the lag and hydraulic plants
+        def h(key: str, spec: str, scale: float = 1.0):
+            return lambda r: _fmt(None if not r.metrics.hydraulics or key not in r.metrics.hydraulics
+                                  else r.metrics.hydraulics[key] * scale, spec)
+
+        rows += [
+            ("peak p lift cap/tilt cap [MPa]", lambda r: h("peak_p_lift_cap_MPa", ".1f")(r) + " / "
+             + h("peak_p_tilt_cap_MPa", ".1f")(r)),
+            ("time at a relief [%]", h("share_relief", ".1f", 100)),
+            ("time pump saturated [%]", h("share_pump_saturated", ".1f", 100)),
+            ("time traction-limited [%]", h("share_traction_limited", ".1f", 100)),
+            ("peak pump flow [L/min]", h("peak_q_pump_lpm", ".0f")),
+            ("hydraulic energy [kJ]", h("hydraulic_energy_kJ", ".1f")),
+        ]
     width = max(len(label) for label, _ in rows) + 2
     col = max(14, *(len(r.controller) + 2 for r in results))
     cells = [[fn(r) for r in results] for _, fn in rows]
