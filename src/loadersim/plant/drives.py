@@ -193,8 +193,9 @@ class _Drives:
         traction-limited force."""
         d, i, lim = self.data, self.index, self.traction.limit
         d.qfrc_applied[:] = self.external
-        f = self.vehicle.step(u, float(d.qpos[i.qpos[0]]), float(d.qvel[i.dof[0]]), -lim, lim, self.h)
-        d.qfrc_applied[i.dof[0]] += f
+        dof = i.dof[0]
+        f = self.vehicle.step(u, d.qpos.item(i.qpos[0]), d.qvel.item(dof), -lim, lim, self.h)
+        d.qfrc_applied[dof] = self.external.item(dof) + f
 
     def _after_step(self, saturated: bool, relief: bool, pressure: float) -> None:
         t = self.tallies
@@ -281,6 +282,7 @@ class HydraulicDrives(_Drives):
             model.dof_frictionloss[idx.dof[i]] = coulomb  # MuJoCo's friction rows: implicit, no chatter
             model.dof_damping[idx.dof[i]] = c.viscous_friction
         self.cylinders = [CylinderState(machine.lift, c), CylinderState(machine.tilt, c)]
+        self.damping = [c.viscous_friction, c.viscous_friction]  # [N·s/m] as set in the model
 
     def reset(self) -> None:
         super().reset()
@@ -299,20 +301,24 @@ class HydraulicDrives(_Drives):
         self._push_vehicle(u[0])
         mujoco.mj_step1(m, d)
         cylinders = self.cylinders
+        alpha = self.alpha
         for i, cyl in enumerate(cylinders):
             v = u[i + 1]
-            target = v * (cyl.area_cap if v >= 0 else cyl.area_rod) / cyl.rated_flow
-            target = max(-1.0, min(1.0, target))  # the spool's travel
-            cyl.x += (target - cyl.x) * self.alpha
+            target = v * cyl.spool_gain[0 if v >= 0 else 1]  # u·A/Q_rated
+            target = -1.0 if target < -1.0 else (1.0 if target > 1.0 else target)  # the spool's travel
+            cyl.x += (target - cyl.x) * alpha
         share, pressure, saturated = pump_state(cylinders, c)
         relief, q_pump = False, 0.0
+        qpos, qvel, qfrc = d.qpos, d.qvel, d.qfrc_applied
         for i, cyl in enumerate(cylinders):
-            q_pump += cyl.meter_in_flow(share, pressure)
             dof = idx.dof[i + 1]
-            s, s_dot = float(d.qpos[idx.qpos[i + 1]]), float(d.qvel[dof])
+            s, s_dot = qpos.item(idx.qpos[i + 1]), qvel.item(dof)
             relief = cyl.update(s, s_dot, share, pressure, self.h) or relief
-            d.qfrc_applied[dof] += cyl.force
-            m.dof_damping[dof] = c.viscous_friction + self._cushion(cyl, s, s_dot)
+            q_pump += cyl.delivered
+            qfrc[dof] = qfrc.item(dof) + cyl.force
+            damping = c.viscous_friction + self._cushion(cyl, s, s_dot)
+            if damping != self.damping[i]:  # a write only where the cushion acts
+                m.dof_damping[dof] = self.damping[i] = damping
         mujoco.mj_step2(m, d)
         self.q_pump = q_pump
         self._after_step(saturated, relief or pressure >= c.main_relief, pressure)

@@ -54,6 +54,11 @@ class CylinderState:
         self.relief_rod = cylinder.port_relief_rod
         self.x = 0.0
         self.p_cap = self.p_rod = circuit.tank_pressure
+        self.delivered = 0.0  # [m³/s] from the pump over the last step
+        # V/β_e = V/β_oil + (V − V_hose)/β_wall + V_hose/β_hose (`effective_bulk_modulus`) [m³/Pa]
+        self._per_volume = 1.0 / circuit.beta_oil + 1.0 / circuit.beta_wall
+        self._hose = circuit.hose_volume * (1.0 / circuit.beta_hose - 1.0 / circuit.beta_wall)
+        self.spool_gain = (self.area_cap / self.rated_flow, self.area_rod / self.rated_flow)  # [s/m]
         self.clear_tallies()
 
     def clear_tallies(self) -> None:
@@ -94,10 +99,13 @@ class CylinderState:
         circuit = self.circuit
         tank, lam = circuit.tank_pressure, circuit.laminar_pressure
         v_a, v_b = self.volumes(s)
-        c_a = v_a / (effective_bulk_modulus(v_a, circuit.hose_volume, circuit) * h)
-        c_b = v_b / (effective_bulk_modulus(v_b, circuit.hose_volume, circuit) * h)
+        # the chambers' compliance V/(β_e·h) [m³/(s·Pa)] (`effective_bulk_modulus` multiplied out)
+        per_volume, hose = self._per_volume, self._hose
+        c_a = (v_a * per_volume + hose) / h
+        c_b = (v_b * per_volume + hose) / h
         x = self.x
         q_a = d_a = q_b = d_b = 0.0  # net inflow to each chamber [m³/s] and d/dp [m³/(s·Pa)]
+        self.delivered = 0.0
         if x != 0.0:
             opening = abs(x) * self.c_v
             feed_p = self.p_cap if x > 0 else self.p_rod
@@ -129,11 +137,12 @@ class CylinderState:
         # the flows over the step as the update used them
         flow_a, flow_b = q_a + d_a * delta_a, q_b + d_b * delta_b
         if x > 0:
-            self.supplied += flow_a * h
+            self.delivered = flow_a
             self.returned -= flow_b * h
         elif x < 0:
-            self.supplied += flow_b * h
+            self.delivered = flow_b
             self.returned -= flow_a * h
+        self.supplied += self.delivered * h
         p_a, p_b = self.p_cap + delta_a, self.p_rod + delta_b
         relief = False
         for side in (0, 1):
@@ -151,14 +160,6 @@ class CylinderState:
         self.p_cap, self.p_rod = p_a, p_b
         return relief
 
-    def meter_in_flow(self, supply: float, pump_pressure: float) -> float:
-        """Flow the pump delivers to this cylinder at the current pressures [m³/s]."""
-        if self.x == 0.0:
-            return 0.0
-        head = min(self.circuit.ls_margin, pump_pressure - self.load_pressure)
-        if head <= 0:
-            return 0.0
-        return supply * abs(self.x) * self.c_v * orifice(head, self.circuit.laminar_pressure)[0]
 
 
 def pump_state(cylinders, circuit: Hydraulics) -> tuple[float, float, bool]:
