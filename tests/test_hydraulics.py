@@ -16,8 +16,12 @@ import pytest
 from loadersim.plant import Plant
 from loadersim.plant.drives import PlantSettings
 from loadersim.plant.hydraulic_machine import Cylinder
-from loadersim.plant.hydraulics import (CylinderState, effective_bulk_modulus, oil_column_frequency,
-                                        pump_state)
+from loadersim.plant.hydraulics import (
+    CylinderState,
+    effective_bulk_modulus,
+    oil_column_frequency,
+    pump_state,
+)
 from loadersim.scenario import load_scenario
 from loadersim.simulation import run_controller
 

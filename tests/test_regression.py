@@ -10,6 +10,9 @@ import pytest
 
 from conftest import PAPER_CONTROLLERS, PAPER_GROUPS
 
+from loadersim.scenario import load_scenario
+from loadersim.simulation import build_plant, run_controller
+
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "paper_groups.json").read_text())["runs"]
 
 # Tolerances. Same build, same machine: the runs are bit-for-bit repeatable. Across CPUs and
@@ -78,6 +81,22 @@ def _smoothness(metrics):
 def test_nmpc_inputs_are_smoother_than_pids(paper_runs, group):
     nmpc_tv, nmpc_rev = _smoothness(paper_runs[(group, "nmpc")].metrics)
     pid_tv, pid_rev = _smoothness(paper_runs[(group, "pid")].metrics)
+    assert nmpc_tv < pid_tv and nmpc_rev < pid_rev, (
+        f"{group}: total variation NMPC {nmpc_tv:.2f} vs PID {pid_tv:.2f} m/s, "
+        f"sign reversals NMPC {nmpc_rev} vs PID {pid_rev}")
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the smoothness claim fails on the hydraulic plant too, where valve lag and oil compliance could "
+    "have made PID jitter: Group 2 total variation NMPC 2.30 vs PID 1.64 m/s, sign reversals 57 vs "
+    "35; Group 3: 2.46 vs 1.94, 63 vs 45. NMPC's own corrections grow with the lag (1.69 -> 2.30 in "
+    "Group 2). strict: if this starts to pass, say why."))
+@pytest.mark.parametrize("group", ["group2", "group3"])
+def test_nmpc_inputs_are_smoother_than_pids_on_the_hydraulic_plant(group):
+    scenario = load_scenario(group, {"plant.drives": "hydraulic"})
+    plant = build_plant(scenario)
+    nmpc_tv, nmpc_rev = _smoothness(run_controller(scenario, "nmpc", plant).metrics)
+    pid_tv, pid_rev = _smoothness(run_controller(scenario, "pid", plant).metrics)
     assert nmpc_tv < pid_tv and nmpc_rev < pid_rev, (
         f"{group}: total variation NMPC {nmpc_tv:.2f} vs PID {pid_tv:.2f} m/s, "
         f"sign reversals NMPC {nmpc_rev} vs PID {pid_rev}")

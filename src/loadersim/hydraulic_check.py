@@ -54,7 +54,7 @@ def breakout_force(plant: Plant) -> float:
     kin = plant.kinematics
 
     def height(q) -> float:
-        x, y, th = kin.forward(q, check=False)
+        _, y, th = kin.forward(q, check=False)
         return y - BREAKOUT_BEHIND_EDGE * math.sin(th)  # along the floor, back from the edge
 
     dq = np.array([0.0, 0.0, 1e-6])
