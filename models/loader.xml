@@ -38,6 +38,13 @@
     <numeric name="loadersim_cylinder_tilt_port_relief_cap" data="20500000"/>
     <numeric name="loadersim_cylinder_tilt_port_relief_rod" data="12000000"/>
     <numeric name="loadersim_cylinder_tilt_valve_flow" data="0.00831"/>
+    <numeric name="loadersim_bucket_width" data="2.2"/>
+    <numeric name="loadersim_bucket_rake_deg" data="70"/>
+    <numeric name="loadersim_bucket_blade_length" data="0.93"/>
+    <numeric name="loadersim_bucket_side_plate_length" data="0.84"/>
+    <numeric name="loadersim_bucket_side_plate_thickness" data="0.03"/>
+    <numeric name="loadersim_bucket_edge_thickness" data="0.05"/>
+    <numeric name="loadersim_bucket_edge_angle_deg" data="45"/>
   </custom>
 
   <default>

@@ -30,7 +30,8 @@ class Measurement:
         drive_signals: what the lag and hydraulic drive levels add, by name (none on the
             kinematic plant): chamber pressures ``p_lift_cap`` … [Pa], ``q_pump`` [m³/s],
             forces ``f_lift``, ``f_tilt``, ``f_vehicle`` [N], ``slip`` [-], and running totals
-            ``time_at_relief`` … [s], ``hydraulic_energy`` [J] (docs/hydraulics.md).
+            ``time_at_relief`` … [s], ``hydraulic_energy`` [J] (docs/hydraulics.md); with a soil
+            model ``f_soil_x``, ``f_soil_y`` [N], ``soil_depth`` [m], ``payload`` [kg] (docs/soil.md).
     """
 
     t: float

@@ -57,6 +57,7 @@ class RunMetrics:
         solver_status, solver_fallbacks: counts of the controller's solver statuses, if reported;
             fallbacks count the steps without a new plan ("fallback" and "braking").
         hydraulics: on the lag and hydraulic plants (`drive_metrics`), None on the kinematic one.
+        digging: with a soil model (`digging_metrics`), None without.
     """
 
     max_e_d: float
@@ -90,6 +91,7 @@ class RunMetrics:
     solver_status: dict[str, int] | None = None
     solver_fallbacks: int | None = None
     hydraulics: dict[str, float] | None = None
+    digging: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values."""
@@ -150,7 +152,7 @@ def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
         its limit, the pump's hydraulic energy [kJ], the largest pump flow [L/min], the peak
         cylinder and vehicle forces [kN] and the largest slip [-].
     """
-    if not final:
+    if "q_pump" not in final:  # the kinematic plant (perhaps digging): no drive signals
         return None
     out: dict[str, float] = {}
     for name in ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod"):
@@ -165,6 +167,45 @@ def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
     for name in ("f_lift", "f_tilt", "f_vehicle"):
         out[f"peak_{name}_kN"] = float(np.max(np.abs(signals[name])) / 1e3)
     out["max_slip"] = float(np.max(signals["slip"]))
+    out["traction_work_kJ"] = float(final["traction_work"] / 1e3)
+    return out
+
+
+def digging_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float], rated_payload: float,
+                    hydraulics: Mapping[str, float] | None, near_positions) -> dict[str, Any] | None:
+    """What the pile did over a run (None without soil).
+
+    Args:
+        signals, final: as for `drive_metrics`.
+        rated_payload: the bucket's rated load [kg] (for the fill factor).
+        hydraulics: `drive_metrics` of the run (its energies), or None on the kinematic plant.
+        near_positions: maps a boolean per control step to the sorted positions 0–5 near which
+            it was true (where the machine stalled at a relief or slipped).
+    Returns:
+        peak and mean resistance |F_soil| in the pile [kN], payload at the end [kg], fill factor
+        (payload / rated) [-], time in the pile [s], the soil's work [kJ], the digging energy
+        (hydraulic + traction work) [kJ] and per tonne moved [kJ/t], and the positions near which
+        a relief opened or the wheels slipped.
+    """
+    if "payload" not in final:
+        return None
+    force = np.hypot(signals["f_soil_x"], signals["f_soil_y"])
+    inside = signals["soil_depth"] > 0
+    out: dict[str, Any] = {
+        "peak_soil_force_kN": float(force.max() / 1e3),
+        "mean_soil_force_kN": float(force[inside].mean() / 1e3) if inside.any() else 0.0,
+        "payload_kg": float(final["payload"]),
+        "fill_factor": float(final["payload"] / rated_payload) if np.isfinite(rated_payload) else None,
+        "time_in_pile_s": float(final["time_in_pile"]),
+        "soil_work_kJ": float(final["soil_work"] / 1e3),
+    }
+    if hydraulics is not None:
+        energy = hydraulics["hydraulic_energy_kJ"] + max(hydraulics["traction_work_kJ"], 0.0)
+        out["digging_energy_kJ"] = energy
+        out["energy_per_tonne_kJ"] = energy / (final["payload"] / 1e3) if final["payload"] > 0 else None
+        out["relief_near_positions"] = near_positions(np.diff(signals["time_at_relief"], append=final["time_at_relief"]) > 0)
+        out["slip_near_positions"] = near_positions(
+            np.diff(signals["time_traction_limited"], append=final["time_traction_limited"]) > 0)
     return out
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from loadersim.geometry import BETA_NUMERIC, Geometry
 from loadersim.kinematics import task_to_points
 from loadersim.plant.hydraulic_machine import HydraulicMachine
+from loadersim.plant.soil import tool_numerics
 
 # Servo gains of the velocity-command drives [N/m] and [N s/m]: stiff enough that each drive
 # follows the integral of its command like an ADAMS motion driver (docs/platform.md: kp >= 2e9
@@ -102,8 +103,8 @@ def generate(table_path: str | Path) -> str:
         for a, b in zip(outline, outline[1:] + outline[:1]))
     bucket_com = np.mean(outline, axis=0)
     name = table["meta"]["name"]
-    hydraulics = "".join(f'\n    <numeric name="{key}" data="{_f(value)}"/>'
-                         for key, value in HydraulicMachine.from_table(table).numerics().items())
+    numerics = HydraulicMachine.from_table(table).numerics() | tool_numerics(table)
+    hydraulics = "".join(f'\n    <numeric name="{key}" data="{_f(value)}"/>' for key, value in numerics.items())
 
     def cylinder(kind: str, base: str, angle: float, length: float, stroke) -> str:
         barrel_mass, rod_mass = CYLINDER_MASSES[kind]

@@ -162,6 +162,6 @@ def scenario_manifest(scenario, model_path: Path, controllers: Iterable[str]) ->
         "model": {"path": str(model_path), "sha256": sha256(model_path)},
         "scenario": {"name": scenario.name, "source": scenario.source, "description": scenario.description,
                      "trajectory": scenario.trajectory, "constraints": scenario.constraints,
-                     "simulation": scenario.simulation, "plant": scenario.plant},
+                     "simulation": scenario.simulation, "plant": scenario.plant, "soil": scenario.soil},
         "controllers": {n: {"settings": scenario.settings_for(n)} for n in names},
     }

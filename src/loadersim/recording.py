@@ -44,11 +44,12 @@ TRAIL_POINTS = 200  # at most about this many points in a tip's trail at one tim
 TINT = 0.65  # how much of a controller's colour its machine's bodies take [-]
 
 
-DRIVE_PLOTS = {  # drive signal -> (scale to the plotted unit, label): the lag and hydraulic plants
+DRIVE_PLOTS = {  # signal -> (scale to the plotted unit, label): the lag and hydraulic plants, the soil
     "p_lift_cap": (1e-6, "lift cap pressure [MPa]"), "p_lift_rod": (1e-6, "lift rod pressure [MPa]"),
     "p_tilt_cap": (1e-6, "tilt cap pressure [MPa]"), "p_tilt_rod": (1e-6, "tilt rod pressure [MPa]"),
     "q_pump": (60e3, "pump flow delivered [L/min]"), "f_vehicle": (1e-3, "vehicle force [kN]"),
-    "slip": (1.0, "slip [-]"),
+    "slip": (1.0, "slip [-]"), "f_soil_x": (1e-3, "soil force on the edge, x [kN]"),
+    "payload": (1.0, "payload [kg]"),
 }
 
 

@@ -22,9 +22,9 @@ TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", 
                       "x_r", "y_r", "theta_r", "e_d", "e_theta")
 """Columns of timeseries.csv, SI units, theta columns in degrees; row = one control step."""
 DRIVE_SIGNAL_COLUMNS = ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod", "q_pump", "f_lift", "f_tilt",
-                        "f_vehicle", "traction_limit", "slip")
-"""Columns the lag and hydraulic plants add where they have them: pressures [Pa], pump flow
-delivered [m³/s], forces [N], slip [-]."""
+                        "f_vehicle", "traction_limit", "slip", "f_soil_x", "f_soil_y", "soil_depth", "payload")
+"""Columns the lag and hydraulic plants and the soil add where they have them: pressures [Pa],
+pump flow delivered [m³/s], forces [N], slip [-], the edge's depth in the pile [m], payload [kg]."""
 
 
 def series(result: RunResult) -> dict[str, np.ndarray]:
@@ -185,6 +185,21 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
             ("time traction-limited [%]", h("share_traction_limited", ".1f", 100)),
             ("peak pump flow [L/min]", h("peak_q_pump_lpm", ".0f")),
             ("hydraulic energy [kJ]", h("hydraulic_energy_kJ", ".1f")),
+        ]
+    if any(r.metrics.digging for r in results):  # a soil model
+        def g(key: str, spec: str):
+            return lambda r: _fmt(None if not r.metrics.digging else r.metrics.digging.get(key), spec)
+
+        rows += [
+            ("payload at the end [kg]", g("payload_kg", ".0f")),
+            ("peak / mean soil force [kN]", lambda r: g("peak_soil_force_kN", ".0f")(r) + " / "
+             + g("mean_soil_force_kN", ".0f")(r)),
+            ("digging energy [kJ]", g("digging_energy_kJ", ".0f")),
+            ("  per tonne [kJ/t]", g("energy_per_tonne_kJ", ".1f")),
+            ("slipped near positions", lambda r: ",".join(map(str, (r.metrics.digging or {}).get(
+                "slip_near_positions") or [])) or "-"),
+            ("stalled near positions", lambda r: ",".join(map(str, (r.metrics.digging or {}).get(
+                "relief_near_positions") or [])) or "-"),
         ]
     width = max(len(label) for label, _ in rows) + 2
     col = max(14, *(len(r.controller) + 2 for r in results))

@@ -8,6 +8,7 @@ choices; relative paths resolve against the scenario file. Format::
     [constraints]     # SystemConstraints: u_min, u_max, a_min, a_max; omit for none
     [simulation]      # SimulationSettings: control_period, settle_time, timeout, model
     [plant]           # PlantSettings: drives ("kinematic" | "lag" | "hydraulic"), dead_time, payload
+    [soil]            # SoilSettings: model ("none" | "fee" | "balovnev"), material, or explicit values
     [controllers]     # run = ["nmpc", "pid", "smc"]; [controllers.<name>] = its settings
     [paper.<name>]    # the paper's reported maxima, printed beside ours: max_e_d, max_e_theta_deg
 """
@@ -27,9 +28,10 @@ from loadersim.exceptions import (ControllerNotFound, LoaderSimError, ScenarioEr
                                   brief)
 from loadersim.paths import scenarios_dir
 from loadersim.plant.drives import PlantSettings
+from loadersim.plant.soil import SoilSettings
 from loadersim.trajectory import TrajectorySettings
 
-SECTIONS = ("trajectory", "constraints", "simulation", "plant", "controllers", "paper")
+SECTIONS = ("trajectory", "constraints", "simulation", "plant", "soil", "controllers", "paper")
 """The tables of a scenario file (what a dotted override's first part may name)."""
 TOP_LEVEL_KEYS = ("name", "description", *SECTIONS)
 PAPER_KEYS = {"max_e_d": "number", "max_e_theta_deg": "number", "where": "string"}
@@ -75,6 +77,7 @@ class Scenario:
     constraints: SystemConstraints = SystemConstraints()
     simulation: SimulationSettings = SimulationSettings()
     plant: PlantSettings = PlantSettings()
+    soil: SoilSettings = SoilSettings()
     controllers: tuple[str, ...] = ("nmpc", "pid", "smc")
     controller_settings: Mapping[str, Any] = field(default_factory=dict)
     paper: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -250,6 +253,7 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
         sim_table["model"] = model
     simulation = build_settings(SimulationSettings, sim_table, f"{where}: [simulation]")
     plant = build_settings(PlantSettings, table.get("plant", {}), f"{where}: [plant]")
+    soil = build_settings(SoilSettings, table.get("soil", {}), f"{where}: [soil]")
     ctrl_table = dict(table.get("controllers", {}))
     run = ctrl_table.pop("run", ["nmpc", "pid", "smc"])
     if not isinstance(run, list) or not run or not all(isinstance(n, str) for n in run):
@@ -276,6 +280,6 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
             coerce_setting("float" if PAPER_KEYS[key] == "number" else "str", value, f"{here}.{key}")
         paper[ctrl] = dict(values)
     return Scenario(name=name,
-                    trajectory=trajectory, constraints=constraints, simulation=simulation, plant=plant,
+                    trajectory=trajectory, constraints=constraints, simulation=simulation, plant=plant, soil=soil,
                     controllers=tuple(run), controller_settings=settings, paper=paper,
                     description=description, source=path)

@@ -19,8 +19,10 @@ from loadersim import controllers
 from loadersim.controllers import Command, ControlContext, Reference
 from loadersim.interface import Measurement
 from loadersim.exceptions import ControllerError, LoaderSimError, PluginError, SettingsError, brief
-from loadersim.metrics import RunMetrics, compute_metrics, drive_metrics, path_errors, reached_end
+from loadersim.metrics import (RunMetrics, compute_metrics, digging_metrics, drive_metrics, path_errors,
+                               reached_end)
 from loadersim.plant import Plant
+from loadersim.plant.soil import Pile
 from loadersim.scenario import Scenario
 from loadersim.trajectory import Trajectory
 
@@ -71,6 +73,11 @@ def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
     trajectory = Trajectory(scenario.trajectory, start=home.xi[:2])
     trajectory.check_reachable(plant.kinematics)
     return trajectory
+
+
+def pile_of(trajectory: Trajectory) -> Pile:
+    """The pile the trajectory assumes: from its toe (position 1) up at the angle of repose."""
+    return Pile(trajectory.positions[1], math.radians(trajectory.settings.rho_deg))
 
 
 def build_plant(scenario: Scenario) -> Plant:
@@ -164,6 +171,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     if plant.settings != scenario.plant:
         raise SettingsError(f"the plant runs {plant.settings} but the scenario asks for {scenario.plant}")
     trajectory = trajectory or build_trajectory(scenario, plant)
+    plant.set_soil(scenario.soil, pile_of(trajectory))
     T = plant.control_period
     controller = controller or build_controller(scenario, name, plant)
     controller.reset()
@@ -211,11 +219,14 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     diagnostics = {k: _as_array(v) for k, v in diag.items()}
     errors = path_errors(trajectory, arr["xi"])
     e_d, e_th, _ = errors
+    hydraulics = drive_metrics(signals, meas.drive_signals, float(meas.t))
     metrics = compute_metrics(
         trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, meas.xi, diagnostics,
         errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
         steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall,
-        hydraulics=drive_metrics(signals, meas.drive_signals, float(meas.t)))
+        hydraulics=hydraulics, digging=digging_metrics(
+            signals, meas.drive_signals, plant.digging.rated if plant.digging else float("inf"), hydraulics,
+            lambda flags: sorted({trajectory.nearest_position(a) for a in errors[2][flags]})))
     return RunResult(
         scenario=scenario.name, controller=name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
         q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,

@@ -327,7 +327,7 @@ def run_cell(cell: Cell, controller: str) -> CellRecord:
     try:
         scenario = scenario_from_table(cell.table, cell.base_path)
         sim = scenario.simulation
-        plant, _ = _cached(("plant", str(sim.model), sim.control_period, repr(scenario.plant)),
+        plant, _ = _cached(("plant", str(sim.model), sim.control_period, repr(scenario.plant)),  # soil: per run
                            lambda: build_plant(scenario))
         settings = scenario.settings_for(controller)
         ctrl, reused = _cached(

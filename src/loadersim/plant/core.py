@@ -20,6 +20,7 @@ from loadersim.kinematics import Kinematics
 from loadersim.paths import default_model_path
 from loadersim.plant.drives import GRAVITY, HydraulicDrives, LagDrives, PlantSettings
 from loadersim.plant.hydraulic_machine import HydraulicMachine
+from loadersim.plant.soil import Digging, Pile, SoilSettings, tool_from_model
 
 STOP_TOLERANCE_M = 0.5e-3
 """A cylinder within this distance of a stroke end counts as at its stop [m]."""
@@ -83,6 +84,8 @@ class Plant:
         self._drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
         self.settings = settings or PlantSettings()
         self._external = np.zeros(m.nv)
+        self.digging: Digging | None = None
+        self._soil_load = np.zeros(m.nv)
         self.drives = None
         if self.settings.drives != "kinematic":
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
@@ -98,6 +101,24 @@ class Plant:
         lim = self.geometry.limits
         return HydraulicMachine.from_model(self.model, {"lift": (lim.lift.lo, lim.lift.hi),
                                                         "tilt": (lim.tilt.lo, lim.tilt.hi)})
+
+    def set_soil(self, settings: SoilSettings | None, pile: Pile | None = None) -> None:
+        """Digs into `pile` with the resistance model of `settings` from the next reset on
+        (None or model "none": no soil).
+
+        Raises:
+            ModelError: the model lacks the bucket's tool numerics.
+        """
+        if settings is None or settings.model == "none":
+            self.digging = None
+            return
+        if pile is None:
+            raise SettingsError("a soil model needs the pile (its toe and angle of repose)")
+        try:
+            rated = self.hydraulic_machine().circuit.rated_payload
+        except ModelError:  # a model without hydraulics: the payload is not capped
+            rated = float("inf")
+        self.digging = Digging(settings, tool_from_model(self.model), pile, rated)
 
     def set_external_load(self, joint_forces) -> None:
         """A generalised force (nv,) [N, N·m] applied on top of the drives from now on (zeros to
@@ -178,7 +199,9 @@ class Plant:
     def reset(self) -> Measurement:
         """Puts the machine at rest in its `home` keyframe (the flat dig pose) at t = 0."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
-        self.data.xfrc_applied[self._bucket_body, 2] = -self.settings.payload * GRAVITY  # at its COM
+        if self.digging is not None:
+            self.digging.reset()
+        self._set_payload()
         mujoco.mj_forward(self.model, self.data)
         if self.drives is not None:
             self.drives.reset()
@@ -196,14 +219,26 @@ class Plant:
         u = np.asarray(command, dtype=float)
         if u.shape != (3,) or not np.all(np.isfinite(u)):
             raise SimulationError(f"command must be 3 finite velocities [m/s], got {brief(command)}")
-        if self.drives is None:
+        if self.drives is None and self.digging is None:
             self.data.ctrl[:3] = u
             self.data.qfrc_applied[:] = self._external
             mujoco.mj_step(self.model, self.data, self._nstep)
         else:
-            self.drives.begin_period(u)
+            if self.drives is not None:
+                self.drives.begin_period(u)
+                if self.digging is not None:  # the wheels carry the payload and the soil's pull
+                    self.drives.traction.payload = self.settings.payload + self.digging.payload
+                    self.drives.traction.set_normal_force(self.digging.downward_force)
+            else:
+                self.data.ctrl[:3] = u
             for _ in range(self._nstep):
-                self.drives.physics_step()
+                if self.digging is not None:
+                    self._dig()
+                if self.drives is not None:
+                    self.drives.physics_step()
+                else:
+                    self.data.qfrc_applied[:] = self._external + self._soil_load
+                    mujoco.mj_step(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)  # site positions at the end of the period
         self._check_warnings()
         return self.measure()
@@ -216,6 +251,25 @@ class Plant:
             self.data.ctrl[:3] = u
             mujoco.mj_step(self.model, self.data, self._nstep)
         self._check_warnings()
+
+    def _set_payload(self) -> None:
+        """The payload's weight at the bucket's centre of mass (its inertia is neglected)."""
+        mass = self.settings.payload + (self.digging.payload if self.digging is not None else 0.0)
+        self.data.xfrc_applied[self._bucket_body, 2] = -mass * GRAVITY
+
+    def _dig(self) -> None:
+        """The pile's force at the cutting edge for the coming physics step, as joint forces
+        (mj_applyFT), on top of the other external loads; the payload's weight updated."""
+        m, d = self.model, self.data
+        tip = d.site_xpos[self._site["P"]]
+        fx, fy = self.digging.update(tip.item(0), tip.item(2), self.timestep)
+        self._soil_load[:] = 0.0
+        if fx or fy:
+            mujoco.mj_applyFT(m, d, np.array([fx, 0.0, fy]), np.zeros(3), tip.copy(), self._bucket_body,
+                              self._soil_load)
+        if self.drives is not None:
+            self.drives.external = self._external + self._soil_load
+        self._set_payload()
 
     def _q(self) -> np.ndarray:
         return self.data.qpos[self._drive_qpos].copy()
@@ -240,7 +294,13 @@ class Plant:
         return Measurement(
             t=float(d.time), xi=np.array([tip[0], tip[1], theta_P]), q=q,
             loop_opening=self._loop_opening(), cylinder_force=self._axial_forces(),
-            stops=self._stops(q), drive_signals=self.drives.signals() if self.drives else {})
+            stops=self._stops(q), drive_signals=self._signals())
+
+    def _signals(self) -> dict[str, float]:
+        out = self.drives.signals() if self.drives is not None else {}
+        if self.digging is not None:
+            out |= self.digging.signals()
+        return out
 
     def _loop_opening(self) -> float:
         if not self._loops:

@@ -141,15 +141,17 @@ class Traction:
 
 
 class Tallies:
-    """Time [s] at a relief, with the pump saturated and with traction at its limit, and the
-    pump's hydraulic energy ∫p_P·Q dt [J], since the reset."""
+    """Time [s] at a relief, with the pump saturated and with traction at its limit, the
+    pump's hydraulic energy ∫p_P·Q dt [J] and the wheels' work [J], since the reset."""
 
     def __init__(self):
         self.relief = self.pump_saturated = self.traction_limited = self.energy = 0.0
+        self.traction_work = 0.0  # ∫F_vehicle·ṡ_v dt [J]
 
     def as_signals(self) -> dict[str, float]:
         return {"time_at_relief": self.relief, "time_pump_saturated": self.pump_saturated,
-                "time_traction_limited": self.traction_limited, "hydraulic_energy": self.energy}
+                "time_traction_limited": self.traction_limited, "hydraulic_energy": self.energy,
+                "traction_work": self.traction_work}
 
 
 class _Drives:
@@ -194,8 +196,10 @@ class _Drives:
         d, i, lim = self.data, self.index, self.traction.limit
         d.qfrc_applied[:] = self.external
         dof = i.dof[0]
-        f = self.vehicle.step(u, d.qpos.item(i.qpos[0]), d.qvel.item(dof), -lim, lim, self.h)
+        speed = d.qvel.item(dof)
+        f = self.vehicle.step(u, d.qpos.item(i.qpos[0]), speed, -lim, lim, self.h)
         d.qfrc_applied[dof] = self.external.item(dof) + f
+        self.tallies.traction_work += f * speed * self.h
 
     def _after_step(self, saturated: bool, relief: bool, pressure: float) -> None:
         t = self.tallies

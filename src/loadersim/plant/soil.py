@@ -1,0 +1,315 @@
+"""Bucket–pile resistance: the pile, two resistance models behind one interface, the payload.
+
+The pile rises from its toe (position 1 of the dig path) at the angle of repose ρ, the same
+geometry the trajectory assumes. The cutting edge's depth d is how far the tip lies below that
+surface. Two models give the resistance of a wedge of soil failing ahead of the bucket
+(docs/soil.md):
+
+- ``fee``: the fundamental earth-moving equation (Reece 1964; McKyes 1985),
+  F = w·(γ·d²·N_γ + c·d·N_c + c_a·d·N_a + q·d·N_q), minimised over the failure-plane angle β
+  within the admissible range (β > ε, ρ_t + δ + β + φ < π − ε), capped;
+- ``balovnev``: Balovnev (1983): the blade, the blunt cutting edge and the two side walls.
+
+Both return the horizontal resistance F_h (against the bucket's forward motion) and the vertical
+F_v = F_h·cot(ρ_t + δ), which pulls the edge down (and adds to the wheels' load). The plant
+applies them at the cutting edge while it moves forward in the pile. Units: [m], [rad], [N],
+[kg], [Pa].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from loadersim.exceptions import SettingsError
+
+GRAVITY = 9.81  # [m/s²]
+SOIL_MODELS = ("none", "fee", "balovnev")
+FAILURE_ANGLE_GUARD = math.radians(5.0)
+"""ε: the failure plane stays this far inside its admissible range [rad]."""
+BETA_SAMPLES = 400  # failure-plane angles tried over the admissible range
+
+
+@dataclass(frozen=True)
+class Material:
+    """A pile material. density [kg/m³] (bulk), phi and delta [deg] (internal and soil–tool
+    friction), cohesion and adhesion [Pa], surcharge [Pa] on the surface."""
+
+    density: float
+    phi_deg: float
+    delta_deg: float
+    cohesion: float = 0.0
+    adhesion: float = 0.0
+    surcharge: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.density) and 100 <= self.density <= 5000):
+            raise SettingsError(f"[soil] density must be in [100, 5000] kg/m³, got {self.density!r}")
+        for name in ("phi_deg", "delta_deg"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 < v < 80):
+                raise SettingsError(f"[soil] {name} must be in (0, 80) deg, got {v!r}")
+        if not self.delta_deg < self.phi_deg:
+            raise SettingsError(f"[soil] delta_deg ({self.delta_deg}) must be below phi_deg ({self.phi_deg}): "
+                                "soil cannot grip a tool harder than it grips itself")
+        for name in ("cohesion", "adhesion", "surcharge"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 <= v <= 1e6):
+                raise SettingsError(f"[soil] {name} must be in [0, 1e6] Pa, got {v!r}")
+
+
+MATERIALS = {  # docs/soil.md gives the sources
+    "gravel": Material(1700.0, 40.0, 30.0),
+    "blasted_rock": Material(1800.0, 45.0, 35.0),
+    "dry_sand": Material(1500.0, 28.0, 25.0, cohesion=1040.0),
+}
+
+
+@dataclass(frozen=True)
+class SoilSettings:
+    """The scenario's `[soil]`: a resistance model and a material (a name, or any of the
+    material's values given explicitly over the named one's).
+
+    Attributes:
+        model: "none" (default, the paper's), "fee" or "balovnev".
+        material: "gravel", "blasted_rock" or "dry_sand".
+        density, phi_deg, delta_deg, cohesion, adhesion, surcharge: override the material's
+            value (units as in `Material`).
+        max_force: cap of the resistance [N]: the planar wedge is ill-posed where the failure
+            range closes; no machine of this class pushes a tenth of it.
+    """
+
+    model: str = "none"
+    material: str = "gravel"
+    density: float | None = None
+    phi_deg: float | None = None
+    delta_deg: float | None = None
+    cohesion: float | None = None
+    adhesion: float | None = None
+    surcharge: float | None = None
+    max_force: float = 2e6
+
+    def __post_init__(self) -> None:
+        if self.model not in SOIL_MODELS:
+            raise SettingsError(f"[soil] model {self.model!r} unknown; choose one of {SOIL_MODELS}")
+        if self.material not in MATERIALS:
+            raise SettingsError(f"[soil] material {self.material!r} unknown; choose one of "
+                                f"{tuple(MATERIALS)} or give density, phi_deg, delta_deg, ...")
+        if not (math.isfinite(self.max_force) and self.max_force > 0):
+            raise SettingsError(f"[soil] max_force must be positive, got {self.max_force!r}")
+        self.resolved()  # validates the overrides
+
+    def resolved(self) -> Material:
+        """The material with the explicit values applied."""
+        base = MATERIALS[self.material]
+        values = {k: getattr(self, k) if getattr(self, k) is not None else getattr(base, k)
+                  for k in ("density", "phi_deg", "delta_deg", "cohesion", "adhesion", "surcharge")}
+        return Material(**values)
+
+
+@dataclass(frozen=True)
+class Tool:
+    """The bucket as a cutting tool (machine table `[bucket]`): width w [m], rake ρ_t [rad]
+    (blade to horizontal), blade length l [m], side-wall length l_s [m] and thickness s [m],
+    blunt edge thickness e_t [m] and angle e_a [rad]."""
+
+    width: float
+    rake: float
+    blade_length: float
+    side_length: float
+    side_thickness: float
+    edge_thickness: float
+    edge_angle: float
+
+
+TOOL_KEYS = ("width", "rake_deg", "blade_length", "side_plate_length", "side_plate_thickness",
+             "edge_thickness", "edge_angle_deg")
+TOOL_PREFIX = "loadersim_bucket_"
+
+
+def tool_numerics(table: dict) -> dict[str, float]:
+    """The MJCF custom numerics that carry the bucket as a tool, from the geometry table."""
+    return {f"{TOOL_PREFIX}{k}": float(table["bucket"][k]) for k in TOOL_KEYS if k in table["bucket"]}
+
+
+def tool_from_model(model) -> Tool:
+    """The bucket as a cutting tool, from a compiled model's custom numerics.
+
+    Raises:
+        ModelError: the model does not carry them (names what is missing).
+    """
+    import mujoco
+
+    from loadersim.exceptions import ModelError
+
+    values = {}
+    for k in TOOL_KEYS:
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, f"{TOOL_PREFIX}{k}")
+        if i < 0:
+            raise ModelError(f"the model carries no bucket tool for [soil]: missing custom numeric "
+                             f"'{TOOL_PREFIX}{k}' (a geometry table [bucket] with {', '.join(TOOL_KEYS)})")
+        values[k] = float(model.numeric_data[model.numeric_adr[i]])
+    return Tool(width=values["width"], rake=math.radians(values["rake_deg"]), blade_length=values["blade_length"],
+                side_length=values["side_plate_length"], side_thickness=values["side_plate_thickness"],
+                edge_thickness=values["edge_thickness"], edge_angle=math.radians(values["edge_angle_deg"]))
+
+
+def fee_factors(rake: float, phi: float, delta: float, beta):
+    """N_γ, N_c, N_a, N_q of the FEE for failure-plane angle(s) β [rad] (McKyes 1985)."""
+    beta = np.asarray(beta, dtype=float)
+    cot = lambda a: 1.0 / np.tan(a)  # noqa: E731
+    d = np.cos(rake + delta) + np.sin(rake + delta) * cot(beta + phi)
+    n_gamma = (cot(rake) + cot(beta)) / (2 * d)
+    n_c = (1 + cot(beta) * cot(beta + phi)) / d
+    n_a = (1 - cot(rake) * cot(beta + phi)) / d
+    n_q = (cot(rake) + cot(beta)) / d
+    return n_gamma, n_c, n_a, n_q
+
+
+class Pile:
+    """The pile's surface: y = y_toe + (x − x_toe)·tan ρ for x ≥ x_toe [m]."""
+
+    def __init__(self, toe, rho: float):
+        self.toe = (float(toe[0]), float(toe[1]))
+        self.slope = math.tan(rho)
+
+    def surface(self, x: float) -> float | None:
+        """Height of the surface at x [m]; None in front of the toe."""
+        dx = x - self.toe[0]
+        return None if dx < 0 else self.toe[1] + dx * self.slope
+
+    def depth(self, x: float, y: float) -> float:
+        """How far the point lies below the surface [m] (0 outside the pile)."""
+        top = self.surface(x)
+        return 0.0 if top is None or y >= top else top - y
+
+
+class Resistance:
+    """F_h, F_v [N] of the pile on the bucket at edge depth d [m], by the scenario's model."""
+
+    def __init__(self, settings: SoilSettings, tool: Tool):
+        self.settings, self.tool = settings, tool
+        self.material = m = settings.resolved()
+        self.gamma = m.density * GRAVITY  # unit weight [N/m³]
+        self.phi, self.delta = math.radians(m.phi_deg), math.radians(m.delta_deg)
+        self.vertical_ratio = 1.0 / math.tan(tool.rake + self.delta)  # F_v / F_h
+        top = math.pi - FAILURE_ANGLE_GUARD - tool.rake - self.delta - self.phi
+        self.admissible = top > FAILURE_ANGLE_GUARD
+        if settings.model == "fee" and self.admissible:
+            self.betas = np.linspace(FAILURE_ANGLE_GUARD, top, BETA_SAMPLES)
+            n_g, n_c, n_a, n_q = fee_factors(tool.rake, self.phi, self.delta, self.betas)
+            self._n_gamma = n_g
+            self._n_linear = m.cohesion * n_c + m.adhesion * n_a + m.surcharge * n_q  # × d
+
+    def fee(self, d: float) -> tuple[float, float]:
+        """FEE: (F [N], β* [rad]) at depth d; the cap where the failure range is empty."""
+        if d <= 0:
+            return 0.0, float("nan")
+        if not self.admissible:
+            return self.settings.max_force, float("nan")
+        forces = self.tool.width * (self.gamma * d * d * self._n_gamma + d * self._n_linear)
+        forces = np.where(forces > 0, forces, np.inf)  # a wedge with D <= 0 carries nothing
+        i = int(np.argmin(forces))
+        return min(float(forces[i]), self.settings.max_force), float(self.betas[i])
+
+    def balovnev(self, d: float) -> float:
+        """Balovnev's horizontal resistance [N] at depth d: blade, blunt edge, side walls."""
+        if d <= 0:
+            return 0.0
+        t, phi, delta, g = self.tool, self.phi, self.delta, self.gamma
+        m = self.material
+        c_cot, q = m.cohesion / math.tan(phi), m.surcharge
+        k_p = (1 - math.sin(phi)) / (1 + math.sin(phi))  # the soil above acting as surcharge
+
+        def buried(length: float) -> float:  # the part of the tool below the surface
+            return max(d - length * math.sin(t.rake), 0.0)
+
+        blade = (t.width * d * balovnev_a(t.rake, phi, delta) * (1 + math.tan(delta) / math.tan(t.rake))
+                 * (d * g / 2 + c_cot + q + buried(t.blade_length) * g * k_p))
+        edge = (t.width * t.edge_thickness * balovnev_a(t.edge_angle, phi, delta)
+                * (1 + math.tan(delta) / math.tan(t.edge_angle))
+                * (t.edge_thickness * g / 2 + c_cot + q + d * g * k_p))
+        sides = (d * balovnev_a(math.pi / 2, phi, delta) * (2 * t.side_thickness + 4 * t.side_length * math.tan(delta))
+                 * (d * g / 2 + c_cot + q + buried(t.side_length) * g * k_p))
+        return min(blade + edge + sides, self.settings.max_force)
+
+    def forces(self, d: float) -> tuple[float, float]:
+        """(F_h, F_v) [N] at depth d [m] by the settings' model."""
+        if self.settings.model == "fee":
+            f = self.fee(d)[0]
+            # the FEE's F acts at δ to the blade normal: F_h = F·sin(ρ_t+δ), F_v = F·cos(ρ_t+δ)
+            return f * math.sin(self.tool.rake + self.delta), f * math.cos(self.tool.rake + self.delta)
+        if self.settings.model == "balovnev":
+            h = self.balovnev(d)
+            return h, h * self.vertical_ratio
+        return 0.0, 0.0
+
+
+def balovnev_a(x: float, phi: float, delta: float) -> float:
+    """Balovnev's passive-pressure coefficient A(x) for a surface at angle x [rad]: the
+    straight-line solution up to x₀ = (π − asin(sin δ / sin φ) − δ)/2, where the two meet, the
+    log-spiral one beyond it (φ internal, δ soil–tool friction [rad]; needs δ < φ)."""
+    arc = math.asin(math.sin(delta) / math.sin(phi))
+    if x <= 0.5 * (math.pi - arc - delta):
+        return (1 - math.sin(phi) * math.cos(2 * x)) / (1 - math.sin(phi))
+    return (math.cos(delta) * (math.cos(delta) + math.sqrt(math.sin(phi) ** 2 - math.sin(delta) ** 2))
+            / (1 - math.sin(phi)) * math.exp((2 * x - math.pi + delta + arc) * math.tan(phi)))
+
+
+FORWARD_SPEED_SCALE = 0.01
+"""[m/s] the resistance grows from 0 to full over this forward edge speed: a passive failure
+needs the tool to push; a standing or retreating bucket is not pushed back out."""
+
+
+class Digging:
+    """The pile acting on the bucket over a run: resistance at the edge, and the payload.
+
+    The payload grows with the area swept between the edge's path and the pile surface,
+    m = ρ_bulk·w·∫d·dx (forward motion in the pile), capped at the rated load.
+    """
+
+    def __init__(self, settings: SoilSettings, tool: Tool, pile: Pile, rated_payload: float):
+        self.resistance = Resistance(settings, tool)
+        self.pile, self.tool, self.rated = pile, tool, rated_payload
+        self.reset()
+
+    def reset(self) -> None:
+        self.swept_area = 0.0  # [m²]
+        self.payload = 0.0  # [kg]
+        self.force = (0.0, 0.0)  # on the bucket at the edge, world x and y [N]
+        self.depth = 0.0  # [m]
+        self.time_in_pile = 0.0  # [s]
+        self.work = 0.0  # the soil force's work against the machine [J]
+        self._tip: tuple[float, float] | None = None
+
+    def update(self, x: float, y: float, h: float) -> tuple[float, float]:
+        """The edge at (x, y) [m] for the coming step h [s]: the force (F_x, F_y) [N] on the
+        bucket there; the payload and the tallies advanced."""
+        last = self._tip or (x, y)
+        self._tip = (x, y)
+        dx = x - last[0]
+        d = self.pile.depth(x, y)
+        self.depth = d
+        if d <= 0.0:
+            self.force = (0.0, 0.0)
+            return self.force
+        self.time_in_pile += h
+        if dx > 0:  # the area under the surface above the edge's path, swept forward
+            self.swept_area += d * dx
+            self.payload = min(self.resistance.material.density * self.tool.width * self.swept_area, self.rated)
+        f_h, f_v = self.resistance.forces(d)
+        push = min(max(dx / h / FORWARD_SPEED_SCALE, 0.0), 1.0)
+        self.force = (-f_h * push, -f_v * push)  # F_v > 0 pulls the edge down
+        self.work += f_h * push * max(dx, 0.0)
+        return self.force
+
+    @property
+    def downward_force(self) -> float:
+        """The soil's vertical force on the machine, + down [N] (it loads the wheels)."""
+        return -self.force[1]
+
+    def signals(self) -> dict[str, float]:
+        return {"f_soil_x": self.force[0], "f_soil_y": self.force[1], "soil_depth": self.depth,
+                "payload": self.payload, "time_in_pile": self.time_in_pile, "soil_work": self.work}
