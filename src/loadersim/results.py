@@ -22,9 +22,11 @@ TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", 
                       "x_r", "y_r", "theta_r", "e_d", "e_theta")
 """Columns of timeseries.csv, SI units, theta columns in degrees; row = one control step."""
 DRIVE_SIGNAL_COLUMNS = ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod", "q_pump", "f_lift", "f_tilt",
-                        "f_vehicle", "traction_limit", "slip", "f_soil_x", "f_soil_y", "soil_depth", "payload")
-"""Columns the lag and hydraulic plants and the soil add where they have them: pressures [Pa],
-pump flow delivered [m³/s], forces [N], slip [-], the edge's depth in the pile [m], payload [kg]."""
+                        "f_vehicle", "traction_limit", "slip")
+"""Columns the lag and hydraulic plants add where they have them: pressures [Pa], pump flow
+delivered [m³/s], forces [N], slip [-]."""
+SOIL_SIGNAL_COLUMNS = ("f_soil_x", "f_soil_y", "soil_depth", "payload")
+"""Columns a soil model adds: the pile's force on the edge [N], the edge's depth [m], payload [kg]."""
 
 
 def series(result: RunResult) -> dict[str, np.ndarray]:
@@ -37,7 +39,7 @@ def series(result: RunResult) -> dict[str, np.ndarray]:
                *result.u.T, result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]),
                result.e_d, deg(result.e_theta)]
     out = dict(zip(TIMESERIES_COLUMNS, columns))
-    for k in DRIVE_SIGNAL_COLUMNS:
+    for k in (*DRIVE_SIGNAL_COLUMNS, *SOIL_SIGNAL_COLUMNS):
         if k in result.drive_signals:
             out[k] = result.drive_signals[k]
     for k in sorted(result.diagnostics):
