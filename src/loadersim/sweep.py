@@ -40,6 +40,8 @@ from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
 from loadersim.outputs import plain, sha256, write_manifest
 from loadersim.paths import default_model_path
+from loadersim.plant.drives import PlantSettings
+from loadersim.plant.soil import SoilSettings
 from loadersim.scenario import (SimulationSettings, coerce_setting, read_toml, resolve_scenario_path,
                                 scenario_from_table, set_dotted)
 from loadersim.trajectory import TrajectorySettings
@@ -117,7 +119,8 @@ def _allowed_axes(controller: str) -> dict[str, str]:
     """Every settings key a grid may vary → the name of its type."""
     cls = controllers.controller_class(controller)
     sources = [("trajectory", TrajectorySettings), ("constraints", SystemConstraints),
-               ("simulation", SimulationSettings), (f"controllers.{controller}", cls.Settings)]
+               ("simulation", SimulationSettings), ("plant", PlantSettings), ("soil", SoilSettings),
+               (f"controllers.{controller}", cls.Settings)]
     return {f"{prefix}.{f.name}": str(f.type) for prefix, settings in sources
             for f in dataclasses.fields(settings) if f.name != "model"}
 

@@ -18,6 +18,28 @@ FIXED_COLUMNS = ("max_e_d_mm", "max_e_theta_deg", "completed", "completion", "la
                  "constraint_violations", "status", "error", "key")
 
 
+DIGGING_COLUMNS = ("payload_kg", "fill_factor", "energy_per_tonne_kJ", "digging_energy_kJ", "peak_soil_force_kN",
+                   "time_in_pile_s", "share_traction_limited", "share_relief", "slip_near_positions",
+                   "relief_near_positions")
+"""Columns cells.csv adds when the cells dig (a soil model on the lag or hydraulic plant)."""
+
+
+def _digs(records: list[CellRecord]) -> bool:
+    return any(r.ok and r.metrics.digging for r in records)
+
+
+def _digging_row(record: CellRecord) -> list:
+    m = record.metrics
+    if not record.ok or not m.digging:
+        return [""] * len(DIGGING_COLUMNS)
+    values = {**(m.hydraulics or {}), **m.digging}
+    out = []
+    for key in DIGGING_COLUMNS:
+        v = values.get(key)
+        out.append(" ".join(map(str, v)) if isinstance(v, list) else ("" if v is None else f"{v:.6g}"))
+    return out
+
+
 def _row(sweep: Sweep, record: CellRecord) -> list:
     m = record.metrics.as_dict() if record.metrics else {}
     st = m.get("solve_time_ms") or {}
@@ -42,9 +64,10 @@ def write_cells_csv(sweep: Sweep, records: list[CellRecord], folder: Path) -> Pa
     """cells.csv: the axis columns (e.g. s1, theta_p3), then max_e_d_mm, max_e_theta_deg, …"""
     text = io.StringIO(newline="")
     writer = csv.writer(text)
-    writer.writerow([*(a.column for a in sweep.axes), *FIXED_COLUMNS])
+    digs = _digs(records)
+    writer.writerow([*(a.column for a in sweep.axes), *FIXED_COLUMNS, *(DIGGING_COLUMNS if digs else ())])
     for r in records:
-        writer.writerow(_row(sweep, r))
+        writer.writerow(_row(sweep, r) + (_digging_row(r) if digs else []))
     return write_atomic(Path(folder) / "cells.csv", text.getvalue())
 
 
@@ -68,7 +91,11 @@ def _grid(sweep: Sweep, records: list[CellRecord], metric: str, scale: float = 1
     out = np.full((len(a0.values), len(a1.values)), np.nan)
     for r in records:
         if r.ok and (scenario is None or r.values.get(SCENARIO_AXIS) == scenario):
-            value = getattr(r.metrics, metric)
+            if "." in metric:  # a value of a metrics dict: "digging.payload_kg"
+                group, key = metric.split(".", 1)
+                value = (getattr(r.metrics, group) or {}).get(key)
+            else:
+                value = getattr(r.metrics, metric)
             if isinstance(value, dict):  # solve_time_ms: its median
                 value = value.get("median")
             i = a0.values.index(r.values[a0.column])
@@ -111,6 +138,12 @@ def summary(sweep: Sweep, records: list[CellRecord]) -> str:
                             ("max_e_theta_deg", 1.0, "5.2f", "max |e_theta| [deg]"), scenario)
             lines += _table(sweep, records, ("lateness", 1.0, "+8.2f", "lateness [s]"),
                             ("solve_time_ms", 1.0, "6.3f", "solve median [ms]"), scenario)
+            if _digs(records):
+                lines += _table(sweep, records, ("digging.payload_kg", 1.0, "6.0f", "payload [kg]"),
+                                ("digging.energy_per_tonne_kJ", 1.0, "5.1f", "energy per tonne [kJ/t]"), scenario)
+                lines += _table(sweep, records, ("digging.peak_soil_force_kN", 1.0, "5.0f", "peak soil force [kN]"),
+                                ("hydraulics.share_traction_limited", 100.0, "5.1f", "traction-limited [%]"),
+                                scenario)
     ran = [r for r in records if r.status != "skipped"]
     failed = [r for r in ran if not r.ok]
     incomplete = [r for r in ran if r.ok and not r.metrics.completed]
@@ -181,7 +214,39 @@ def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path) -
     heat_path = Path(folder) / "heatmap.png"
     fig.savefig(heat_path)
     plt.close(fig)
-    return [*written, lines_path, heat_path]
+    written += [lines_path, heat_path]
+    if _digs(records):
+        written.append(_digging_figure(sweep, records, Path(folder) / "energy_per_tonne.png", plt))
+    return written
+
+
+def _digging_figure(sweep: Sweep, records, path: Path, plt) -> Path:
+    """Payload, energy per tonne, peak soil force and traction-limited share against the first
+    axis (the insertion depth s1), a line per value of the second."""
+    a0, a1 = grid_axes(sweep)
+    rows = (("digging.payload_kg", 1.0, "payload at the end [kg]"),
+            ("digging.energy_per_tonne_kJ", 1.0, "digging energy per tonne [kJ/t]"),
+            ("digging.peak_soil_force_kN", 1.0, "peak soil force [kN]"),
+            ("hydraulics.share_traction_limited", 100.0, "time traction-limited [%]"))
+    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 10), dpi=100, sharex=True)
+    done = _grid(sweep, records, "completed")
+    x = np.asarray(a0.values, float)
+    for ax, (metric, scale, label) in zip(axes, rows):
+        grid = _grid(sweep, records, metric, scale)
+        for j, v in enumerate(a1.values):
+            ax.plot(x, grid[:, j], "o-", label=f"{a1.column} = {v}°" if a1.column.startswith("theta") else f"{a1.column} = {v}")
+            late = done[:, j] == 0
+            ax.plot(x[late], grid[late, j], "o", ms=11, mfc="none", mec="r")
+        ax.set(ylabel=label)
+        ax.grid(alpha=0.3)
+    axes[0].plot([], [], "o", ms=11, mfc="none", mec="r", label="incomplete run")
+    axes[0].legend(fontsize="small", ncols=3)
+    axes[0].set_title(f"{sweep.name} ({sweep.controller}): digging against {a0.column}")
+    axes[-1].set_xlabel(f"{a0.column} [m]" if a0.column == "s1" else a0.column)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def _lines_figure(sweep: Sweep, records, path: Path, plt) -> Path:
