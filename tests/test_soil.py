@@ -192,3 +192,13 @@ def test_a_digging_sweep_reports_payload_energy_and_where_it_slipped(tmp_path):
     assert "energy per tonne" in summary(sweep, records)
     names = [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")]
     assert "energy_per_tonne.png" in names
+
+
+def test_a_plant_reused_without_soil_carries_no_load_from_the_dig():
+    digging = load_scenario("group3", {"plant.drives": "hydraulic", "soil.model": "fee"})
+    plain = load_scenario("group3", {"plant.drives": "hydraulic"})
+    plant = build_plant(plain)
+    before = run_controller(plain, "pid", plant).metrics.max_e_d
+    run_controller(digging, "pid", plant)
+    after = run_controller(plain, "pid", plant)
+    assert after.metrics.max_e_d == before and after.metrics.digging is None

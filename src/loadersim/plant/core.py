@@ -86,6 +86,9 @@ class Plant:
         self._external = np.zeros(m.nv)
         self.digging: Digging | None = None
         self._soil_load = np.zeros(m.nv)
+        self._loads = np.zeros(m.nv)  # external + soil, what the drives add their forces to
+        self._ft = (np.zeros(3), np.zeros(3), np.zeros(3))  # force, torque, point for mj_applyFT
+        self._payload_applied = None
         self.drives = None
         if self.settings.drives != "kinematic":
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
@@ -109,6 +112,9 @@ class Plant:
         Raises:
             ModelError: the model lacks the bucket's tool numerics.
         """
+        self._soil_load[:] = 0.0
+        if self.drives is not None:
+            self.drives.external = self._external  # no soil load left over from an earlier run
         if settings is None or settings.model == "none":
             self.digging = None
             return
@@ -254,8 +260,9 @@ class Plant:
 
     def _set_payload(self) -> None:
         """The payload's weight at the bucket's centre of mass (its inertia is neglected)."""
-        mass = self.settings.payload + (self.digging.payload if self.digging is not None else 0.0)
-        self.data.xfrc_applied[self._bucket_body, 2] = -mass * GRAVITY
+        dug = self.digging.payload if self.digging is not None else 0.0
+        self.data.xfrc_applied[self._bucket_body, 2] = -(self.settings.payload + dug) * GRAVITY
+        self._payload_applied = dug
 
     def _dig(self) -> None:
         """The pile's force at the cutting edge for the coming physics step, as joint forces
@@ -265,11 +272,15 @@ class Plant:
         fx, fy = self.digging.update(tip.item(0), tip.item(2), self.timestep)
         self._soil_load[:] = 0.0
         if fx or fy:
-            mujoco.mj_applyFT(m, d, np.array([fx, 0.0, fy]), np.zeros(3), tip.copy(), self._bucket_body,
-                              self._soil_load)
+            force, torque, point = self._ft
+            force[0], force[2] = fx, fy
+            point[:] = tip
+            mujoco.mj_applyFT(m, d, force, torque, point, self._bucket_body, self._soil_load)
         if self.drives is not None:
-            self.drives.external = self._external + self._soil_load
-        self._set_payload()
+            np.add(self._external, self._soil_load, out=self._loads)
+            self.drives.external = self._loads
+        if self.digging.payload != self._payload_applied:
+            self._set_payload()
 
     def _q(self) -> np.ndarray:
         return self.data.qpos[self._drive_qpos].copy()

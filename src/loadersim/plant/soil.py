@@ -202,6 +202,12 @@ class Resistance:
             n_g, n_c, n_a, n_q = fee_factors(tool.rake, self.phi, self.delta, self.betas)
             self._n_gamma = n_g
             self._n_linear = m.cohesion * n_c + m.adhesion * n_a + m.surcharge * n_q  # × d
+            # cohesionless without surcharge: F = w·γ·d²·N_γ, so β* does not depend on d
+            valid = n_g > 0
+            self._cohesionless = not np.any(self._n_linear) and bool(valid.any())
+            if self._cohesionless:
+                i = int(np.argmin(np.where(valid, n_g, np.inf)))
+                self._n_gamma_min, self._beta_min = float(n_g[i]), float(self.betas[i])
 
     def fee(self, d: float) -> tuple[float, float]:
         """FEE: (F [N], β* [rad]) at depth d; the cap where the failure range is empty."""
@@ -209,6 +215,9 @@ class Resistance:
             return 0.0, float("nan")
         if not self.admissible:
             return self.settings.max_force, float("nan")
+        if self._cohesionless:
+            f = self.tool.width * self.gamma * d * d * self._n_gamma_min
+            return min(f, self.settings.max_force), self._beta_min
         forces = self.tool.width * (self.gamma * d * d * self._n_gamma + d * self._n_linear)
         forces = np.where(forces > 0, forces, np.inf)  # a wedge with D <= 0 carries nothing
         i = int(np.argmin(forces))
