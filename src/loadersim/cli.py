@@ -104,6 +104,21 @@ def _replay(args: argparse.Namespace) -> int:
     return replay(args.file)
 
 
+def _tune(args: argparse.Namespace) -> int:
+    from loadersim.outputs import default_folder
+    from loadersim.tune import default_start, load_tuning, report, tune
+
+    tuning = load_tuning(args.tune)
+    out = Path(args.out) if args.out else default_folder(tuning.name)
+    say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
+    results = tune(tuning, out, trials=args.trials, start=default_start(tuning), progress=say,
+                   workers=args.workers, executor=args.executor, scheduler=args.scheduler)
+    print(report(tuning, results))
+    print(f"written to {out}/: report.md, trials.csv, study.db, "
+          + ", ".join(f"tuned_{c}.toml" for c in results) + ", cells/, manifest.json")
+    return 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from loadersim.outputs import default_folder
     from loadersim.sweep import load_sweep, run_sweep
@@ -195,6 +210,15 @@ def build_parser() -> argparse.ArgumentParser:
                        help="local processes, or Dask (a private LocalCluster on 127.0.0.1 unless --scheduler)")
     sweep.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
     sweep.set_defaults(func=_sweep)
+    tune = sub.add_parser("tune", parents=[common],
+                          help="tune controllers with equal budgets (Optuna), then test on held-out cells")
+    tune.add_argument("tune", help="tune TOML file, e.g. scenarios/tune_group2.toml")
+    tune.add_argument("--trials", type=int, default=None, help="budget per controller (default: the file's)")
+    tune.add_argument("--out", default=None, help="results folder (default runs/<name>-<time>/); reuse it to resume")
+    tune.add_argument("--workers", type=int, default=None, help="worker processes for a trial's cells")
+    tune.add_argument("--executor", choices=("local", "dask"), default="local")
+    tune.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
+    tune.set_defaults(func=_tune)
     replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
     replay.add_argument("file", help=".rrd file written by loadersim run")
     replay.add_argument("--web", action="store_true",

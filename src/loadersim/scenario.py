@@ -11,6 +11,10 @@ choices; relative paths resolve against the scenario file. Format::
     [soil]            # SoilSettings: model ("none" | "fee" | "balovnev"), material, or explicit values
     [controllers]     # run = ["nmpc", "pid", "smc"]; [controllers.<name>] = its settings
     [paper.<name>]    # the paper's reported maxima, printed beside ours: max_e_d, max_e_theta_deg
+
+A top-level ``include = ["tuned_pid.toml"]`` (a path or a list, relative to the file) merges
+those fragments' tables first; the including file's own values win (`loadersim tune` writes
+such fragments).
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from loadersim.trajectory import TrajectorySettings
 
 SECTIONS = ("trajectory", "constraints", "simulation", "plant", "soil", "controllers", "paper")
 """The tables of a scenario file (what a dotted override's first part may name)."""
-TOP_LEVEL_KEYS = ("name", "description", *SECTIONS)
+TOP_LEVEL_KEYS = ("name", "description", "include", *SECTIONS)
 PAPER_KEYS = {"max_e_d": "number", "max_e_theta_deg": "number", "where": "string"}
 MAX_CONTROL_PERIOD = 1.0
 """[s] a longer zero-order hold cannot track a dig path of a few metres."""
@@ -192,7 +196,7 @@ def load_scenario(path_or_name: str | Path, overrides: Mapping[str, Any] | None 
             {"trajectory.speed": 0.1, "controllers.nmpc.tracking": "paper"}.
     """
     path = resolve_scenario_path(path_or_name)
-    table = read_toml(path)
+    table = with_includes(read_toml(path), path)
     for key, value in (overrides or {}).items():
         set_dotted(table, key, value, str(path))
     return scenario_from_table(table, path)
@@ -219,6 +223,37 @@ def parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+
+
+MAX_INCLUDE_DEPTH = 4
+
+
+def with_includes(table: dict, path: Path, depth: int = 0) -> dict:
+    """The table with its `include`d fragments merged underneath it (its own values win)."""
+    include = table.pop("include", [])
+    if not include:
+        return table
+    if depth >= MAX_INCLUDE_DEPTH:
+        raise ScenarioError(f"{path}: includes nest deeper than {MAX_INCLUDE_DEPTH} (a cycle?)")
+    names = [include] if isinstance(include, str) else include
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ScenarioError(f"{path}: include must be a path or a list of paths, got {brief(include)}")
+    merged: dict = {}
+    for name in names:
+        fragment = Path(name) if Path(name).is_absolute() else Path(path).parent / name
+        if not fragment.is_file():
+            raise ScenarioError(f"{path}: include {name!r}: file not found: {fragment}")
+        _merge(merged, with_includes(read_toml(fragment), fragment, depth + 1))
+    _merge(merged, table)
+    return merged
+
+
+def _merge(into: dict, table: Mapping) -> None:
+    for key, value in table.items():
+        if isinstance(value, Mapping) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = dict(value) if isinstance(value, Mapping) else value
 
 
 def _table(value, where: str) -> Mapping[str, Any]:

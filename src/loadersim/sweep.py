@@ -43,7 +43,7 @@ from loadersim.paths import default_model_path
 from loadersim.plant.drives import PlantSettings
 from loadersim.plant.soil import SoilSettings
 from loadersim.scenario import (SimulationSettings, coerce_setting, read_toml, resolve_scenario_path,
-                                scenario_from_table, set_dotted)
+                                scenario_from_table, set_dotted, with_includes)
 from loadersim.trajectory import TrajectorySettings
 
 SWEEP_KEYS = ("name", "description", "base", "controller", "grid", "skip_invalid")
@@ -176,7 +176,7 @@ def load_sweep(path: str | Path) -> Sweep:
         base = Path(name)
         beside = base if base.is_absolute() else path.parent / base
         base_path = resolve_scenario_path(beside if beside.is_file() else name)  # or bundled
-        base_table = read_toml(base_path)
+        base_table = with_includes(read_toml(base_path), base_path)
         try:  # a typo in the base would fail every cell the same way: fail once, now
             scenario = scenario_from_table(base_table, base_path)
         except LoaderSimError as exc:

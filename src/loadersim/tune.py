@@ -1,0 +1,340 @@
+"""`loadersim tune TUNE.toml`: equal-budget tuning of each controller on training cells, then
+an evaluation of the tuned and the default settings on held-out cells.
+
+Format::
+
+    name = "tune_group2"
+    base = "group2.toml"               # the scenario every cell derives from
+    controllers = ["pid", "smc"]       # each gets the same budget
+    trials = 40                        # evaluations per controller
+    sampler = "tpe"                    # "tpe" (default) or "cmaes"
+    seed = 1
+    objective = "mean_max_e_d"         # mean over the training cells of max e_d [m] ...
+    incomplete_penalty = 1.0           # ... where an incomplete or failed cell counts this [m]
+    [parameters.pid]                   # settings of controllers.pid; tuple elements as "q1[0]"
+    kp = { low = 1.0, high = 50.0, log = true }
+    [train]                            # a grid, as a sweep's [grid]
+    "trajectory.s1" = [0.6, 1.2]
+    [test]                             # the held-out grid
+    "trajectory.s1" = [0.8, 1.0]
+
+Every trial runs its training cells through the sweep engine (its store, executors and
+failure handling: a failing cell is recorded and counts as failed); the trials are kept in
+Optuna's SQLite storage (`study.db`), so an interrupted study resumes where it stopped. Writes
+`tuned_<controller>.toml` (a fragment a scenario includes with ``include = [...]``), `report.md`
+and `trials.csv`.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import io
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from loadersim import controllers as registry
+from loadersim.exceptions import ScenarioError, brief
+from loadersim.files import write_atomic
+from loadersim.outputs import write_manifest
+from loadersim.scenario import read_toml, set_dotted
+from loadersim.sweep import Base, CellRecord, Sweep, load_sweep, run_sweep
+
+TUNE_KEYS = ("name", "description", "base", "controllers", "trials", "sampler", "seed", "objective",
+             "incomplete_penalty", "parameters", "train", "test")
+SAMPLERS = ("tpe", "cmaes")
+OBJECTIVES = {
+    "mean_max_e_d": ("max_e_d", "mean"), "worst_max_e_d": ("max_e_d", "max"),
+    "mean_rms_e_d": ("rms_e_d", "mean"), "mean_max_e_t": ("max_e_t", "mean"),
+}
+"""Objective name → (the metric of each cell [m], how the cells are combined)."""
+_ELEMENT = re.compile(r"^([a-z_][a-z0-9_]*)(?:\[(\d)\])?$")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One tuned setting: field `name` of the controller's settings (element `index` of a
+    tuple field), searched in [low, high], on a log scale if `log`."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = False
+    index: int | None = None
+
+    @property
+    def label(self) -> str:
+        return self.name if self.index is None else f"{self.name}[{self.index}]"
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """A parsed tune file."""
+
+    name: str
+    base: Path
+    controllers: tuple[str, ...]
+    parameters: dict[str, tuple[Parameter, ...]]
+    trials: int
+    sampler: str
+    seed: int
+    objective: str
+    incomplete_penalty: float
+    train: Sweep
+    test: Sweep
+    description: str = ""
+
+
+def _parameter(controller: str, label: str, spec: Any, where: str) -> Parameter:
+    match = _ELEMENT.match(label)
+    fields = {f.name: f for f in dataclasses.fields(registry.controller_class(controller).Settings)}
+    if not match or match.group(1) not in fields:
+        numeric = [n for n, f in fields.items() if str(f.type) in ("float", "int") or str(f.type).startswith("tuple")]
+        raise ScenarioError(f"{where}: {label!r} is not a setting of {controller}; tunable: {numeric} "
+                            "(a tuple element as name[i])")
+    name, index = match.group(1), None if match.group(2) is None else int(match.group(2))
+    kind = str(fields[name].type)
+    if (index is None) != (not kind.startswith("tuple")) or (index is None and kind not in ("float", "int")):
+        raise ScenarioError(f"{where}: {label!r}: {name} is a {kind}; tune a float, or a tuple's "
+                            f"element as {name}[0]")
+    if not isinstance(spec, dict) or not {"low", "high"} <= set(spec) <= {"low", "high", "log"}:
+        raise ScenarioError(f"{where}: {label!r} needs {{ low = …, high = …, log = true|false }}, got {brief(spec)}")
+    low, high, log = spec["low"], spec["high"], bool(spec.get("log", False))
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (low, high)) \
+            or not low < high or (log and low <= 0):
+        raise ScenarioError(f"{where}: {label!r} needs finite low < high (low > 0 on a log scale), got {brief(spec)}")
+    return Parameter(name, float(low), float(high), log, index)
+
+
+def load_tuning(path: str | Path) -> Tuning:
+    """Reads and validates a tune file (module docstring); the grids are checked as sweeps."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"tune file not found: {path}")
+    table = read_toml(path)
+    unknown = sorted(set(table) - set(TUNE_KEYS))
+    if unknown:
+        raise ScenarioError(f"{path}: unknown key(s) {unknown}; allowed: {list(TUNE_KEYS)}")
+    for key in ("base", "controllers", "parameters", "train", "test"):
+        if key not in table:
+            raise ScenarioError(f"{path}: missing {key!r}")
+    names = table["controllers"]
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ScenarioError(f"{path}: controllers must be a non-empty list of names")
+    for n in names:
+        registry.controller_class(n)  # names the available ones if unknown
+    params_table = table["parameters"]
+    params = {}
+    for n in names:
+        spec = params_table.get(n)
+        if not isinstance(spec, dict) or not spec:
+            raise ScenarioError(f"{path}: [parameters.{n}] names no setting to tune")
+        params[n] = tuple(_parameter(n, label, s, f"{path}: [parameters.{n}]") for label, s in spec.items())
+    extra = sorted(set(params_table) - set(names))
+    if extra:
+        raise ScenarioError(f"{path}: [parameters] for {extra}, which are not in controllers {names}")
+    trials, seed = table.get("trials", 30), table.get("seed", 0)
+    if not isinstance(trials, int) or isinstance(trials, bool) or not 1 <= trials <= 10_000:
+        raise ScenarioError(f"{path}: trials must be an integer in [1, 10000], got {brief(trials)}")
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise ScenarioError(f"{path}: seed must be an integer, got {brief(seed)}")
+    sampler, objective = table.get("sampler", "tpe"), table.get("objective", "mean_max_e_d")
+    if sampler not in SAMPLERS:
+        raise ScenarioError(f"{path}: sampler {sampler!r} unknown; choose one of {SAMPLERS}")
+    if objective not in OBJECTIVES:
+        raise ScenarioError(f"{path}: objective {objective!r} unknown; choose one of {list(OBJECTIVES)}")
+    penalty = table.get("incomplete_penalty", 1.0)
+    if not isinstance(penalty, (int, float)) or isinstance(penalty, bool) or not 0 < penalty < math.inf:
+        raise ScenarioError(f"{path}: incomplete_penalty must be a positive number [m], got {brief(penalty)}")
+    base = Path(table["base"])
+    base = base if base.is_absolute() or not (path.parent / base).is_file() else path.parent / base
+    grids = {}
+    for part in ("train", "test"):  # validated by the sweep loader, as a sweep file would be
+        grids[part] = load_sweep_text(path, part, str(base), names[0], table[part])
+    return Tuning(name=table.get("name", path.stem), base=base, controllers=tuple(names), parameters=params,
+                  trials=trials, sampler=sampler, seed=seed, objective=objective, incomplete_penalty=float(penalty),
+                  train=grids["train"], test=grids["test"], description=table.get("description", ""))
+
+
+def load_sweep_text(path: Path, part: str, base: str, controller: str, grid: Any) -> Sweep:
+    """A tune file's grid as a Sweep (through `load_sweep`, so it is checked the same way)."""
+    import json
+    import tempfile
+
+    if not isinstance(grid, dict) or not grid:
+        raise ScenarioError(f"{path}: [{part}] must be a grid of at least one axis, e.g. \"trajectory.s1\" = [...]")
+    lines = [f"name = {json.dumps(part)}", f"base = {json.dumps(str(Path(base).resolve()) if Path(base).is_file() else base)}",
+             f"controller = {json.dumps(controller)}", "[grid]"]
+    lines += [f"{json.dumps(k)} = {json.dumps(v)}" for k, v in grid.items()]
+    with tempfile.TemporaryDirectory() as tmp:
+        file = Path(tmp) / f"{part}.toml"
+        file.write_text("\n".join(lines) + "\n")
+        try:
+            return load_sweep(file)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{path}: [{part}]: {str(exc).split(': ', 1)[-1]}") from exc
+
+
+def settings_values(tuning: Tuning, controller: str, values: dict[str, float]) -> dict[str, Any]:
+    """The controller's settings overrides {field: value} for trial values {label: value}
+    (tuple elements replace one element of the default tuple)."""
+    defaults = registry.default_settings(controller)
+    out: dict[str, Any] = {}
+    for p in tuning.parameters[controller]:
+        v = values[p.label]
+        if p.index is None:
+            out[p.name] = int(round(v)) if isinstance(getattr(defaults, p.name), int) else float(v)
+        else:
+            current = list(out.get(p.name, getattr(defaults, p.name)))
+            current[p.index] = float(v)
+            out[p.name] = current
+    return out
+
+
+def _with_settings(grid: Sweep, controller: str, overrides: dict[str, Any]) -> Sweep:
+    base = grid.bases[0]
+    table = copy.deepcopy(base.table)
+    for key, value in overrides.items():
+        set_dotted(table, f"controllers.{controller}.{key}", value, str(base.path))
+    return dataclasses.replace(grid, controller=controller, bases=(Base(base.name, base.path, table),))
+
+
+def score(records: list[CellRecord], tuning: Tuning) -> float:
+    """The objective over the cells [m]: incomplete and failed cells count the penalty."""
+    metric, how = OBJECTIVES[tuning.objective]
+    values = [getattr(r.metrics, metric) if r.ok and r.metrics.completed else tuning.incomplete_penalty
+              for r in records]
+    return max(values) if how == "max" else sum(values) / len(values)
+
+
+def evaluate(tuning: Tuning, grid: Sweep, controller: str, overrides: dict[str, Any], out: Path,
+             **run) -> tuple[float, list[CellRecord]]:
+    """Runs a grid with settings overrides; (objective, records)."""
+    records = run_sweep(_with_settings(grid, controller, overrides), out, **run)
+    return score(records, tuning), records
+
+
+def _sampler(tuning: Tuning, optuna):
+    if tuning.sampler == "cmaes":
+        return optuna.samplers.CmaEsSampler(seed=tuning.seed, warn_independent_sampling=False)
+    return optuna.samplers.TPESampler(seed=tuning.seed)
+
+
+def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, dict[str, float]] | None = None,
+         progress: Callable[[str], None] | None = None, **run) -> dict[str, dict]:
+    """Tunes every controller with the same budget, then evaluates on the held-out cells.
+
+    Args:
+        trials: budget per controller (default: the file's); a resumed study runs only the rest.
+        start: a first trial per controller ({controller: {label: value}}), e.g. the defaults.
+        run: the sweep executor's arguments (workers, executor, scheduler).
+    Returns:
+        per controller: best values, tuned settings, and the objective of the defaults and of the
+        tuned settings on the training and the held-out cells.
+    """
+    try:
+        import optuna
+    except ImportError as exc:
+        raise ScenarioError("loadersim tune needs Optuna: pip install 'loadersim[tune]'") from exc
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda message: None)
+    budget = trials or tuning.trials
+    tuning = dataclasses.replace(tuning, trials=budget)  # the report says what was run
+    write_manifest(out, kind="tune", name=tuning.name, description=tuning.description, base=str(tuning.base),
+                   controllers=list(tuning.controllers), trials=budget, sampler=tuning.sampler, seed=tuning.seed,
+                   objective=tuning.objective, parameters={c: [dataclasses.asdict(p) for p in ps]
+                                                           for c, ps in tuning.parameters.items()})
+    storage = f"sqlite:///{(out / 'study.db').resolve()}"
+    results = {}
+    for controller in tuning.controllers:
+        params = tuning.parameters[controller]
+        study = optuna.create_study(study_name=f"{tuning.name}-{controller}", storage=storage, load_if_exists=True,
+                                    direction="minimize", sampler=_sampler(tuning, optuna))
+        finished = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+        if not study.trials and start and controller in start:
+            study.enqueue_trial(start[controller])
+        remaining = budget - len(finished)
+        say(f"{controller}: {len(finished)} trials stored, {max(remaining, 0)} to run")
+
+        def objective(trial) -> float:
+            values = {p.label: trial.suggest_float(p.label, p.low, p.high, log=p.log) for p in params}
+            overrides = settings_values(tuning, controller, values)
+            value, _ = evaluate(tuning, tuning.train, controller, overrides, out / "cells" / controller, **run)
+            say(f"  {controller} trial {trial.number}: {values} -> {value * 1e3:.1f} mm")
+            return value
+
+        if remaining > 0:
+            study.optimize(objective, n_trials=remaining, catch=())
+        best = study.best_trial
+        tuned = settings_values(tuning, controller, best.params)
+        default_train, _ = evaluate(tuning, tuning.train, controller, {}, out / "cells" / controller, **run)
+        default_test, _ = evaluate(tuning, tuning.test, controller, {}, out / "cells" / controller, **run)
+        tuned_test, _ = evaluate(tuning, tuning.test, controller, tuned, out / "cells" / controller, **run)
+        results[controller] = {"best_values": best.params, "settings": tuned, "trials": len(study.trials),
+                               "train": {"default": default_train, "tuned": best.value},
+                               "test": {"default": default_test, "tuned": tuned_test}}
+        write_atomic(out / f"tuned_{controller}.toml", fragment(controller, tuned, tuning))
+    write_atomic(out / "report.md", report(tuning, results))
+    write_atomic(out / "trials.csv", trials_csv(tuning, storage, optuna))
+    return results
+
+
+def default_start(tuning: Tuning) -> dict[str, dict[str, float]]:
+    """Each controller's default settings as its first trial, where they lie inside the bounds
+    (so the tuned result is never worse on the training cells than the defaults)."""
+    out = {}
+    for c, params in tuning.parameters.items():
+        defaults = registry.default_settings(c)
+        values = {}
+        for p in params:
+            v = getattr(defaults, p.name)
+            v = float(v if p.index is None else v[p.index])
+            if not p.low <= v <= p.high:
+                break
+            values[p.label] = v
+        else:
+            out[c] = values
+    return out
+
+
+def fragment(controller: str, settings: dict[str, Any], tuning: Tuning) -> str:
+    """A TOML fragment with the tuned settings, for a scenario's ``include``."""
+    lines = [f"# tuned by loadersim tune ({tuning.name}: {tuning.objective}, {tuning.sampler}, seed {tuning.seed})",
+             f"[controllers.{controller}]"]
+    for key, value in settings.items():
+        text = "[" + ", ".join(f"{v!r}" for v in value) + "]" if isinstance(value, list) else repr(value)
+        lines.append(f"{key} = {text}")
+    return "\n".join(lines) + "\n"
+
+
+def report(tuning: Tuning, results: dict[str, dict]) -> str:
+    """Defaults vs tuned, training vs held-out, per controller [mm]."""
+    rows = [f"# {tuning.name}: equal-budget tuning ({tuning.trials} trials each, {tuning.sampler}, "
+            f"objective {tuning.objective}, incomplete counts {tuning.incomplete_penalty * 1e3:.0f} mm)", "",
+            f"training cells: {tuning.train.size}, held-out cells: {tuning.test.size}", "",
+            "| controller | trials | train default [mm] | train tuned [mm] | held-out default [mm] | "
+            "held-out tuned [mm] | tuned settings |", "|---|---|---|---|---|---|---|"]
+    for c, r in results.items():
+        settings = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in r["settings"].items())
+        rows.append(f"| {c} | {r['trials']} | {r['train']['default'] * 1e3:.1f} | {r['train']['tuned'] * 1e3:.1f} | "
+                    f"{r['test']['default'] * 1e3:.1f} | {r['test']['tuned'] * 1e3:.1f} | {settings} |")
+    return "\n".join(rows) + "\n"
+
+
+def trials_csv(tuning: Tuning, storage: str, optuna) -> str:
+    """Every stored trial: controller, number, state, its values and objective [m]."""
+    text = io.StringIO(newline="")
+    writer = csv.writer(text)
+    writer.writerow(["controller", "trial", "state", "objective_m", "values"])
+    for c in tuning.controllers:
+        study = optuna.load_study(study_name=f"{tuning.name}-{c}", storage=storage)
+        for t in study.trials:
+            writer.writerow([c, t.number, t.state.name, "" if t.value is None else f"{t.value:.6g}",
+                             " ".join(f"{k}={v:.6g}" for k, v in t.params.items())])
+    return text.getvalue()
