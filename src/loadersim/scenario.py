@@ -55,12 +55,15 @@ class SimulationSettings:
         timeout: the longest a run may last [s]; a run that has not reached position 5 by then
             is incomplete. None = 2·t5 + settle_time (twice the nominal trajectory time).
         model: MJCF file of the machine; None = the bundled reference loader.
+        controller_model: MJCF file the controllers are designed with, when it is not the
+            plant's (a Monte Carlo's perturbed pins); None = the plant's own model.
     """
 
     control_period: float = 0.05
     settle_time: float = 1.0
     timeout: float | None = None
     model: Path | None = None
+    controller_model: Path | None = None
 
     def __post_init__(self) -> None:
         if not 0 < self.control_period <= MAX_CONTROL_PERIOD:
@@ -279,13 +282,14 @@ def scenario_from_table(table: Mapping[str, Any], path: Path | None = None) -> S
     trajectory = build_settings(TrajectorySettings, table.get("trajectory", {}), f"{where}: [trajectory]")
     constraints = build_settings(SystemConstraints, table.get("constraints", {}), f"{where}: [constraints]")
     sim_table = dict(table.get("simulation", {}))
-    if "model" in sim_table:
-        model = Path(coerce_setting("str", sim_table["model"], f"{where}: [simulation].model"))
-        if not model.is_absolute() and path is not None:
-            model = (path.parent / model).resolve()
-        if not model.is_file():
-            raise ScenarioError(f"{where}: [simulation].model: file not found: {model}")
-        sim_table["model"] = model
+    for key in ("model", "controller_model"):
+        if key in sim_table:
+            model = Path(coerce_setting("str", sim_table[key], f"{where}: [simulation].{key}"))
+            if not model.is_absolute() and path is not None:
+                model = (path.parent / model).resolve()
+            if not model.is_file():
+                raise ScenarioError(f"{where}: [simulation].{key}: file not found: {model}")
+            sim_table[key] = model
     simulation = build_settings(SimulationSettings, sim_table, f"{where}: [simulation]")
     plant = build_settings(PlantSettings, table.get("plant", {}), f"{where}: [plant]")
     soil = build_settings(SoilSettings, table.get("soil", {}), f"{where}: [soil]")

@@ -69,7 +69,8 @@ class RunResult:
 
 def build_trajectory(scenario: Scenario, plant: Plant) -> Trajectory:
     """The scenario's trajectory starting at the plant's home tip, checked against the workspace."""
-    home = plant.reset()
+    plant.reset()
+    home = plant.true_measurement  # not the noisy reading: the path starts where the tip is
     trajectory = Trajectory(scenario.trajectory, start=home.xi[:2])
     trajectory.check_reachable(plant.kinematics)
     return trajectory
@@ -80,6 +81,16 @@ def pile_of(trajectory: Trajectory) -> Pile:
     return Pile(trajectory.positions[1], math.radians(trajectory.settings.rho_deg))
 
 
+def nominal_kinematics(model_path) -> "Kinematics":
+    """The analytic kinematics of a model file (what a controller designed for it knows)."""
+    import mujoco
+
+    from loadersim.geometry import Geometry
+    from loadersim.kinematics import Kinematics
+
+    return Kinematics(Geometry.from_model(mujoco.MjModel.from_xml_path(str(model_path))))
+
+
 def build_plant(scenario: Scenario) -> Plant:
     """The plant a scenario asks for: its model, control period and drive level."""
     return Plant(scenario.simulation.model, scenario.simulation.control_period, scenario.plant)
@@ -88,8 +99,11 @@ def build_plant(scenario: Scenario) -> Plant:
 def build_controller(scenario: Scenario, name: str, plant: Plant):
     """The scenario's controller `name`, designed with the plant's analytic model (and its
     hydraulics, when the drives have some)."""
-    machine = plant.drives.machine if plant.drives is not None else None
-    context = ControlContext(plant.kinematics, scenario.constraints, plant.control_period, machine)
+    machine = plant.hydraulic_machine() if plant.drives is not None else None  # nominal, not the mismatch
+    kinematics = plant.kinematics
+    if scenario.simulation.controller_model is not None:  # the controller knows another (nominal) model
+        kinematics = nominal_kinematics(scenario.simulation.controller_model)
+    context = ControlContext(kinematics, scenario.constraints, plant.control_period, machine)
     cls, settings = controllers.controller_class(name), scenario.settings_for(name)
     try:
         return cls(settings, context)
@@ -175,7 +189,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     T = plant.control_period
     controller = controller or build_controller(scenario, name, plant)
     controller.reset()
-    reference = Reference(trajectory, plant.kinematics)
+    reference = Reference(trajectory, controller.context.kinematics)  # what the controller knows
     n = run_steps(scenario, trajectory, T)  # at most
     settle_steps = int(math.ceil(sim.settle_time / T - 1e-9))
     reached_at: int | None = None  # the step after which the tip was at position 5
@@ -192,9 +206,10 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         for values in diag.values():
             if len(values) < k + 1:
                 values.append(None)
+        true = plant.true_measurement  # the record and the metrics: the state, not the noisy reading
         rows["t"].append(meas.t)
-        rows["xi"].append(meas.xi)
-        rows["q"].append(meas.q)
+        rows["xi"].append(true.xi)
+        rows["q"].append(true.q)
         rows["u"].append(u)
         rows["loop"].append(meas.loop_opening)
         rows["force"].append(meas.cylinder_force)
@@ -207,7 +222,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         previous = u
         if observer:
             observer(StepRecord(k, n, trajectory, meas, cmd))
-        if reached_at is None and reached_end(trajectory, meas.xi):
+        if reached_at is None and reached_end(trajectory, plant.true_measurement.xi):
             reached_at = k + 1
         if reached_at is not None and k + 1 >= reached_at + settle_steps:
             break  # the task is done and the machine has settled
@@ -221,7 +236,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     e_d, e_th, _ = errors
     hydraulics = drive_metrics(signals, meas.drive_signals, float(meas.t))
     metrics = compute_metrics(
-        trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, meas.xi, diagnostics,
+        trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, plant.true_measurement.xi, diagnostics,
         errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
         steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall,
         hydraulics=hydraulics, digging=digging_metrics(
@@ -231,7 +246,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         scenario=scenario.name, controller=name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
         q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,
         loop_opening=arr["loop"], cylinder_force=arr["force"], stops=rows["stops"],
-        diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=meas.xi,
+        diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=plant.true_measurement.xi,
         body_xpos=arr["xpos"], body_xquat=arr["xquat"], drive_signals=signals)
 
 

@@ -122,7 +122,7 @@ def _allowed_axes(controller: str) -> dict[str, str]:
                ("simulation", SimulationSettings), ("plant", PlantSettings), ("soil", SoilSettings),
                (f"controllers.{controller}", cls.Settings)]
     return {f"{prefix}.{f.name}": str(f.type) for prefix, settings in sources
-            for f in dataclasses.fields(settings) if f.name != "model"}
+            for f in dataclasses.fields(settings) if f.name not in ("model", "controller_model")}
 
 
 MAX_CELLS = 100_000

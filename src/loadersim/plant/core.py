@@ -7,7 +7,9 @@ Any MuJoCo warning raises `SimulationError`, since MuJoCo silently resets a dive
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections import deque
 from pathlib import Path
 
 import mujoco
@@ -92,7 +94,10 @@ class Plant:
         self.drives = None
         if self.settings.drives != "kinematic":
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
-            self.drives = level(m, self.data, self.hydraulic_machine(), self.settings)
+            self.drives = level(m, self.data, self._plant_machine(), self.settings)
+        self._noise_sigma = np.array(self.settings.measurement_noise)
+        self._rng = np.random.default_rng(self.settings.noise_seed)
+        self.true_measurement: Measurement | None = None  # the last measurement without noise
         self.reset()
 
     def hydraulic_machine(self) -> HydraulicMachine:
@@ -104,6 +109,19 @@ class Plant:
         lim = self.geometry.limits
         return HydraulicMachine.from_model(self.model, {"lift": (lim.lift.lo, lim.lift.hi),
                                                         "tilt": (lim.tilt.lo, lim.tilt.hi)})
+
+    def _plant_machine(self) -> HydraulicMachine:
+        """The machine as this plant simulates it: the model's, with the settings' mismatch."""
+        import dataclasses
+
+        machine, s = self.hydraulic_machine(), self.settings
+        c = machine.circuit
+        circuit = dataclasses.replace(c, pump_flow=c.pump_flow * s.pump_flow_scale,
+                                      spool_time_constant=c.spool_time_constant * s.spool_time_scale,
+                                      beta_oil=c.beta_oil * s.bulk_modulus_scale,
+                                      beta_hose=c.beta_hose * s.bulk_modulus_scale,
+                                      beta_wall=c.beta_wall * s.bulk_modulus_scale)
+        return dataclasses.replace(machine, circuit=circuit)
 
     def set_soil(self, settings: SoilSettings | None, pile: Pile | None = None) -> None:
         """Digs into `pile` with the resistance model of `settings` from the next reset on
@@ -212,6 +230,8 @@ class Plant:
         if self.drives is not None:
             self.drives.reset()
             self.drives.hold(self.static_drive_forces()[1:])  # the load is carried from t = 0
+        self._latency = deque([np.zeros(3)] * self.settings.latency_steps)
+        self._rng = np.random.default_rng(self.settings.noise_seed)
         self._bucket_ref = float(self.data.qpos[self._bucket_qpos])
         self._th3_ref = float(self.kinematics.drive_points(self._q(), check=False)["th3"])
         return self.measure()
@@ -225,6 +245,9 @@ class Plant:
         u = np.asarray(command, dtype=float)
         if u.shape != (3,) or not np.all(np.isfinite(u)):
             raise SimulationError(f"command must be 3 finite velocities [m/s], got {brief(command)}")
+        if self._latency:  # the command acts latency_steps periods late
+            self._latency.append(u)
+            u = self._latency.popleft()
         if self.drives is None and self.digging is None:
             self.data.ctrl[:3] = u
             self.data.qfrc_applied[:] = self._external
@@ -302,10 +325,15 @@ class Plant:
         tip, hinge = d.site_xpos[s["P"]][[0, 2]], d.site_xpos[s["O3"]][[0, 2]]
         theta_P = math.atan2(tip[1] - hinge[1], tip[0] - hinge[0]) + beta
         q = self._q()
-        return Measurement(
+        true = Measurement(
             t=float(d.time), xi=np.array([tip[0], tip[1], theta_P]), q=q,
             loop_opening=self._loop_opening(), cylinder_force=self._axial_forces(),
             stops=self._stops(q), drive_signals=self._signals())
+        self.true_measurement = true
+        if not self._noise_sigma.any():
+            return true
+        noise = self._rng.normal(0.0, 1.0, 6) * self._noise_sigma
+        return dataclasses.replace(true, xi=true.xi + noise[:3], q=true.q + noise[3:])
 
     def _signals(self) -> dict[str, float]:
         out = self.drives.signals() if self.drives is not None else {}

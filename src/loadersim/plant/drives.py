@@ -50,11 +50,24 @@ class PlantSettings:
             (a multiple of the physics step; 0 = none).
         payload: a constant load in the bucket [kg], its weight at the bucket's centre of mass
             (inertia neglected); it counts in the traction's normal force.
+        measurement_noise: σ of white Gaussian noise on the measured x_P, y_P [m], θ_P [rad],
+            s_v, l_l, l_t [m] (the metrics use the true state); zeros = none.
+        noise_seed: seed of that noise [-].
+        latency_steps: control periods every command waits before the plant holds it [-].
+        pump_flow_scale, spool_time_scale, bulk_modulus_scale: the plant's pump flow, valve
+            time constant and bulk moduli as multiples of the machine table's (a mismatch the
+            controllers do not know of; lag and hydraulic levels) [-].
     """
 
     drives: str = "kinematic"
     dead_time: float = 0.0
     payload: float = 0.0
+    measurement_noise: tuple[float, float, float, float, float, float] = (0.0,) * 6
+    noise_seed: int = 0
+    latency_steps: int = 0
+    pump_flow_scale: float = 1.0
+    spool_time_scale: float = 1.0
+    bulk_modulus_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.drives not in DRIVE_LEVELS:
@@ -63,6 +76,17 @@ class PlantSettings:
             raise SettingsError(f"[plant] dead_time must be in [0, 1] s, got {self.dead_time!r}")
         if not (math.isfinite(self.payload) and 0 <= self.payload <= 1e5):
             raise SettingsError(f"[plant] payload must be in [0, 100000] kg, got {self.payload!r}")
+        noise = tuple(float(v) for v in self.measurement_noise)
+        if len(noise) != 6 or not all(math.isfinite(v) and 0 <= v <= 1.0 for v in noise):
+            raise SettingsError("[plant] measurement_noise needs 6 σ in [0, 1] (x_P, y_P [m], θ_P [rad], "
+                                f"s_v, l_l, l_t [m]), got {self.measurement_noise!r}")
+        object.__setattr__(self, "measurement_noise", noise)
+        if not (isinstance(self.latency_steps, int) and 0 <= self.latency_steps <= 100):
+            raise SettingsError(f"[plant] latency_steps must be an integer in [0, 100], got {self.latency_steps!r}")
+        for name in ("pump_flow_scale", "spool_time_scale", "bulk_modulus_scale"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.1 <= v <= 10):
+                raise SettingsError(f"[plant] {name} must be in [0.1, 10], got {v!r}")
 
 
 class DriveIndex:
