@@ -119,6 +119,34 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _montecarlo(args: argparse.Namespace) -> int:
+    from loadersim.montecarlo import (load_montecarlo, robustness, run_montecarlo, samples_csv, summary,
+                                      write_figures)
+    from loadersim.outputs import default_folder
+
+    mc = load_montecarlo(args.montecarlo)
+    out = Path(args.out) if args.out else default_folder(mc.name)
+    say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
+    results = run_montecarlo(mc, out, samples=args.samples, workers=args.workers, executor=args.executor,
+                             scheduler=args.scheduler, progress=say)
+    if args.samples:
+        import dataclasses
+
+        mc = dataclasses.replace(mc, samples=args.samples)
+    from loadersim.files import write_atomic
+
+    table = robustness(results)
+    text = summary(mc, table)
+    write_atomic(out / "samples.csv", samples_csv(mc, results))
+    write_atomic(out / "summary.md", text)
+    figures = write_figures(mc, results, out)
+    print(text)
+    print(f"written to {out}/: samples.csv, summary.md, " + ", ".join(p.name for p in figures)
+          + ", samples/, manifest.json")
+    failed = sum(r["failed"] for r in table.values())
+    return 1 if failed else 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from loadersim.outputs import default_folder
     from loadersim.sweep import load_sweep, run_sweep
@@ -219,6 +247,15 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--executor", choices=("local", "dask"), default="local")
     tune.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
     tune.set_defaults(func=_tune)
+    mc = sub.add_parser("montecarlo", parents=[common],
+                        help="run each controller on N seeded perturbed worlds (robustness)")
+    mc.add_argument("montecarlo", help="Monte Carlo TOML file, e.g. scenarios/montecarlo_group2.toml")
+    mc.add_argument("--samples", type=int, default=None, help="samples per controller (default: the file's)")
+    mc.add_argument("--out", default=None, help="results folder (default runs/<name>-<time>/); reuse it to resume")
+    mc.add_argument("--workers", type=int, default=None, help="worker processes (default: the cores)")
+    mc.add_argument("--executor", choices=("local", "dask"), default="local")
+    mc.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
+    mc.set_defaults(func=_montecarlo)
     replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
     replay.add_argument("file", help=".rrd file written by loadersim run")
     replay.add_argument("--web", action="store_true",

@@ -1,0 +1,68 @@
+"""`loadersim montecarlo`: reproducible from its seed, resumable, and a failing sample is
+recorded without stopping the others."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import pytest
+
+from loadersim.exceptions import ScenarioError
+from loadersim.montecarlo import (draw, load_montecarlo, robustness, run_montecarlo, samples_csv, summary,
+                                  write_figures)
+from loadersim.paths import scenarios_dir
+
+MC = f"""
+name = "tiny"
+base = "{scenarios_dir() / 'group2.toml'}"
+controllers = ["pid"]
+samples = 10
+seed = 7
+[perturbations]
+measurement_noise = [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]
+latency_steps = [0, 1]
+payload = [0.0, 130000.0]   # above 100 t a sample's [plant] payload is refused: that sample fails
+pin_mm = 1.0
+"""
+
+
+def _comparable(results):
+    return {c: [(r.values, r.status, None if r.metrics is None else
+                 {k: v for k, v in r.metrics.as_dict().items() if k not in ("wall_time_s", "solve_time_ms")})
+                for r in recs] for c, recs in results.items()}
+
+
+def test_a_tiny_monte_carlo_is_reproducible_resumable_and_keeps_failures(tmp_path):
+    path = tmp_path / "mc.toml"
+    path.write_text(MC)
+    mc = load_montecarlo(path)
+    assert draw(mc, 3) == draw(mc, 3) and draw(mc, 3) != draw(mc, 4)
+    first = run_montecarlo(mc, tmp_path / "a", workers=2)
+    again = run_montecarlo(mc, tmp_path / "b", workers=1)  # another folder, the same seed
+    assert _comparable(first) == _comparable(again)
+    records = first["pid"]
+    failed = [r for r in records if r.status == "failed"]
+    assert failed and all("payload" in r.error for r in failed)  # recorded, with the reason
+    assert len(records) - len(failed) >= 3 and all(r.metrics.completed for r in records if r.ok)
+    messages = []
+    run_montecarlo(mc, tmp_path / "a", workers=2, progress=messages.append)  # a rerun skips the done
+    assert f"{10 - len(failed)} already done, {len(failed)} to run" in messages[0]
+    rows = list(csv.DictReader(io.StringIO(samples_csv(mc, first))))
+    assert len(rows) == 10 and {"sample", "payload", "latency_steps", "max_e_d_mm", "status"} <= set(rows[0])
+    table = robustness(first)
+    assert table["pid"]["failed"] == len(failed) and "| pid |" in summary(mc, table)
+    assert [p.name for p in write_figures(mc, first, tmp_path)] == ["cdf.png", "box.png"]
+
+
+def test_bad_monte_carlo_files_are_refused(tmp_path):
+    path = tmp_path / "mc.toml"
+    for bad, message in ((MC.replace("pin_mm", "pins"), "unknown"),
+                         (MC.replace("latency_steps = [0, 1]", "latency_steps = [2, 1]"), "low, high"),
+                         (MC.replace('controllers = ["pid"]', 'controllers = ["lqr"]'), "lqr")):
+        path.write_text(bad)
+        with pytest.raises(Exception, match=message):
+            load_montecarlo(path)
+    with pytest.raises(ScenarioError, match="--samples must be"):
+        path.write_text(MC)
+        run_montecarlo(load_montecarlo(path), tmp_path / "x", samples=0)
