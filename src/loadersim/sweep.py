@@ -333,9 +333,13 @@ def run_cell(cell: Cell, controller: str) -> CellRecord:
         plant, _ = _cached(("plant", str(sim.model), sim.control_period, repr(scenario.plant)),  # soil: per run
                            lambda: build_plant(scenario))
         settings = scenario.settings_for(controller)
+        # a controller depends on the model it is designed with and whether the plant has
+        # hydraulics, not on the plant's perturbations (noise, latency, pins): reuse it across those
+        design = sim.controller_model or sim.model
         ctrl, reused = _cached(
-            ("controller", controller, repr(settings), repr(scenario.constraints), str(sim.model),
-             sim.control_period, repr(scenario.plant)), lambda: build_controller(scenario, controller, plant))
+            ("controller", controller, repr(settings), repr(scenario.constraints), str(design),
+             sim.control_period, scenario.plant.drives != "kinematic"),
+            lambda: build_controller(scenario, controller, plant))
         result = run_controller(scenario, controller, plant, controller=ctrl)
     except Exception as exc:  # a failing cell is a result too: keep it, go on with the others
         return CellRecord.of(cell, controller, "failed", error=f"{type(exc).__name__}: {exc}",
