@@ -63,7 +63,7 @@ def test_unknown_controller_lists_the_valid_ones(tmp_path):
 
 
 def test_missing_file_lists_bundled_scenarios(tmp_path):
-    with pytest.raises(ScenarioError, match="group1, group2, group3"):
+    with pytest.raises(ScenarioError, match="group1, group2, group2_hydraulic, group3"):
         load_scenario(tmp_path / "nope.toml")
 
 
@@ -82,3 +82,19 @@ def test_controller_settings_are_parsed_into_their_dataclass(tmp_path):
     s = load_scenario(_write(tmp_path, "[controllers.nmpc]\nn_p = 12\nq2 = [1.0, 2.0, 3.0]\n"))
     assert s.settings_for("nmpc") == NMPCSettings(n_p=12, q2=(1.0, 2.0, 3.0))
     assert s.settings_for("pid").kp == 10.0
+
+
+def test_every_bundled_scenario_loads_and_every_study_is_listed_apart(capsys):
+    from loadersim.cli import main
+    from loadersim.montecarlo import load_montecarlo
+    from loadersim.paths import scenarios_dir
+    from loadersim.tune import load_tuning
+
+    for name in bundled_scenarios():
+        load_scenario(name)
+    assert "dig_gravel" in bundled_scenarios() and "tune_group2" not in bundled_scenarios()
+    load_tuning(scenarios_dir() / "tune_group2.toml")
+    load_montecarlo(scenarios_dir() / "montecarlo_group2.toml")
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "tune_group2.toml" in out and "montecarlo_group2.toml" in out

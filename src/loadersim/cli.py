@@ -182,9 +182,11 @@ def _list(args: argparse.Namespace) -> int:
     print("bundled scenarios (loadersim run NAME):")
     for name in bundled_scenarios():
         print(f"  {name}")
-    print("bundled sweeps (loadersim sweep FILE):")
-    for path in sorted(scenarios_dir().glob("sweep*.toml")):
-        print(f"  {path}")
+    for what, command, pattern in (("sweeps", "sweep", "sweep*.toml"), ("tuning studies", "tune", "tune_*.toml"),
+                                   ("Monte Carlo studies", "montecarlo", "montecarlo_*.toml")):
+        print(f"bundled {what} (loadersim {command} FILE):")
+        for path in sorted(scenarios_dir().glob(pattern)):
+            print(f"  {path}")
     return 0
 
 

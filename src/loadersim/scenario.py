@@ -160,9 +160,13 @@ def coerce_setting(type_name: str, value: Any, where: str) -> Any:
     return value
 
 
+STUDY_PREFIXES = ("sweep", "tune_", "montecarlo_")
+"""Bundled files that are studies (sweeps, tuning, Monte Carlo), not scenarios."""
+
+
 def bundled_scenarios() -> list[str]:
     """Names of the scenario files shipped with loadersim."""
-    return sorted(p.stem for p in scenarios_dir().glob("*.toml") if not p.stem.startswith("sweep"))
+    return sorted(p.stem for p in scenarios_dir().glob("*.toml") if not p.stem.startswith(STUDY_PREFIXES))
 
 
 def resolve_scenario_path(path_or_name: str | Path) -> Path:
