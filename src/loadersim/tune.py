@@ -11,6 +11,8 @@ Format::
     seed = 1
     objective = "mean_max_e_d"         # mean over the training cells of max e_d [m] ...
     incomplete_penalty = 1.0           # ... where an incomplete or failed cell counts this [m]
+    lateness_weight = 0.0              # [m/s]: adds w·max(lateness, 0) per cell (0: e_d alone,
+                                       # which a controller that lags behind the time law can game)
     [parameters.pid]                   # settings of controllers.pid; tuple elements as "q1[0]"
     kp = { low = 1.0, high = 50.0, log = true }
     [train]                            # a grid, as a sweep's [grid]
@@ -45,7 +47,7 @@ from loadersim.scenario import read_toml, set_dotted
 from loadersim.sweep import Base, CellRecord, Sweep, load_sweep, run_sweep
 
 TUNE_KEYS = ("name", "description", "base", "controllers", "trials", "sampler", "seed", "objective",
-             "incomplete_penalty", "parameters", "train", "test")
+             "incomplete_penalty", "lateness_weight", "parameters", "train", "test")
 SAMPLERS = ("tpe", "cmaes")
 OBJECTIVES = {
     "mean_max_e_d": ("max_e_d", "mean"), "worst_max_e_d": ("max_e_d", "max"),
@@ -87,6 +89,7 @@ class Tuning:
     train: Sweep
     test: Sweep
     description: str = ""
+    lateness_weight: float = 0.0
 
 
 def _parameter(controller: str, label: str, spec: Any, where: str) -> Parameter:
@@ -150,6 +153,10 @@ def load_tuning(path: str | Path) -> Tuning:
     penalty = table.get("incomplete_penalty", 1.0)
     if not isinstance(penalty, (int, float)) or isinstance(penalty, bool) or not 0 < penalty < math.inf:
         raise ScenarioError(f"{path}: incomplete_penalty must be a positive number [m], got {brief(penalty)}")
+    lateness_weight = table.get("lateness_weight", 0.0)
+    if not isinstance(lateness_weight, (int, float)) or isinstance(lateness_weight, bool) \
+            or not 0 <= lateness_weight < math.inf:
+        raise ScenarioError(f"{path}: lateness_weight must be a number >= 0 [m/s], got {brief(lateness_weight)}")
     base = Path(table["base"])
     base = base if base.is_absolute() or not (path.parent / base).is_file() else path.parent / base
     grids = {}
@@ -157,7 +164,8 @@ def load_tuning(path: str | Path) -> Tuning:
         grids[part] = load_sweep_text(path, part, str(base), names[0], table[part])
     return Tuning(name=table.get("name", path.stem), base=base, controllers=tuple(names), parameters=params,
                   trials=trials, sampler=sampler, seed=seed, objective=objective, incomplete_penalty=float(penalty),
-                  train=grids["train"], test=grids["test"], description=table.get("description", ""))
+                  train=grids["train"], test=grids["test"], description=table.get("description", ""),
+                  lateness_weight=float(lateness_weight))
 
 
 def load_sweep_text(path: Path, part: str, base: str, controller: str, grid: Any) -> Sweep:
@@ -204,10 +212,11 @@ def _with_settings(grid: Sweep, controller: str, overrides: dict[str, Any]) -> S
 
 
 def score(records: list[CellRecord], tuning: Tuning) -> float:
-    """The objective over the cells [m]: incomplete and failed cells count the penalty."""
+    """The objective over the cells [m]: incomplete and failed cells count the penalty; with a
+    lateness weight w, a cell adds w·max(lateness, 0)."""
     metric, how = OBJECTIVES[tuning.objective]
-    values = [getattr(r.metrics, metric) if r.ok and r.metrics.completed else tuning.incomplete_penalty
-              for r in records]
+    values = [getattr(r.metrics, metric) + tuning.lateness_weight * max(r.metrics.lateness, 0.0)
+              if r.ok and r.metrics.completed else tuning.incomplete_penalty for r in records]
     return max(values) if how == "max" else sum(values) / len(values)
 
 
@@ -315,8 +324,9 @@ def fragment(controller: str, settings: dict[str, Any], tuning: Tuning) -> str:
 
 def report(tuning: Tuning, results: dict[str, dict]) -> str:
     """Defaults vs tuned, training vs held-out, per controller [mm]."""
+    late = f", + {tuning.lateness_weight:g} m/s × lateness" if tuning.lateness_weight else ""
     rows = [f"# {tuning.name}: equal-budget tuning ({tuning.trials} trials each, {tuning.sampler}, "
-            f"objective {tuning.objective}, incomplete counts {tuning.incomplete_penalty * 1e3:.0f} mm)", "",
+            f"objective {tuning.objective}{late}, incomplete counts {tuning.incomplete_penalty * 1e3:.0f} mm)", "",
             f"training cells: {tuning.train.size}, held-out cells: {tuning.test.size}", "",
             "| controller | trials | train default [mm] | train tuned [mm] | held-out default [mm] | "
             "held-out tuned [mm] | tuned settings |", "|---|---|---|---|---|---|---|"]
