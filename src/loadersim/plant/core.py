@@ -3,6 +3,8 @@
 The plant is what a real controller would talk to: it takes a drive-space velocity command
 u = (ṡ_v, l̇_l, l̇_t) [m/s], holds it for one control period, and returns a `Measurement`.
 Any MuJoCo warning raises `SimulationError`, since MuJoCo silently resets a diverged state.
+The drives are the paper's stiff servos or one of the hydraulic levels (`plant.drives`); with a
+soil model the pile acts on the cutting edge every physics step (`plant.soil`).
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ class Plant:
     Args:
         model_path: MJCF file with the sites and actuators of `loadersim.geometry`.
         control_period: T, how long one command is held [s]; a multiple of the physics step.
-        settings: drive level, dead time and payload (default: the paper's kinematic drives).
+        settings: drive level, dead time, payload and the perturbations of a Monte Carlo world
+            (`PlantSettings`; default: the paper's kinematic drives, nothing perturbed).
     """
 
     def __init__(self, model_path: str | Path | None = None, control_period: float = 0.05,
@@ -112,8 +115,6 @@ class Plant:
 
     def _plant_machine(self) -> HydraulicMachine:
         """The machine as this plant simulates it: the model's, with the settings' mismatch."""
-        import dataclasses
-
         machine, s = self.hydraulic_machine(), self.settings
         c = machine.circuit
         circuit = dataclasses.replace(c, pump_flow=c.pump_flow * s.pump_flow_scale,
