@@ -15,3 +15,13 @@ def test_the_python_api_example_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     exec(compile(block, "README.md", "exec"), {})  # noqa: S102 - our own documentation
     assert (tmp_path / "runs" / "api-demo" / "manifest.json").is_file()
+
+
+def test_the_gymnasium_example_runs():
+    import pytest
+
+    pytest.importorskip("gymnasium")
+    text = README.read_text()
+    section = text[text.index("## Reinforcement learning"):]
+    block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    exec(compile(block, "README.md", "exec"), {})  # noqa: S102 - our own documentation
