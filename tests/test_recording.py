@@ -85,9 +85,22 @@ def test_figures_are_written_at_the_expected_size(paper_runs, tmp_path):
     scenario = load_scenario("group2")
     results = [paper_runs[("group2", c)] for c in scenario.controllers]
     paths = write_figures(results, scenario.constraints, tmp_path)
-    assert [p.name for p in paths] == ["tip_paths.png", "errors.png", "inputs.png"]
-    for p in paths:
-        assert _png_size(p) == (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))
+    assert [p.name for p in paths] == ["tip_paths.png", "bucket_angle.png", "errors.png", "inputs.png"]
+    sizes = {p.stem: _png_size(p) for p in paths}
+    assert sizes["errors"] == sizes["bucket_angle"] == (int(FIGSIZE[0] * DPI), int(FIGSIZE[1] * DPI))
+    assert sizes["tip_paths"] == (1100, 550) and sizes["inputs"] == (1100, 700)  # two columns
+
+
+@pytest.mark.parametrize("fmt, magic", [("svg", b"<?xml"), ("pdf", b"%PDF")])
+def test_figure_options_give_files_of_the_asked_format(paper_runs, tmp_path, fmt, magic):
+    from loadersim.figures import FigureOptions
+
+    scenario = load_scenario("group2")
+    results = [paper_runs[("group2", c)] for c in scenario.controllers]
+    paths = write_figures(results, scenario.constraints, tmp_path, FigureOptions(format=fmt, dpi=150))
+    assert all(p.suffix == f".{fmt}" and p.read_bytes().startswith(magic) for p in paths)
+    big = write_figures(results, scenario.constraints, tmp_path / "big", FigureOptions(dpi=200))
+    assert _png_size(big[2]) == (int(FIGSIZE[0] * 200), int(FIGSIZE[1] * 200))
 
 
 def test_replay_fails_cleanly_on_missing_or_corrupt_files(tmp_path):

@@ -65,6 +65,17 @@ def _model_check(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _figure_options(args: argparse.Namespace):
+    from loadersim.figures import FigureOptions
+
+    return FigureOptions(format=args.format, dpi=args.dpi)
+
+
+def _add_figure_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--format", choices=("png", "svg", "pdf"), default="png", help="figure file format")
+    parser.add_argument("--dpi", type=int, default=100, help="figure resolution [dots per inch] (default 100)")
+
+
 def _run(args: argparse.Namespace) -> int:
     from loadersim.outputs import default_folder
     from loadersim.pipeline import run_scenario
@@ -79,7 +90,8 @@ def _run(args: argparse.Namespace) -> int:
     recording = False if args.no_rerun else (Path(args.rerun) if args.rerun else True)
     result = run_scenario(scenario, args.controller, out=out, recording=recording, spawn=args.spawn,
                           overwrite=args.overwrite, check_model=not args.skip_model_check, say=say,
-                          every=2.0 if args.verbose else None, layout=args.rerun_layout)
+                          every=2.0 if args.verbose else None, layout=args.rerun_layout,
+                          figures=_figure_options(args))
     for path in result.removed:
         say(f"--overwrite: removed {path}")
     if result.recording:
@@ -160,7 +172,7 @@ def _sweep(args: argparse.Namespace) -> int:
     say(f"results in {out}/ (re-run with --out {out} to resume)")
     records = run_sweep(sweep, out, workers=args.workers, executor=args.executor,
                         scheduler=args.scheduler, progress=say)
-    written = [write_cells_csv(sweep, records, out), *write_sweep_figures(sweep, records, out)]
+    written = [write_cells_csv(sweep, records, out), *write_sweep_figures(sweep, records, out, _figure_options(args))]
     print(summary(sweep, records))
     print(f"\nwritten to {out}/: " + ", ".join(p.name for p in written) + ", cells/, manifest.json")
     return 0 if all(r.ok for r in records) else 1
@@ -225,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="Rerun recording to write (default <out>/recording.rrd)")
     run.add_argument("--no-rerun", action="store_true", help="write no Rerun recording")
     run.add_argument("--spawn", action="store_true", help="also stream to a live viewer on 127.0.0.1")
+    _add_figure_options(run)
     run.add_argument("--rerun-layout", choices=LAYOUTS, default="overlay",
                      help="the recording's 3D view: all machines in one view (default), one "
                           "controller per tab, or one view each")
@@ -239,6 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--executor", choices=("local", "dask"), default="local",
                        help="local processes, or Dask (a private LocalCluster on 127.0.0.1 unless --scheduler)")
     sweep.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
+    _add_figure_options(sweep)
     sweep.set_defaults(func=_sweep)
     tune = sub.add_parser("tune", parents=[common],
                           help="tune controllers with equal budgets (Optuna), then test on held-out cells")

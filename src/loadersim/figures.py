@@ -1,7 +1,12 @@
-"""Paper-style PNG figures of a scenario's runs (in the manner of the paper's Figs 7–13)."""
+"""Paper-style figures of a scenario's runs (in the manner of the paper's Figs 7–13).
+
+One unit per quantity in every figure: lengths of the path in m, errors in mm, angles in deg,
+inputs in m/s, rates in m/s². Positions 0–5 are numbered wherever time is the axis.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -12,25 +17,49 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from loadersim.constraints import DRIVES, SystemConstraints  # noqa: E402
+from loadersim.exceptions import OutputError  # noqa: E402
 from loadersim.simulation import RunResult  # noqa: E402
 from loadersim.style import controller_color as _color  # noqa: E402
 
 FIGSIZE = (8.0, 6.0)  # [in]
-DPI = 100  # so every figure is 800 × 600 px
+DPI = 100  # so every figure is 800 × 600 px by default
+FORMATS = ("png", "svg", "pdf")
+ZOOM_MARGIN = 0.12  # [m] around positions 2–4 in the zoomed tip-path panel
+
+
+@dataclass(frozen=True)
+class FigureOptions:
+    """File format ("png", "svg" or "pdf") and resolution [dots per inch] of written figures."""
+
+    format: str = "png"
+    dpi: int = DPI
+
+    def __post_init__(self) -> None:
+        if self.format not in FORMATS:
+            raise OutputError(f"figure format {self.format!r} unknown; choose one of {', '.join(FORMATS)}")
+        if not (isinstance(self.dpi, int) and 30 <= self.dpi <= 1200):
+            raise OutputError(f"--dpi must be an integer in [30, 1200], got {self.dpi!r}")
+
+    def name(self, stem: str) -> str:
+        return f"{stem}.{self.format}"
+
+
 def _label(r: RunResult) -> str:
     """A run's legend entry: its controller, flagged when it did not reach position 5."""
     return r.controller if r.metrics.completed else f"{r.controller} (INCOMPLETE)"
 
 
-def _mark_positions(ax, results: Sequence[RunResult]) -> None:
-    for t_i in results[0].trajectory.times:
+def _mark_positions(ax, results: Sequence[RunResult], numbered: bool = True) -> None:
+    """Grey lines at the nominal arrival at positions 0–5, numbered along the top."""
+    for i, t_i in enumerate(results[0].trajectory.times):
         ax.axvline(t_i, color="0.8", lw=0.8, zorder=0)
+        if numbered:
+            ax.annotate(str(i), (t_i, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
+                        textcoords="offset points", color="0.45", fontsize=8)
 
 
-def tip_paths(results: Sequence[RunResult], path: Path) -> Path:
-    """Tip paths of every controller over the target path, positions 0–5 marked."""
+def _path_axes(ax, results, zoom: bool) -> None:
     traj = results[0].trajectory
-    fig, ax = plt.subplots(figsize=FIGSIZE, dpi=DPI)
     ax.plot(*traj.positions.T, "k--", lw=1.5, label="target path")
     ax.plot(*traj.pile_outline().T, color="saddlebrown", lw=1, label="pile surface")
     for i, p in enumerate(traj.positions):
@@ -38,56 +67,108 @@ def tip_paths(results: Sequence[RunResult], path: Path) -> Path:
         ax.annotate(str(i), p, textcoords="offset points", xytext=(-12, 4))
     for r in results:
         ax.plot(r.xi[:, 0], r.xi[:, 1], color=_color(r.controller), lw=1.5, label=_label(r))
-    ax.set(xlabel="x_P [m]", ylabel="y_P [m]", title=f"{results[0].scenario}: bucket-tip paths")
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set(xlabel="x_P [m]", ylabel="y_P [m]")
     ax.grid(alpha=0.3)
-    ax.legend()
-    return _save(fig, path)
+    if zoom:
+        box = traj.positions[2:5]
+        lo, hi = box.min(axis=0) - ZOOM_MARGIN, box.max(axis=0) + ZOOM_MARGIN
+        ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), title="zoom on positions 2–4")
+        ax.set_aspect("equal", adjustable="box")
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title("whole path")
 
 
-def errors(results: Sequence[RunResult], path: Path) -> Path:
-    """Displacement and bucket-angle errors against time."""
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=FIGSIZE, dpi=DPI, sharex=True)
+def tip_paths(results: Sequence[RunResult], path: Path, options: FigureOptions = FigureOptions()) -> Path:
+    """Tip paths over the target path: the whole path, and a zoom on positions 2–4 where the
+    controllers' tens of millimetres show; one legend under both."""
+    fig, (whole, zoom) = plt.subplots(1, 2, figsize=(11.0, 5.5), dpi=options.dpi)
+    _path_axes(whole, results, zoom=False)
+    _path_axes(zoom, results, zoom=True)
+    handles, labels = whole.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False)
+    fig.suptitle(f"{results[0].scenario}: bucket-tip paths")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    return _save(fig, path, options)
+
+
+def bucket_angle(results: Sequence[RunResult], path: Path, options: FigureOptions = FigureOptions()) -> Path:
+    """The bucket angle θ_P of every controller and the reference θ_r(t) against time [deg]."""
+    fig, ax = plt.subplots(figsize=FIGSIZE, dpi=options.dpi)
+    r0 = results[0]
+    ax.plot(r0.t, np.degrees(r0.xi_ref[:, 2]), "k--", lw=1.2, label="reference θ_r(t)")
     for r in results:
-        a1.plot(r.t, r.e_d, color=_color(r.controller), label=_label(r))
-        a2.plot(r.t, np.degrees(r.e_theta), color=_color(r.controller), label=_label(r))
+        ax.plot(r.t, np.degrees(r.xi[:, 2]), color=_color(r.controller), label=_label(r))
+    _mark_positions(ax, results)
+    ax.set(xlabel="time [s]", ylabel="bucket angle θ_P [°]", title=f"{r0.scenario}: bucket angle")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    return _save(fig, path, options)
+
+
+def errors(results: Sequence[RunResult], path: Path, options: FigureOptions = FigureOptions()) -> Path:
+    """Displacement [mm] and bucket-angle [deg] errors against time."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=FIGSIZE, dpi=options.dpi, sharex=True)
+    for r in results:
+        a1.plot(r.t, r.e_d * 1e3, color=_color(r.controller), label=_label(r))
+        a2.plot(r.t, np.degrees(r.e_theta), color=_color(r.controller))
     for ax in (a1, a2):
-        _mark_positions(ax, results)
+        _mark_positions(ax, results, numbered=ax is a1)
         ax.grid(alpha=0.3)
-        ax.legend()
-    a1.set(ylabel="displacement error e_d [m]", title=f"{results[0].scenario}: tracking errors "
-           "(grey lines: arrival at positions 0-5)")
+    a1.legend(loc="upper left")
+    a1.set(ylabel="displacement error e_d [mm]", title=f"{results[0].scenario}: tracking errors "
+           "(grey lines: nominal arrival at positions 0–5)")
     a2.set(xlabel="time [s]", ylabel="bucket-angle error e_θ [°]")
-    return _save(fig, path)
+    return _save(fig, path, options)
 
 
-def inputs(results: Sequence[RunResult], constraints: SystemConstraints, path: Path) -> Path:
-    """The three inputs against time with their limits."""
-    fig, axes = plt.subplots(3, 1, figsize=FIGSIZE, dpi=DPI, sharex=True)
-    for i, (ax, drive) in enumerate(zip(axes, DRIVES)):
+def inputs(results: Sequence[RunResult], constraints: SystemConstraints, path: Path,
+           options: FigureOptions = FigureOptions()) -> Path:
+    """The three inputs [m/s] and their rates [m/s²] against time, with the limits of Eq. 19."""
+    fig, axes = plt.subplots(3, 2, figsize=(11.0, 7.0), dpi=options.dpi, sharex=True)
+    for i, drive in enumerate(DRIVES):
+        ax, rate = axes[i]
         for r in results:
             ax.step(r.t, r.u[:, i], where="post", color=_color(r.controller), label=_label(r))
-        for bound, label in ((constraints.u_min[i], "u_min"), (constraints.u_max[i], "u_max")):
-            if np.isfinite(bound):
-                ax.axhline(bound, color="k", ls=":", lw=1.2, label=label)
-        ax.set_ylabel(f"{drive} [m/s]")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small", ncol=5)
-    axes[0].set_title(f"{results[0].scenario}: inputs (vehicle speed, lift and tilt rod speeds)")
-    axes[-1].set_xlabel("time [s]")
-    return _save(fig, path)
+            du = np.diff(np.concatenate([[0.0], r.u[:, i]])) / (r.t[1] - r.t[0])
+            rate.step(r.t, du, where="post", color=_color(r.controller))
+        for a, (lo, hi) in ((ax, (constraints.u_min[i], constraints.u_max[i])),
+                            (rate, (constraints.a_min[i], constraints.a_max[i]))):
+            for bound in (lo, hi):
+                if np.isfinite(bound):
+                    a.axhline(bound, color="k", ls=":", lw=1.2)
+            _mark_positions(a, results, numbered=i == 0)
+            a.grid(alpha=0.3)
+        ax.set_ylabel(f"{drive} u [m/s]")
+        rate.set_ylabel(f"{drive} Δu/T [m/s²]")
+    axes[0][0].plot([], [], "k:", label="limits of Eq. 19")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False)
+    axes[0][0].set_title("inputs")
+    axes[0][1].set_title("input rates")
+    for a in axes[-1]:
+        a.set_xlabel("time [s]")
+    fig.suptitle(f"{results[0].scenario}: vehicle speed, lift and tilt rod speeds")
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    return _save(fig, path, options)
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path)
+def _save(fig, path: Path, options: FigureOptions = FigureOptions()) -> Path:
+    if not fig.get_layout_engine():
+        fig.tight_layout()
+    fig.savefig(path, dpi=options.dpi, format=options.format)
     plt.close(fig)
     return path
 
 
-def write_figures(results: Sequence[RunResult], constraints: SystemConstraints, folder: Path) -> list[Path]:
-    """Writes tip_paths.png, errors.png and inputs.png into folder; returns their paths."""
+def write_figures(results: Sequence[RunResult], constraints: SystemConstraints, folder: Path,
+                  options: FigureOptions = FigureOptions()) -> list[Path]:
+    """Writes tip_paths, bucket_angle, errors and inputs (in `options.format`) into folder;
+    returns their paths."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    return [tip_paths(results, folder / "tip_paths.png"), errors(results, folder / "errors.png"),
-            inputs(results, constraints, folder / "inputs.png")]
+    # the stems are outputs.FIGURE_STEMS, in that order (what --overwrite removes)
+    return [tip_paths(results, folder / options.name("tip_paths"), options),
+            bucket_angle(results, folder / options.name("bucket_angle"), options),
+            errors(results, folder / options.name("errors"), options),
+            inputs(results, constraints, folder / options.name("inputs"), options)]

@@ -24,7 +24,8 @@ from loadersim.exceptions import OutputError
 from loadersim.files import write_atomic
 
 MANIFEST = "manifest.json"
-RUN_FILES = ("tip_paths.png", "errors.png", "inputs.png", "recording.rrd", MANIFEST)
+FIGURE_STEMS = ("tip_paths", "bucket_angle", "errors", "inputs")
+RUN_FILES = (*(f"{s}.{ext}" for s in FIGURE_STEMS for ext in ("png", "svg", "pdf")), "recording.rrd", MANIFEST)
 """What a run writes at the top of its folder, beside one folder per controller."""
 
 

@@ -88,7 +88,7 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
                  out: str | Path | None = None, recording: bool | str | Path = True,
                  spawn: bool = False, overwrite: bool = False, check_model: bool = True,
                  say: Callable[[str], None] | None = None, every: float | None = None,
-                 layout: str = "overlay") -> Comparison:
+                 layout: str = "overlay", figures=None) -> Comparison:
     """Runs a scenario's controllers on its machine and writes what a user keeps.
 
     Args:
@@ -104,6 +104,7 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
             of simulated time (default: only when each controller starts and fails).
         layout: the recording's 3D layout: "overlay", "tabs" (one controller at a time) or
             "side-by-side".
+        figures: `figures.FigureOptions` (format png/svg/pdf, dpi); default PNG at 100 dpi.
     Raises:
         LoaderSimError: bad scenario, controller, model, trajectory or output path — before any run.
     """
@@ -163,9 +164,10 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
         result.recording = rrd
     if result.folder is not None:
         if result.results:
-            from loadersim.figures import write_figures
+            from loadersim.figures import FigureOptions, write_figures
 
-            result.figures = write_figures(result.results, scenario.constraints, result.folder)
+            result.figures = write_figures(result.results, scenario.constraints, result.folder,
+                                           figures or FigureOptions())
         _manifest(result, plant, names)
     return result
 

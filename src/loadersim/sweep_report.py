@@ -163,7 +163,16 @@ def summary(sweep: Sweep, records: list[CellRecord]) -> str:
     return "\n".join(lines)
 
 
-def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path) -> list[Path]:
+def _axis_label(axis) -> str:
+    """An axis's name with its unit: s1 [m], θ_P3 [°], or the bare column."""
+    return {"s1": "s1 [m]", "theta_p3": "θ_P3 [°]", "theta_p5": "θ_P5 [°]", "speed": "v_r [m/s]"}.get(axis.column, axis.column)
+
+
+def _value_label(axis, value) -> str:
+    return f"{axis.column} = {value}°" if axis.column.startswith("theta") else f"{axis.column} = {value}"
+
+
+def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path, options=None) -> list[Path]:
     """For a grid of two setting axes: lines.png (max e_d, lateness and solve time against the
     first axis, a line per value of the second, a column per scenario); with one scenario also
     max_errors.png (Figs 15–16: max errors against the first axis) and heatmap.png (max e_d
@@ -175,52 +184,61 @@ def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from loadersim.figures import FigureOptions
+
+    options = options or FigureOptions()
     a0, a1 = grid_axes(sweep)
-    written = [_lines_figure(sweep, records, Path(folder) / "lines.png", plt)]
+    written = [_lines_figure(sweep, records, Path(folder) / options.name("lines"), plt, options)]
     if scenarios(sweep) != [None]:
         return written
     e_d, e_th = _grid(sweep, records, "max_e_d", 1e3), _grid(sweep, records, "max_e_theta_deg")
     done = _grid(sweep, records, "completed")
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 7), dpi=100, sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 7), dpi=options.dpi, sharex=True)
     for j, v in enumerate(a1.values):
-        ax1.plot(a0.values, e_d[:, j], "o-", label=f"{a1.column} = {v}")
-        ax2.plot(a0.values, e_th[:, j], "o-", label=f"{a1.column} = {v}")
+        ax1.plot(a0.values, e_d[:, j], "o-", label=_value_label(a1, v))
+        ax2.plot(a0.values, e_th[:, j], "o-", label=_value_label(a1, v))
         late = done[:, j] == 0  # incomplete cells: hollow red rings, not comparable
         for ax, values in ((ax1, e_d), (ax2, e_th)):
             ax.plot(np.asarray(a0.values)[late], values[late, j], "o", ms=11, mfc="none", mec="r")
     ax1.plot([], [], "o", ms=11, mfc="none", mec="r", label="incomplete run")
-    ax1.set(ylabel="max displacement error [mm]", title=f"{sweep.name}: maximum errors per cell")
-    ax2.set(xlabel=f"{a0.column} [m]" if a0.column == "s1" else a0.column, ylabel="max bucket-angle error [°]")
+    ax1.set(ylabel="max displacement error [mm]", title=f"{sweep.name} ({sweep.controller}): maximum errors per cell")
+    ax2.set(xlabel=_axis_label(a0), ylabel="max bucket-angle error [°]")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
         ax.legend()
     fig.tight_layout()
-    lines_path = Path(folder) / "max_errors.png"
-    fig.savefig(lines_path)
+    lines_path = Path(folder) / options.name("max_errors")
+    fig.savefig(lines_path, dpi=options.dpi, format=options.format)
     plt.close(fig)
-    fig, ax = plt.subplots(figsize=(8, 6), dpi=100)
+    fig, ax = plt.subplots(figsize=(8, 6), dpi=options.dpi)
     im = ax.imshow(e_d.T, origin="lower", aspect="auto", cmap="viridis",
                    extent=[-0.5, len(a0.values) - 0.5, -0.5, len(a1.values) - 0.5])
     ax.set_xticks(range(len(a0.values)), [str(v) for v in a0.values])
     ax.set_yticks(range(len(a1.values)), [str(v) for v in a1.values])
     for i in range(len(a0.values)):
         for j in range(len(a1.values)):
-            label = "x" if np.isnan(e_d[i, j]) else f"{e_d[i, j]:.0f}" + ("" if done[i, j] else "*")
-            ax.text(i, j, label, ha="center", va="center", color="w", fontsize=8)
-    ax.set(xlabel=a0.column, ylabel=a1.column,
-           title=f"{sweep.name}: max displacement error [mm] (x = failed, * = incomplete)")
-    fig.colorbar(im, ax=ax, label="[mm]")
+            if np.isnan(e_d[i, j]):  # a failed cell: a red cross on grey, not a colour of the scale
+                ax.add_patch(plt.Rectangle((i - 0.5, j - 0.5), 1, 1, color="0.85"))
+                ax.text(i, j, "✗", ha="center", va="center", color="red", fontsize=12, weight="bold")
+                continue
+            value = e_d[i, j]
+            dark = (value - np.nanmin(e_d)) / max(np.nanmax(e_d) - np.nanmin(e_d), 1e-9) < 0.6
+            ax.text(i, j, f"{value:.0f}" + ("" if done[i, j] else "*"), ha="center", va="center",
+                    color="w" if dark else "k", fontsize=8)
+    ax.set(xlabel=_axis_label(a0), ylabel=_axis_label(a1),
+           title=f"{sweep.name} ({sweep.controller}): max e_d [mm] (✗ failed, * incomplete)")
+    fig.colorbar(im, ax=ax, label="max displacement error e_d [mm]")
     fig.tight_layout()
-    heat_path = Path(folder) / "heatmap.png"
-    fig.savefig(heat_path)
+    heat_path = Path(folder) / options.name("heatmap")
+    fig.savefig(heat_path, dpi=options.dpi, format=options.format)
     plt.close(fig)
     written += [lines_path, heat_path]
     if _digs(records):
-        written.append(_digging_figure(sweep, records, Path(folder) / "energy_per_tonne.png", plt))
+        written.append(_digging_figure(sweep, records, Path(folder) / options.name("energy_per_tonne"), plt, options))
     return written
 
 
-def _digging_figure(sweep: Sweep, records, path: Path, plt) -> Path:
+def _digging_figure(sweep: Sweep, records, path: Path, plt, options) -> Path:
     """Payload, energy per tonne, peak soil force and traction-limited share against the first
     axis (the insertion depth s1), a line per value of the second."""
     a0, a1 = grid_axes(sweep)
@@ -228,13 +246,13 @@ def _digging_figure(sweep: Sweep, records, path: Path, plt) -> Path:
             ("digging.energy_per_tonne_kJ", 1.0, "digging energy per tonne [kJ/t]"),
             ("digging.peak_soil_force_kN", 1.0, "peak soil force [kN]"),
             ("hydraulics.share_traction_limited", 100.0, "time traction-limited [%]"))
-    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 10), dpi=100, sharex=True)
+    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 10), dpi=options.dpi, sharex=True)
     done = _grid(sweep, records, "completed")
     x = np.asarray(a0.values, float)
     for ax, (metric, scale, label) in zip(axes, rows):
         grid = _grid(sweep, records, metric, scale)
         for j, v in enumerate(a1.values):
-            ax.plot(x, grid[:, j], "o-", label=f"{a1.column} = {v}°" if a1.column.startswith("theta") else f"{a1.column} = {v}")
+            ax.plot(x, grid[:, j], "o-", label=_value_label(a1, v))
             late = done[:, j] == 0
             ax.plot(x[late], grid[late, j], "o", ms=11, mfc="none", mec="r")
         ax.set(ylabel=label)
@@ -242,19 +260,19 @@ def _digging_figure(sweep: Sweep, records, path: Path, plt) -> Path:
     axes[0].plot([], [], "o", ms=11, mfc="none", mec="r", label="incomplete run")
     axes[0].legend(fontsize="small", ncols=3)
     axes[0].set_title(f"{sweep.name} ({sweep.controller}): digging against {a0.column}")
-    axes[-1].set_xlabel(f"{a0.column} [m]" if a0.column == "s1" else a0.column)
+    axes[-1].set_xlabel(_axis_label(a0))
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, dpi=options.dpi, format=options.format)
     plt.close(fig)
     return path
 
 
-def _lines_figure(sweep: Sweep, records, path: Path, plt) -> Path:
+def _lines_figure(sweep: Sweep, records, path: Path, plt, options) -> Path:
     a0, a1 = grid_axes(sweep)
     names = scenarios(sweep)
     rows = (("max_e_d", 1e3, "max |e_d| [mm]"), ("lateness", 1.0, "lateness [s]"),
             ("solve_time_ms", 1.0, "solve time median [ms]"))
-    fig, axes = plt.subplots(len(rows), len(names), figsize=(4.5 * len(names) + 1, 8), dpi=100,
+    fig, axes = plt.subplots(len(rows), len(names), figsize=(4.5 * len(names) + 1, 8), dpi=options.dpi,
                              sharex=True, squeeze=False)
     numeric = all(isinstance(v, (int, float)) for v in a0.values)
     x = np.asarray(a0.values, float) if numeric else np.arange(len(a0.values))
@@ -264,7 +282,7 @@ def _lines_figure(sweep: Sweep, records, path: Path, plt) -> Path:
             ax = axes[r][c]
             grid = _grid(sweep, records, metric, scale, scenario)
             for j, v in enumerate(a1.values):
-                ax.plot(x, grid[:, j], "o-", label=f"{a1.column} = {v}")
+                ax.plot(x, grid[:, j], "o-", label=_value_label(a1, v))
                 late = done[:, j] == 0
                 ax.plot(x[late], grid[late, j], "o", ms=11, mfc="none", mec="r")
             if numeric and x.min() > 0 and x.max() / x.min() >= 10:
@@ -280,11 +298,11 @@ def _lines_figure(sweep: Sweep, records, path: Path, plt) -> Path:
             if r == 0:
                 ax.set_title(scenario or sweep.name)
             if r == len(rows) - 1:
-                ax.set_xlabel(a0.column)
+                ax.set_xlabel(_axis_label(a0))
         axes[0][c].plot([], [], "o", ms=11, mfc="none", mec="r", label="incomplete run")
         axes[0][c].legend(fontsize="small")
-    fig.suptitle(f"{sweep.name}: per cell, against {a0.column}, a line per {a1.column}")
+    fig.suptitle(f"{sweep.name} ({sweep.controller}): per cell, against {a0.column}, a line per {a1.column}")
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, dpi=options.dpi, format=options.format)
     plt.close(fig)
     return path
