@@ -159,6 +159,14 @@ def _montecarlo(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from loadersim.report import write_report
+
+    path = write_report(args.folder, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from loadersim.outputs import default_folder
     from loadersim.sweep import load_sweep, run_sweep
@@ -272,6 +280,11 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--executor", choices=("local", "dask"), default="local")
     mc.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
     mc.set_defaults(func=_montecarlo)
+    report = sub.add_parser("report", parents=[common],
+                            help="one self-contained HTML file for a run, sweep, tune or Monte Carlo folder")
+    report.add_argument("folder", help="an output folder (it holds a manifest.json)")
+    report.add_argument("--out", default=None, help="the HTML file (default <folder>/report.html)")
+    report.set_defaults(func=_report)
     replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
     replay.add_argument("file", help=".rrd file written by loadersim run")
     replay.add_argument("--web", action="store_true",

@@ -25,7 +25,8 @@ from loadersim.files import write_atomic
 
 MANIFEST = "manifest.json"
 FIGURE_STEMS = ("tip_paths", "bucket_angle", "errors", "inputs")
-RUN_FILES = (*(f"{s}.{ext}" for s in FIGURE_STEMS for ext in ("png", "svg", "pdf")), "recording.rrd", MANIFEST)
+RUN_FILES = (*(f"{s}.{ext}" for s in FIGURE_STEMS for ext in ("png", "svg", "pdf")), "recording.rrd", "report.html",
+             MANIFEST)
 """What a run writes at the top of its folder, beside one folder per controller."""
 
 
@@ -163,6 +164,7 @@ def scenario_manifest(scenario, model_path: Path, controllers: Iterable[str]) ->
         "model": {"path": str(model_path), "sha256": sha256(model_path)},
         "scenario": {"name": scenario.name, "source": scenario.source, "description": scenario.description,
                      "trajectory": scenario.trajectory, "constraints": scenario.constraints,
-                     "simulation": scenario.simulation, "plant": scenario.plant, "soil": scenario.soil},
+                     "simulation": scenario.simulation, "plant": scenario.plant, "soil": scenario.soil,
+                     "paper": scenario.paper},
         "controllers": {n: {"settings": scenario.settings_for(n)} for n in names},
     }

@@ -1,0 +1,180 @@
+"""`loadersim report DIR`: one self-contained HTML file for a run, sweep, tuning or Monte Carlo
+folder — the metrics table beside the paper's numbers, completion, every figure (embedded), the
+tables as sortable HTML, and the manifest. No external resource: it opens offline and mails.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+from pathlib import Path
+
+from loadersim.exceptions import OutputError
+from loadersim.files import write_atomic
+from loadersim.outputs import MANIFEST
+
+FIGURE_SUFFIXES = (".png", ".svg")
+SORT_SCRIPT = """
+document.querySelectorAll("table.sortable th").forEach((th, col) => th.addEventListener("click", () => {
+  const body = th.closest("table").tBodies[0], rows = Array.from(body.rows);
+  const up = th.dataset.order !== "up"; th.dataset.order = up ? "up" : "down";
+  const key = r => { const t = r.cells[col].textContent.trim(), n = parseFloat(t); return isNaN(n) ? t : n; };
+  rows.sort((a, b) => (key(a) > key(b) ? 1 : key(a) < key(b) ? -1 : 0) * (up ? 1 : -1));
+  rows.forEach(r => body.appendChild(r));
+}));
+"""
+STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
+th { background: #f0f0f0; cursor: pointer; } td:first-child, th:first-child { text-align: left; }
+.incomplete { background: #fde2e2; } .failed { background: #f3c4c4; } figure { margin: 1.5em 0; }
+img, svg { max-width: 100%; height: auto; } pre { background: #f7f7f7; padding: 1em; overflow-x: auto; }
+"""
+
+
+def _table(header: list[str], rows: list[list], classes: list[str] | None = None, sortable: bool = True) -> str:
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = []
+    for i, row in enumerate(rows):
+        cls = f' class="{classes[i]}"' if classes and classes[i] else ""
+        body.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>")
+    return (f'<table class="{"sortable" if sortable else ""}"><thead><tr>{head}</tr></thead>'
+            f"<tbody>{''.join(body)}</tbody></table>")
+
+
+def _fmt(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _figures(folder: Path) -> str:
+    """Every figure of the folder, embedded: PNG as base64, SVG inline."""
+    parts = []
+    for path in sorted(p for p in folder.iterdir() if p.suffix in FIGURE_SUFFIXES):
+        if path.suffix == ".png":
+            data = base64.b64encode(path.read_bytes()).decode()
+            body = f'<img alt="{html.escape(path.name)}" src="data:image/png;base64,{data}">'
+        else:
+            text = path.read_text(encoding="utf-8")
+            body = text[text.index("<svg"):] if "<svg" in text else ""
+        parts.append(f'<figure data-file="{html.escape(path.name)}">{body}'
+                     f"<figcaption>{html.escape(path.name)}</figcaption></figure>")
+    return "<h2>Figures</h2>" + "".join(parts) if parts else ""
+
+
+def _csv_table(path: Path) -> str:
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return ""
+    header, body = rows[0], rows[1:]
+    classes = []
+    for r in body:
+        record = dict(zip(header, r))
+        status = record.get("status", "ok")
+        classes.append("failed" if status == "failed" else ("incomplete" if record.get("completed") == "no" else ""))
+    return f"<h2>{html.escape(path.name)}</h2>" + _table(header, body, classes)
+
+
+def _markdown_tables(text: str) -> str:
+    """A Markdown report (tables and lines) as HTML."""
+    out, block = [], []
+
+    def flush():
+        if block:
+            cells = [[c.strip() for c in line.strip().strip("|").split("|")] for line in block]
+            rows = [r for r in cells[1:] if not all(set(c) <= set("-: ") for c in r)]
+            out.append(_table(cells[0], rows))
+            block.clear()
+
+    for line in text.splitlines():
+        if line.strip().startswith("|"):
+            block.append(line)
+            continue
+        flush()
+        if line.startswith("# "):
+            out.append(f"<h2>{html.escape(line[2:])}</h2>")
+        elif line.strip():
+            out.append(f"<p>{html.escape(line)}</p>")
+    flush()
+    return "".join(out)
+
+
+RUN_ROWS = (
+    ("status", lambda m, p: "complete" if m.completed else "INCOMPLETE"),
+    ("completion [%]", lambda m, p: _fmt(100 * m.completion, ".1f")),
+    ("time to position 5 [s]", lambda m, p: _fmt(m.time_to_position_5, ".2f")),
+    ("lateness [s]", lambda m, p: _fmt(m.lateness, "+.2f")),
+    ("max e_d [mm]", lambda m, p: _fmt(m.max_e_d * 1e3, ".1f")),
+    ("max e_d, the paper [mm]", lambda m, p: _fmt(p.get("max_e_d") and p["max_e_d"] * 1e3, ".1f")),
+    ("max e_theta [deg]", lambda m, p: _fmt(m.max_e_theta_deg, ".2f")),
+    ("max e_theta, the paper [deg]", lambda m, p: _fmt(p.get("max_e_theta_deg"), ".2f")),
+    ("RMS e_d [mm]", lambda m, p: _fmt(m.rms_e_d * 1e3, ".1f")),
+    ("max |tip - xi_r(t)| [mm]", lambda m, p: _fmt(m.max_e_t * 1e3, ".0f")),
+    ("constraint violations", lambda m, p: str(m.constraint_violation_count)),
+    ("solve time median [ms]", lambda m, p: _fmt((m.solve_time_ms or {}).get("median"), ".3f")),
+    ("peak lift pressure [MPa]", lambda m, p: _fmt((m.hydraulics or {}).get("peak_p_lift_cap_MPa"), ".1f")),
+    ("time pump saturated [%]", lambda m, p: _fmt((m.hydraulics or {}).get("share_pump_saturated", None)
+                                                 and 100 * m.hydraulics["share_pump_saturated"], ".1f")),
+    ("hydraulic energy [kJ]", lambda m, p: _fmt((m.hydraulics or {}).get("hydraulic_energy_kJ"), ".1f")),
+    ("payload [kg]", lambda m, p: _fmt((m.digging or {}).get("payload_kg"), ".0f")),
+    ("energy per tonne [kJ/t]", lambda m, p: _fmt((m.digging or {}).get("energy_per_tonne_kJ"), ".1f")),
+)
+
+
+def _run_section(folder: Path, manifest: dict) -> str:
+    from loadersim.results import load_run
+
+    runs = load_run(folder)
+    paper = (manifest.get("scenario") or {}).get("paper") or {}
+    names = list(runs)
+    rows = []
+    for label, fn in RUN_ROWS:
+        cells = [fn(runs[n].metrics, paper.get(n, {})) for n in names]
+        if any(c != "-" for c in cells):  # rows the run has (no pressures on the kinematic plant)
+            rows.append([label, *cells])
+    done = [n for n in names if runs[n].metrics.completed]
+    note = ("<p>All runs reached position 5.</p>" if len(done) == len(names) else
+            f"<p class='incomplete'>INCOMPLETE: {', '.join(n for n in names if n not in done)} did not reach "
+            "position 5; their error maxima cover only the part of the path they ran.</p>")
+    return "<h2>Metrics</h2>" + note + _table(["", *names], rows, sortable=False)
+
+
+def render(folder: str | Path) -> str:
+    """The HTML text of a folder's report.
+
+    Raises:
+        OutputError: the folder holds no loadersim manifest, or a file that cannot be read.
+    """
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise OutputError(f"{folder} is not a loadersim output folder (no readable {MANIFEST}): {exc}") from exc
+    kind = manifest.get("kind", "?")
+    name = manifest.get("name") or (manifest.get("scenario") or {}).get("name") or folder.name
+    parts = [f"<h1>loadersim {html.escape(kind)}: {html.escape(str(name))}</h1>"]
+    description = manifest.get("description") or (manifest.get("scenario") or {}).get("description")
+    if description:
+        parts.append(f"<p>{html.escape(description)}</p>")
+    if kind == "run":
+        parts.append(_run_section(folder, manifest))
+    for text_file in ("report.md", "summary.md"):
+        if (folder / text_file).is_file():
+            parts.append(_markdown_tables((folder / text_file).read_text(encoding="utf-8")))
+    for table_file in ("cells.csv", "samples.csv"):
+        if (folder / table_file).is_file():
+            parts.append(_csv_table(folder / table_file))
+    parts.append(_figures(folder))
+    parts.append("<h2>What made it</h2><details><summary>manifest.json</summary><pre>"
+                 + html.escape(json.dumps(manifest, indent=2)) + "</pre></details>")
+    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(str(name))}</title>"
+            f"<style>{STYLE}</style></head><body>{''.join(parts)}<script>{SORT_SCRIPT}</script></body></html>")
+
+
+def write_report(folder: str | Path, out: str | Path | None = None) -> Path:
+    """Writes `out` (default `<folder>/report.html`) and returns its path."""
+    path = Path(out) if out else Path(folder) / "report.html"
+    return write_atomic(path, render(folder))

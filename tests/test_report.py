@@ -1,0 +1,78 @@
+"""`loadersim report`: one self-contained HTML file per output folder, parsed back here."""
+
+from __future__ import annotations
+
+import base64
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from loadersim.exceptions import OutputError
+from loadersim.pipeline import run_scenario
+from loadersim.report import write_report
+
+
+class Collect(HTMLParser):
+    """Images, figure files, table cells and any external reference of a page."""
+
+    def __init__(self):
+        super().__init__()
+        self.images, self.figures, self.cells, self.external, self.tables = [], [], [], [], 0
+        self._cell = False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.images.append(a.get("src", ""))
+        if tag == "figure":
+            self.figures.append(a.get("data-file"))
+        if tag == "table":
+            self.tables += 1
+        if tag in ("td", "th"):
+            self._cell = True
+            self.cells.append("")
+        for key in ("src", "href"):
+            if a.get(key, "").startswith(("http:", "https:", "//")):
+                self.external.append(a[key])
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th"):
+            self._cell = False
+
+    def handle_data(self, data):
+        if self._cell:
+            self.cells[-1] += data
+
+
+def test_a_run_report_embeds_every_figure_and_the_paper_numbers(tmp_path):
+    run_scenario("group2", ["nmpc", "pid"], out=tmp_path / "run", recording=False)
+    page = Collect()
+    page.feed(write_report(tmp_path / "run").read_text())
+    pngs = sorted(p.name for p in (tmp_path / "run").glob("*.png"))
+    assert sorted(page.figures) == pngs and len(pngs) == 4
+    for src in page.images:  # self-contained: every image inline and a real PNG
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not page.external
+    assert "max e_d, the paper [mm]" in page.cells and "52.0" in page.cells  # Group 2's NMPC: 0.052 m
+    assert "complete" in page.cells and "manifest.json" in (tmp_path / "run" / "report.html").read_text()
+
+
+def test_a_sweep_report_holds_its_cells_and_a_bad_folder_is_refused(tmp_path):
+    from loadersim.sweep import load_sweep, run_sweep
+    from loadersim.sweep_report import write_cells_csv, write_sweep_figures
+    from loadersim.paths import scenarios_dir
+
+    path = tmp_path / "s.toml"
+    path.write_text(f'name = "s"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontroller = "pid"\n[grid]\n'
+                    '"trajectory.s1" = [0.9, 1.2]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n')
+    sweep = load_sweep(path)
+    records = run_sweep(sweep, tmp_path / "out", workers=1)
+    write_cells_csv(sweep, records, tmp_path / "out")
+    write_sweep_figures(sweep, records, tmp_path / "out")
+    page = Collect()
+    page.feed(write_report(tmp_path / "out", tmp_path / "sweep.html").read_text())
+    assert page.tables >= 1 and "max_e_d_mm" in page.cells and len(page.images) == 3
+    with pytest.raises(OutputError, match="not a loadersim output folder"):
+        write_report(Path(tmp_path / "nothing"))
