@@ -52,7 +52,11 @@ def _fmt(value, spec: str) -> str:
 def _figures(folder: Path) -> str:
     """Every figure of the folder, embedded: PNG as base64, SVG inline."""
     parts = []
-    for path in sorted(p for p in folder.iterdir() if p.suffix in FIGURE_SUFFIXES):
+    from loadersim.outputs import FIGURE_STEMS
+
+    order = {stem: i for i, stem in enumerate(FIGURE_STEMS)}  # a run's figures in their reading order
+    for path in sorted((p for p in folder.iterdir() if p.suffix in FIGURE_SUFFIXES),
+                       key=lambda p: (order.get(p.stem, len(order)), p.name)):
         if path.suffix == ".png":
             data = base64.b64encode(path.read_bytes()).decode()
             body = f'<img alt="{html.escape(path.name)}" src="data:image/png;base64,{data}">'
