@@ -167,6 +167,14 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_fmu(args: argparse.Namespace) -> int:
+    from loadersim.fmu import export_fmu
+
+    path = export_fmu(args.scenario, args.out)
+    print(f"wrote {path} (FMI 2.0 co-simulation; the target needs Python with loadersim installed)")
+    return 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from loadersim.outputs import default_folder
     from loadersim.sweep import load_sweep, run_sweep
@@ -285,6 +293,10 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("folder", help="an output folder (it holds a manifest.json)")
     report.add_argument("--out", default=None, help="the HTML file (default <folder>/report.html)")
     report.set_defaults(func=_report)
+    fmu = sub.add_parser("export-fmu", parents=[common], help="the scenario's plant as an FMI 2.0 co-simulation FMU")
+    fmu.add_argument("scenario", nargs="?", default="group2", help="bundled name or scenario file (default group2)")
+    fmu.add_argument("--out", default="loader.fmu", help="the FMU file (default loader.fmu)")
+    fmu.set_defaults(func=_export_fmu)
     replay = sub.add_parser("replay", help="open a saved .rrd recording in the Rerun viewer")
     replay.add_argument("file", help=".rrd file written by loadersim run")
     replay.add_argument("--web", action="store_true",

@@ -46,7 +46,7 @@ import numpy as np
 from loadersim import __version__
 from loadersim import controllers as registry
 from loadersim.exceptions import ScenarioError, brief
-from loadersim.files import write_atomic
+from loadersim.files import dump_toml, write_atomic
 from loadersim.outputs import sha256, write_manifest
 from loadersim.paths import default_model_path, models_dir
 from loadersim.scenario import read_toml, resolve_scenario_path, scenario_from_table, set_dotted, with_includes
@@ -182,26 +182,11 @@ def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
             table[section][pin] = [float(v) + float(rng.normal(0.0, sigma)) for v in table[section][pin]]
     folder.mkdir(parents=True, exist_ok=True)
     toml_path = folder / f"pins_{seed}.toml"
-    toml_path.write_text(_toml(table))
+    toml_path.write_text(dump_toml(table))
     model = folder / f"pins_{seed}.xml"
     if not model.is_file():
         write_atomic(model, generate(toml_path))
     return model
-
-
-def _toml(table: dict, prefix: str = "") -> str:
-    """A minimal TOML writer for the machine table (tables of numbers, strings and lists)."""
-    lines, tables = [], []
-    for key, value in table.items():
-        if isinstance(value, dict):
-            tables.append((key, value))
-        else:
-            lines.append(f"{json.dumps(key) if '.' in key else key} = {json.dumps(value)}")
-    for key, value in tables:
-        name = f"{prefix}.{key}" if prefix else key
-        lines.append(f"\n[{name}]")
-        lines.append(_toml(value, name))
-    return "\n".join(lines)
 
 
 def sample_cells(mc: MonteCarlo, out: Path) -> list[Cell]:

@@ -1,0 +1,76 @@
+"""The plant as an FMU: FMPy validates it and, fed a run's commands, it reproduces loadersim's own
+plant on the same commands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+pytest.importorskip("pythonfmu")
+
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from loadersim.fmu import INPUTS, OUTPUTS, export_fmu  # noqa: E402
+from loadersim.plant import Plant  # noqa: E402
+from loadersim.scenario import load_scenario  # noqa: E402
+from loadersim.simulation import build_plant, run_controller  # noqa: E402
+
+
+def _zoh(u, period):
+    """An FMPy input table that holds each command over its period (a repeated time is a step)."""
+    rows = []
+    for k, command in enumerate(u):
+        rows += [(k * period, *command), ((k + 1) * period, *command)]
+    return np.array(rows, dtype=[("time", float)] + [(name, float) for name in INPUTS])
+
+
+def test_the_fmu_validates_and_reproduces_the_plant(tmp_path):
+    path = export_fmu("group2", tmp_path / "loader.fmu")
+    assert validate_fmu(str(path)) == []
+    description = fmpy.read_model_description(str(path))
+    assert [v.name for v in description.modelVariables] == [*INPUTS, *OUTPUTS]
+    assert description.defaultExperiment.stepSize == "0.05" or float(description.defaultExperiment.stepSize) == 0.05
+    u = run_controller(load_scenario("group2"), "pid").u
+    result = fmpy.simulate_fmu(str(path), input=_zoh(u, 0.05), stop_time=len(u) * 0.05, step_size=0.05,
+                               output=list(OUTPUTS))
+    plant = Plant()
+    m = plant.reset()
+    own = [np.r_[m.q, m.xi]]
+    for command in u:
+        m = plant.step(command)
+        own.append(np.r_[m.q, m.xi])
+    own = np.array(own)
+    fmu = np.column_stack([result[name] for name in OUTPUTS])
+    fmu[:, 5] = np.radians(fmu[:, 5])  # theta_P is in degrees, as in timeseries.csv
+    n = min(len(fmu), len(own))
+    assert n >= len(u)
+    assert np.abs(fmu[:n, :5] - own[:n, :5]).max() < 1e-6  # [m]
+    assert np.abs(fmu[:n, 5] - own[:n, 5]).max() < 1e-6  # [rad]
+
+
+def test_a_hydraulic_fmu_has_pressures_and_refuses_a_partial_step(tmp_path):
+    scenario_file = tmp_path / "h.toml"
+    scenario_file.write_text('include = ["' + str(load_scenario("group2").source) + '"]\nname = "h"\n'
+                             '[plant]\ndrives = "hydraulic"\n')
+    path = export_fmu(scenario_file, tmp_path / "h.fmu")
+    assert validate_fmu(str(path)) == []
+    names = [v.name for v in fmpy.read_model_description(str(path)).modelVariables]
+    assert {"p_lift_cap", "p_tilt_rod", "f_lift", "f_vehicle"} <= set(names)
+    lift = fmpy.simulate_fmu(str(path), stop_time=0.5, step_size=0.05, output=["p_lift_cap"])
+    expected = build_plant(load_scenario(scenario_file)).reset().drive_signals["p_lift_cap"]
+    assert lift["p_lift_cap"][-1] == pytest.approx(expected, rel=1e-3)  # holding the boom at rest
+    from fmpy.fmi2 import FMU2Slave
+
+    description = fmpy.read_model_description(str(path))
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=fmpy.extract(str(path)),
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName="h")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)  # two whole periods: fine
+    with pytest.raises(Exception):  # 30 ms is no whole number of 50 ms periods: the FMU refuses
+        slave.doStep(currentCommunicationPoint=0.1, communicationStepSize=0.03)
+    slave.terminate()
+    slave.freeInstance()
