@@ -42,8 +42,8 @@ def test_a_tiny_study_beats_a_bad_start_and_resumes(tmp_path):
     again = tune(tuning, tmp_path / "out", trials=7, workers=1)["pid"]
     assert again["trials"] == 7 and again["train"]["tuned"] <= first["train"]["tuned"]
     # the fragment is what a scenario includes
-    (tmp_path / "scenario.toml").write_text(f'include = ["out/tuned_pid.toml"]\n'
-                                            f'name = "with_tuned"\n[trajectory]\ns1 = 1.0\n')
+    (tmp_path / "scenario.toml").write_text('include = ["out/tuned_pid.toml"]\n'
+                                            'name = "with_tuned"\n[trajectory]\ns1 = 1.0\n')
     scenario = load_scenario(tmp_path / "scenario.toml")
     assert scenario.settings_for("pid").kp == pytest.approx(again["settings"]["kp"])
     assert "held-out tuned" in (tmp_path / "out" / "report.md").read_text()

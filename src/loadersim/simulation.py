@@ -81,8 +81,9 @@ def pile_of(trajectory: Trajectory) -> Pile:
     return Pile(trajectory.positions[1], math.radians(trajectory.settings.rho_deg))
 
 
-def nominal_kinematics(model_path) -> "Kinematics":
-    """The analytic kinematics of a model file (what a controller designed for it knows)."""
+def nominal_kinematics(model_path):
+    """The analytic kinematics (`Kinematics`) of a model file: what a controller designed for
+    that machine knows."""
     import mujoco
 
     from loadersim.geometry import Geometry
