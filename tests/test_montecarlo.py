@@ -66,3 +66,12 @@ def test_bad_monte_carlo_files_are_refused(tmp_path):
     with pytest.raises(ScenarioError, match="--samples must be"):
         path.write_text(MC)
         run_montecarlo(load_montecarlo(path), tmp_path / "x", samples=0)
+
+
+def test_a_study_without_pins_writes_into_a_new_folder_and_runs_on_dask(tmp_path):
+    pytest.importorskip("dask.distributed")
+    path = tmp_path / "mc.toml"
+    path.write_text(MC.replace("pin_mm = 1.0", "").replace("payload = [0.0, 130000.0]", "").replace("samples = 10", "samples = 3"))
+    results = run_montecarlo(load_montecarlo(path), tmp_path / "new" / "folder", workers=2, executor="dask")
+    assert [r.status for r in results["pid"]] == ["ok"] * 3
+

@@ -235,6 +235,7 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
             raise ScenarioError(f"--samples must be >= 1, got {samples}")
         mc = dataclasses.replace(mc, samples=samples)
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda message: None)
     cells = sample_cells(mc, out)
     write_manifest(out, kind="montecarlo", name=mc.name, description=mc.description, base=str(mc.base),
