@@ -51,3 +51,28 @@ def test_unreachable_trajectory_fails_before_running(tmp_path):
     assert proc.returncode != 0
     assert "segment 2→3 slope" in proc.stderr and "lift stroke min exceeded" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_the_study_commands_end_to_end(tmp_path, capsys):
+    from loadersim.cli import main
+    from loadersim.paths import scenarios_dir
+
+    base = scenarios_dir() / "group2.toml"
+    mc = tmp_path / "mc.toml"
+    mc.write_text(f'name = "mc"\nbase = "{base}"\ncontrollers = ["pid"]\nsamples = 2\n[perturbations]\n'
+                  "latency_steps = [0, 1]\n")
+    assert main(["montecarlo", str(mc), "--out", str(tmp_path / "mc"), "-q"]) == 0
+    assert (tmp_path / "mc" / "samples.csv").is_file() and (tmp_path / "mc" / "cdf.png").is_file()
+    tune = tmp_path / "tune.toml"
+    tune.write_text(f'name = "t"\nbase = "{base}"\ncontrollers = ["pid"]\ntrials = 2\n[parameters.pid]\n'
+                    'kp = { low = 1.0, high = 20.0, log = true }\n[train]\n"trajectory.s1" = [1.0]\n'
+                    '[test]\n"trajectory.s1" = [1.2]\n')
+    assert main(["tune", str(tune), "--out", str(tmp_path / "tune"), "--workers", "1", "-q"]) == 0
+    assert (tmp_path / "tune" / "tuned_pid.toml").is_file()
+    for folder in ("mc", "tune"):
+        assert main(["report", str(tmp_path / folder)]) == 0
+        assert (tmp_path / folder / "report.html").stat().st_size > 1000
+    assert main(["export-fmu", "group1", "--out", str(tmp_path / "g1.fmu")]) == 0
+    assert (tmp_path / "g1.fmu").stat().st_size > 1000
+    assert main(["report", str(tmp_path / "nothing")]) == 2  # not an output folder: a clear error
+    assert "not a loadersim output folder" in capsys.readouterr().err
