@@ -30,9 +30,10 @@ from loadersim.scenario import Scenario, load_scenario
 from loadersim.simulation import build_plant, build_trajectory, pile_of, run_steps
 
 UNBOUNDED_COMMAND = 1.0  # [m/s] the action bound where the scenario sets none
-END_RADIUS = 0.2
+END_RADIUS = 0.3
 """[m] the episode ends at position 5 only with the tip this close to it: a tip far off the
-path has its nearest path point at the end too (a random policy's)."""
+path has its nearest path point at the end too (a random policy's). The bundled controllers
+reach the end within 0.22 m of it (PID digging gravel; docs/metrics.md)."""
 PROGRESS_WEIGHT, ERROR_WEIGHT, EFFORT_WEIGHT, FINISH_BONUS = 10.0, 10.0, 0.01, 1.0
 
 
