@@ -50,8 +50,9 @@ def test_a_vector_env_of_two_steps():
     envs.close()
 
 
-def test_pid_driving_the_env_is_the_closed_loop_run():
-    env = gymnasium.make(ENV_ID, scenario="group2")
+@pytest.mark.parametrize("scenario", ["group2", "dig_gravel"])
+def test_pid_driving_the_env_is_the_closed_loop_run(scenario):
+    env = gymnasium.make(ENV_ID, scenario=scenario)
     u = env.unwrapped
     controller = build_controller(u.scenario, "pid", u.plant)
     controller.reset()
@@ -63,7 +64,7 @@ def test_pid_driving_the_env_is_the_closed_loop_run():
         tips.append(u.measurement.xi[:2].copy())
         done = terminated or truncated
     assert terminated
-    run = run_controller(load_scenario("group2"), "pid")
+    run = run_controller(load_scenario(scenario), "pid")
     # the env ends at position 5, the run settles one more second; the path up to there is the same
     np.testing.assert_allclose(np.array(tips[:-1]), run.xi[1:len(tips), :2], atol=1e-9)
     assert info["t"] == pytest.approx(run.metrics.time_to_position_5)
