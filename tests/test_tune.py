@@ -58,3 +58,14 @@ def test_bad_tune_files_are_refused(tmp_path):
         path.write_text(bad)
         with pytest.raises(ScenarioError, match=message):
             load_tuning(path)
+
+
+def test_trials_run_in_parallel_batches_through_the_executor(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TUNE)
+    result = tune(load_tuning(path), tmp_path / "out", trials=4, parallel_trials=2, workers=2)["pid"]
+    import optuna
+
+    study = optuna.load_study(study_name="tiny-pid", storage=f"sqlite:///{tmp_path / 'out' / 'study.db'}")
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert len(complete) == 4 and result["train"]["tuned"] == min(t.value for t in complete)

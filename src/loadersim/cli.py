@@ -124,7 +124,8 @@ def _tune(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_folder(tuning.name)
     say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
     results = tune(tuning, out, trials=args.trials, start=default_start(tuning), progress=say,
-                   workers=args.workers, executor=args.executor, scheduler=args.scheduler)
+                   parallel_trials=args.parallel_trials, workers=args.workers, executor=args.executor,
+                   scheduler=args.scheduler)
     print(report(tuning, results))
     print(f"written to {out}/: report.md, trials.csv, study.db, "
           + ", ".join(f"tuned_{c}.toml" for c in results) + ", cells/, manifest.json")
@@ -275,7 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("tune", help="tune TOML file, e.g. scenarios/tune_group2.toml")
     tune.add_argument("--trials", type=int, default=None, help="budget per controller (default: the file's)")
     tune.add_argument("--out", default=None, help="results folder (default runs/<name>-<time>/); reuse it to resume")
-    tune.add_argument("--workers", type=int, default=None, help="worker processes for a trial's cells")
+    tune.add_argument("--workers", type=int, default=None, help="worker processes for the trials' cells")
+    tune.add_argument("--parallel-trials", type=int, default=2,
+                      help="trials run at once, their cells together (default 2: one per core here)")
     tune.add_argument("--executor", choices=("local", "dask"), default="local")
     tune.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
     tune.set_defaults(func=_tune)

@@ -233,13 +233,30 @@ def _sampler(tuning: Tuning, optuna):
     return optuna.samplers.TPESampler(seed=tuning.seed)
 
 
+def _batch_sweep(tuning: Tuning, controller: str, overrides: list[dict[str, Any]]) -> Sweep:
+    """One sweep of several trials' training cells: a base per trial (its settings applied),
+    so the executor runs the cells of all of them in parallel."""
+    bases = []
+    for i, o in enumerate(overrides):
+        one = _with_settings(tuning.train, controller, o).bases[0]
+        bases.append(Base(f"trial-{i}", one.path, one.table))
+    axes = tuning.train.axes
+    if len(bases) > 1:
+        from loadersim.sweep import SCENARIO_AXIS, Axis
+
+        axes = (Axis(SCENARIO_AXIS, tuple(b.name for b in bases)), *axes)
+    return dataclasses.replace(tuning.train, controller=controller, bases=tuple(bases), axes=axes)
+
+
 def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, dict[str, float]] | None = None,
-         progress: Callable[[str], None] | None = None, **run) -> dict[str, dict]:
+         progress: Callable[[str], None] | None = None, parallel_trials: int = 1, **run) -> dict[str, dict]:
     """Tunes every controller with the same budget, then evaluates on the held-out cells.
 
     Args:
         trials: budget per controller (default: the file's); a resumed study runs only the rest.
         start: a first trial per controller ({controller: {label: value}}), e.g. the defaults.
+        parallel_trials: trials asked of the sampler at once; their cells run together through
+            the executor (more parallel work, a little less informed sampling).
         run: the sweep executor's arguments (workers, executor, scheduler).
     Returns:
         per controller: best values, tuned settings, and the objective of the defaults and of the
@@ -265,21 +282,25 @@ def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, 
         params = tuning.parameters[controller]
         study = optuna.create_study(study_name=f"{tuning.name}-{controller}", storage=storage, load_if_exists=True,
                                     direction="minimize", sampler=_sampler(tuning, optuna))
-        finished = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+        states = optuna.trial.TrialState
+        for stale in (t for t in study.trials if t.state == states.RUNNING):  # an interrupted batch
+            study.tell(stale.number, state=states.FAIL)
+        finished = [t for t in study.trials if t.state == states.COMPLETE]
         if not study.trials and start and controller in start:
             study.enqueue_trial(start[controller])
         remaining = budget - len(finished)
         say(f"{controller}: {len(finished)} trials stored, {max(remaining, 0)} to run")
-
-        def objective(trial) -> float:
-            values = {p.label: trial.suggest_float(p.label, p.low, p.high, log=p.log) for p in params}
-            overrides = settings_values(tuning, controller, values)
-            value, _ = evaluate(tuning, tuning.train, controller, overrides, out / "cells" / controller, **run)
-            say(f"  {controller} trial {trial.number}: {values} -> {value * 1e3:.1f} mm")
-            return value
-
-        if remaining > 0:
-            study.optimize(objective, n_trials=remaining, catch=())
+        while remaining > 0:
+            batch = [study.ask() for _ in range(min(max(parallel_trials, 1), remaining))]
+            values = [{p.label: t.suggest_float(p.label, p.low, p.high, log=p.log) for p in params} for t in batch]
+            grid = _batch_sweep(tuning, controller, [settings_values(tuning, controller, v) for v in values])
+            records = run_sweep(grid, out / "cells" / controller, **run)
+            for i, (trial, v) in enumerate(zip(batch, values)):
+                mine = [r for r in records if len(batch) == 1 or r.values.get("scenario") == f"trial-{i}"]
+                value = score(mine, tuning)
+                study.tell(trial, value)
+                say(f"  {controller} trial {trial.number}: {v} -> {value * 1e3:.1f} mm")
+            remaining -= len(batch)
         best = study.best_trial
         tuned = settings_values(tuning, controller, best.params)
         default_train, _ = evaluate(tuning, tuning.train, controller, {}, out / "cells" / controller, **run)
