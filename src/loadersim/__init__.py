@@ -10,7 +10,7 @@ The Python API (units: SI, angles in radians unless a name ends in `_deg`; docs/
     saved = loadersim.load_run("runs/g2")        # {controller: SavedRun} back from disk
 """
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 _API = {
     "load_scenario": "loadersim.scenario",
