@@ -21,6 +21,26 @@ def kin(plant):
     return plant.kinematics
 
 
+def run_small_sweep(tmp_path, grid: str, base: str = "group2", controller: str = "pid", name: str = "small"):
+    """Writes a sweep file over a bundled base, runs it into tmp_path/out with one worker, writes
+    cells.csv and the figures there: (sweep, records, rows of cells.csv as dicts)."""
+    import csv
+
+    from loadersim.paths import scenarios_dir
+    from loadersim.sweep import load_sweep, run_sweep
+    from loadersim.sweep_report import write_cells_csv, write_sweep_figures
+
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'name = "{name}"\nbase = "{scenarios_dir() / (base + ".toml")}"\n'
+                    f'controller = "{controller}"\n[grid]\n{grid}')
+    sweep = load_sweep(path)
+    records = run_sweep(sweep, tmp_path / "out", workers=1)
+    with open(write_cells_csv(sweep, records, tmp_path / "out"), newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    write_sweep_figures(sweep, records, tmp_path / "out")
+    return sweep, records, rows
+
+
 PAPER_GROUPS = ("group1", "group2", "group3")
 PAPER_CONTROLLERS = ("nmpc", "pid", "smc")
 

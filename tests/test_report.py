@@ -60,17 +60,9 @@ def test_a_run_report_embeds_every_figure_and_the_paper_numbers(tmp_path):
 
 
 def test_a_sweep_report_holds_its_cells_and_a_bad_folder_is_refused(tmp_path):
-    from loadersim.sweep import load_sweep, run_sweep
-    from loadersim.sweep_report import write_cells_csv, write_sweep_figures
-    from loadersim.paths import scenarios_dir
+    from conftest import run_small_sweep
 
-    path = tmp_path / "s.toml"
-    path.write_text(f'name = "s"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontroller = "pid"\n[grid]\n'
-                    '"trajectory.s1" = [0.9, 1.2]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n')
-    sweep = load_sweep(path)
-    records = run_sweep(sweep, tmp_path / "out", workers=1)
-    write_cells_csv(sweep, records, tmp_path / "out")
-    write_sweep_figures(sweep, records, tmp_path / "out")
+    run_small_sweep(tmp_path, '"trajectory.s1" = [0.9, 1.2]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n')
     page = Collect()
     page.feed(write_report(tmp_path / "out", tmp_path / "sweep.html").read_text())
     assert page.tables >= 1 and "max_e_d_mm" in page.cells and len(page.images) == 3

@@ -172,26 +172,19 @@ def test_soil_settings_are_checked():
 
 
 def test_a_digging_sweep_reports_payload_energy_and_where_it_slipped(tmp_path):
-    import csv
+    from conftest import run_small_sweep
 
-    from loadersim.paths import scenarios_dir
-    from loadersim.sweep import load_sweep, run_sweep
-    from loadersim.sweep_report import DIGGING_COLUMNS, summary, write_cells_csv, write_sweep_figures
+    from loadersim.sweep_report import DIGGING_COLUMNS, summary
 
-    path = tmp_path / "dig.toml"
-    path.write_text(f'name = "dig"\nbase = "{scenarios_dir() / "dig_gravel.toml"}"\ncontroller = "pid"\n[grid]\n'
-                    '"trajectory.s1" = [0.6, 1.3]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n')
-    sweep = load_sweep(path)
-    records = run_sweep(sweep, tmp_path / "out", workers=1)
-    rows = list(csv.DictReader(open(write_cells_csv(sweep, records, tmp_path / "out"))))
+    sweep, records, rows = run_small_sweep(
+        tmp_path, '"trajectory.s1" = [0.6, 1.3]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n', base="dig_gravel")
     assert all(c in rows[0] for c in DIGGING_COLUMNS)
     deep = [r for r in rows if r["s1"] == "1.3"]
     shallow = [r for r in rows if r["s1"] == "0.6"]
     assert all(float(r["peak_soil_force_kN"]) > float(s["peak_soil_force_kN"]) for r, s in zip(deep, shallow))
     assert all(r["slip_near_positions"] for r in deep)  # 1.1 m deep: more than traction can push
     assert "energy per tonne" in summary(sweep, records)
-    names = [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")]
-    assert "energy_per_tonne.png" in names
+    assert (tmp_path / "out" / "energy_per_tonne.png").is_file()
 
 
 def test_a_plant_reused_without_soil_carries_no_load_from_the_dig():

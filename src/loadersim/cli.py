@@ -71,6 +71,15 @@ def _figure_options(args: argparse.Namespace):
     return FigureOptions(format=args.format, dpi=args.dpi)
 
 
+def _add_study_options(parser: argparse.ArgumentParser, workers: str) -> None:
+    """--out, --workers, --executor, --scheduler: what sweep, tune and montecarlo share."""
+    parser.add_argument("--out", default=None, help="results folder (default runs/<name>-<time>/); reuse it to resume")
+    parser.add_argument("--workers", type=int, default=None, help=f"worker processes ({workers})")
+    parser.add_argument("--executor", choices=("local", "dask"), default="local",
+                        help="local processes, or Dask (a private LocalCluster on 127.0.0.1 unless --scheduler)")
+    parser.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
+
+
 def _add_figure_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", choices=("png", "svg", "pdf"), default="png", help="figure file format")
     parser.add_argument("--dpi", type=int, default=100, help="figure resolution [dots per inch] (default 100)")
@@ -122,8 +131,7 @@ def _tune(args: argparse.Namespace) -> int:
 
     tuning = load_tuning(args.tune)
     out = Path(args.out) if args.out else default_folder(tuning.name)
-    say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
-    results = tune(tuning, out, trials=args.trials, start=default_start(tuning), progress=say,
+    results = tune(tuning, out, trials=args.trials, start=default_start(tuning), progress=_say(args),
                    parallel_trials=args.parallel_trials, workers=args.workers, executor=args.executor,
                    scheduler=args.scheduler)
     print(report(tuning, results))
@@ -133,31 +141,17 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    from loadersim.montecarlo import (load_montecarlo, robustness, run_montecarlo, samples_csv, summary,
-                                      write_figures)
+    from loadersim.montecarlo import load_montecarlo, run_montecarlo, write_outputs
     from loadersim.outputs import default_folder
 
-    mc = load_montecarlo(args.montecarlo)
+    mc = load_montecarlo(args.montecarlo).with_samples(args.samples)
     out = Path(args.out) if args.out else default_folder(mc.name)
-    say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
-    results = run_montecarlo(mc, out, samples=args.samples, workers=args.workers, executor=args.executor,
-                             scheduler=args.scheduler, progress=say)
-    if args.samples:
-        import dataclasses
-
-        mc = dataclasses.replace(mc, samples=args.samples)
-    from loadersim.files import write_atomic
-
-    table = robustness(results)
-    text = summary(mc, table)
-    write_atomic(out / "samples.csv", samples_csv(mc, results))
-    write_atomic(out / "summary.md", text)
-    figures = write_figures(mc, results, out)
+    results = run_montecarlo(mc, out, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
+                             progress=_say(args))
+    table, text, written = write_outputs(mc, results, out)
     print(text)
-    print(f"written to {out}/: samples.csv, summary.md, " + ", ".join(p.name for p in figures)
-          + ", samples/, manifest.json")
-    failed = sum(r["failed"] for r in table.values())
-    return 1 if failed else 0
+    print(f"written to {out}/: " + ", ".join(p.name for p in written) + ", samples/, manifest.json")
+    return 1 if any(r["failed"] for r in table.values()) else 0
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -264,32 +258,22 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", parents=[common],
                            help="run a grid of scenarios (e.g. the paper's 44 trajectories)")
     sweep.add_argument("sweep", help="sweep TOML file, e.g. scenarios/sweep_table4.toml")
-    sweep.add_argument("--out", default=None, help="results folder (default runs/<sweep>-<time>/); reuse it to resume")
-    sweep.add_argument("--workers", type=int, default=None, help="worker processes (default: the cores, at most one per cell)")
-    sweep.add_argument("--executor", choices=("local", "dask"), default="local",
-                       help="local processes, or Dask (a private LocalCluster on 127.0.0.1 unless --scheduler)")
-    sweep.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
+    _add_study_options(sweep, "default: the cores, at most one per cell")
     _add_figure_options(sweep)
     sweep.set_defaults(func=_sweep)
     tune = sub.add_parser("tune", parents=[common],
                           help="tune controllers with equal budgets (Optuna), then test on held-out cells")
     tune.add_argument("tune", help="tune TOML file, e.g. scenarios/tune_group2.toml")
     tune.add_argument("--trials", type=int, default=None, help="budget per controller (default: the file's)")
-    tune.add_argument("--out", default=None, help="results folder (default runs/<name>-<time>/); reuse it to resume")
-    tune.add_argument("--workers", type=int, default=None, help="worker processes for the trials' cells")
+    _add_study_options(tune, "for the trials' cells; default: the cores")
     tune.add_argument("--parallel-trials", type=int, default=2,
                       help="trials run at once, their cells together (default 2: one per core here)")
-    tune.add_argument("--executor", choices=("local", "dask"), default="local")
-    tune.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
     tune.set_defaults(func=_tune)
     mc = sub.add_parser("montecarlo", parents=[common],
                         help="run each controller on N seeded perturbed worlds (robustness)")
     mc.add_argument("montecarlo", help="Monte Carlo TOML file, e.g. scenarios/montecarlo_group2.toml")
     mc.add_argument("--samples", type=int, default=None, help="samples per controller (default: the file's)")
-    mc.add_argument("--out", default=None, help="results folder (default runs/<name>-<time>/); reuse it to resume")
-    mc.add_argument("--workers", type=int, default=None, help="worker processes (default: the cores)")
-    mc.add_argument("--executor", choices=("local", "dask"), default="local")
-    mc.add_argument("--scheduler", default=None, help="Dask scheduler address, with --executor dask")
+    _add_study_options(mc, "default: the cores")
     mc.set_defaults(func=_montecarlo)
     report = sub.add_parser("report", parents=[common],
                             help="one self-contained HTML file for a run, sweep, tune or Monte Carlo folder")

@@ -201,8 +201,8 @@ class Geometry:
             d = w[name] - w[origin]
             return (float(d @ ex), 0.0 if name == axis_to else float(d @ ey))
 
-        beta_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, BETA_NUMERIC)
-        if beta_id < 0:
+        beta = model_numeric(model, BETA_NUMERIC)
+        if beta is None:
             raise ModelError(f"model has no custom numeric '{BETA_NUMERIC}' (β [rad])")
         pins = Pins(
             O2=_vec(w["O2"] - shift), A0=_vec(w["A0"] - shift), B0=_vec(w["B0"] - shift),
@@ -210,7 +210,7 @@ class Geometry:
             O5=local("O4", "O5", "O5"), B1=local("O4", "O5", "B1"),
             O6=local("O3", "P", "O6"), P=local("O3", "P", "P"),
             link_length=float(np.linalg.norm(w["O6"] - w["O5"])),
-            beta=float(model.numeric_data[model.numeric_adr[beta_id]]),
+            beta=beta,
         )
         branches = Branches(
             lift=side_of(w["A1"], w["A0"], w["O2"]), tilt=side_of(w["B1"], w["B0"], w["O4"]),
@@ -226,6 +226,14 @@ class Geometry:
             rocker=_hinge_range(model, data, ROCKER_JOINT, rocker_ref),
         )
         return cls(pins=pins, branches=branches, limits=limits)
+
+
+def model_numeric(model, name: str) -> float | None:
+    """The first value of a compiled model's custom numeric `name`, or None if it has none."""
+    import mujoco
+
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    return None if i < 0 else float(model.numeric_data[model.numeric_adr[i]])
 
 
 def side_of(point, start, end) -> int:

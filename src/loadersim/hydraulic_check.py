@@ -25,6 +25,8 @@ RAISE_END_MARGIN = 0.01  # [m] the raise ends this close to the lift's stroke en
 LEVELLING_GAIN = 3.0  # [m/s per rad] of tilt command holding the roll-back during the raise
 HOLD_DRIFT_LIMIT = 1e-3  # [m] the hydraulic plant at rest at home may move this much in 1 s
 RESOLVED_STEPS_PER_PERIOD = 20  # an oil-column mode needs this many physics steps per period
+KNOCK_FORCE, KNOCK_TIME = 2e4, 0.02  # the ring-down's knock on the rod: [N] for [s]
+RING_DOWN_TIME = 1.0  # [s] recorded after the knock: 5 periods of the 5 Hz lift column
 
 
 @dataclass
@@ -70,16 +72,11 @@ def _reflected_mass(plant: Plant, drive: int) -> float:
 
     m, d = plant.model, plant.data
     mujoco.mj_forward(m, d)
-    rows = []
-    j1, j2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    for i in plant._loops:
-        mujoco.mj_jacSite(m, d, j1, None, m.eq_obj1id[i])
-        mujoco.mj_jacSite(m, d, j2, None, m.eq_obj2id[i])
-        rows.append(j1 - j2)
+    loops = plant.loop_jacobian()
     fix = np.zeros((3, m.nv))
-    fix[[0, 1, 2], plant._drive_dofs] = 1.0
-    rhs = np.concatenate([np.zeros(3 * len(rows)), np.eye(3)[drive]])
-    v = np.linalg.lstsq(np.vstack([*rows, fix]), rhs, rcond=None)[0]
+    fix[[0, 1, 2], plant.drive_dofs] = 1.0
+    rhs = np.concatenate([np.zeros(len(loops)), np.eye(3)[drive]])
+    v = np.linalg.lstsq(np.vstack([loops, fix]), rhs, rcond=None)[0]
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)  # MuJoCo 4: mj_fullM(m, d, dst)
     return float(v @ full @ v)
@@ -88,11 +85,11 @@ def _reflected_mass(plant: Plant, drive: int) -> float:
 def _ring_down(plant: Plant, drive: int) -> float:
     """Oil-column frequency of one cylinder [Hz] from a knock at rest: the zero crossings."""
     knock = np.zeros(plant.model.nv)
-    knock[plant._drive_dofs[drive]] = 2e4  # [N] for 20 ms
+    knock[plant.drive_dofs[drive]] = KNOCK_FORCE
     plant.set_external_load(knock)
-    plant.sample(np.zeros(3), 0.02)
+    plant.sample(np.zeros(3), KNOCK_TIME)
     plant.set_external_load(np.zeros(plant.model.nv))
-    t, q = plant.sample(np.zeros(3), 1.0)
+    t, q = plant.sample(np.zeros(3), RING_DOWN_TIME)
     x = q[:, drive] - np.mean(q[len(q) // 2:, drive])
     up = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
     if len(up) < 3:

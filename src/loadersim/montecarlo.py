@@ -32,11 +32,11 @@ from __future__ import annotations
 
 import copy
 import csv
+import dataclasses
 import hashlib
 import io
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -49,8 +49,17 @@ from loadersim.exceptions import ScenarioError, brief
 from loadersim.files import dump_toml, write_atomic
 from loadersim.outputs import sha256, write_manifest
 from loadersim.paths import default_model_path, models_dir
-from loadersim.scenario import read_toml, resolve_scenario_path, scenario_from_table, set_dotted, with_includes
-from loadersim.sweep import Cell, CellRecord, ResultStore, Sweep, _run_dask, _run_local
+from loadersim.scenario import read_toml, scenario_from_table, set_dotted
+from loadersim.sweep import (
+    Cell,
+    CellRecord,
+    ResultStore,
+    Sweep,
+    check_executor,
+    load_base,
+    read_study,
+    run_cells,
+)
 
 MC_KEYS = ("name", "description", "base", "controllers", "samples", "seed", "perturbations")
 PERTURBATIONS = {  # name -> (the scenario key it sets, integer?)
@@ -76,28 +85,28 @@ class MonteCarlo:
     name: str
     base: Path
     base_table: dict
+    nominal: Any  # the base as a Scenario: the nominal value of a perturbed setting
     controllers: tuple[str, ...]
     samples: int
     seed: int
     perturbations: dict[str, Any]
     description: str = ""
 
+    def with_samples(self, samples: int | None) -> "MonteCarlo":
+        """The study with another sample count (None: as it is); samples 0 … i−1 do not change."""
+        if samples is None:
+            return self
+        if samples < 1:
+            raise ScenarioError(f"--samples must be >= 1, got {samples}")
+        return dataclasses.replace(self, samples=samples)
+
 
 def load_montecarlo(path: str | Path) -> MonteCarlo:
     """Reads and validates a Monte Carlo file (module docstring)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"Monte Carlo file not found: {path}")
-    table = read_toml(path)
-    unknown = sorted(set(table) - set(MC_KEYS))
-    if unknown:
-        raise ScenarioError(f"{path}: unknown key(s) {unknown}; allowed: {list(MC_KEYS)}")
+    path, table = read_study(path, MC_KEYS, "Monte Carlo")
     if "base" not in table:
         raise ScenarioError(f"{path}: missing 'base' (the scenario every sample perturbs)")
-    beside = path.parent / table["base"]
-    base = resolve_scenario_path(beside if beside.is_file() else table["base"])
-    base_table = with_includes(read_toml(base), base)
-    scenario_from_table(base_table, base)  # a bad base fails once, here
+    base = load_base(path, table["base"])
     names = table.get("controllers", ["nmpc", "pid", "smc"])
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise ScenarioError(f"{path}: controllers must be a non-empty list of names")
@@ -124,7 +133,8 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
         elif not (_is_number(spec) or (isinstance(spec, list) and len(spec) == 2 and all(map(_is_number, spec))
                                        and spec[0] <= spec[1])):
             raise ScenarioError(f"{where}: give a σ (number) or [low, high], got {brief(spec)}")
-    return MonteCarlo(name=table.get("name", path.stem), base=base, base_table=base_table, controllers=tuple(names),
+    return MonteCarlo(name=table.get("name", path.stem), base=base.path, base_table=base.table,
+                      nominal=scenario_from_table(base.table, base.path), controllers=tuple(names),
                       samples=samples, seed=seed, perturbations=dict(perturbations),
                       description=table.get("description", ""))
 
@@ -158,10 +168,9 @@ def draw(mc: MonteCarlo, index: int) -> dict[str, Any]:
 
 def _nominal(mc: MonteCarlo, key: str) -> float:
     section, name = key.split(".")
-    scenario = scenario_from_table(mc.base_table, mc.base)
-    value = getattr(getattr(scenario, section), name)
+    value = getattr(getattr(mc.nominal, section), name)
     if value is None and section == "soil":
-        value = getattr(scenario.soil.resolved(), name)
+        value = getattr(mc.nominal.soil.resolved(), name)
     return float(value)
 
 
@@ -174,7 +183,7 @@ def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
     if mc.base_table.get("simulation", {}).get("model"):
         raise ScenarioError("pin_mm perturbs the reference machine's table; a base with its own "
                             "[simulation] model has none")
-    table = tomllib.loads(table_path.read_text())
+    table = read_toml(table_path)
     rng = np.random.default_rng(seed)
     sigma = float(mc.perturbations["pin_mm"]) / 1e3
     for section, pins in PINNED.items():
@@ -223,17 +232,8 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
                    executor: str = "local", scheduler: str | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, list[CellRecord]]:
     """Runs every sample × controller not already stored; returns the records per controller."""
-    import dataclasses
-    import os
-
-    if executor not in ("local", "dask"):
-        raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
-    if workers is not None and workers < 1:
-        raise ScenarioError(f"--workers must be >= 1, got {workers}")
-    if samples is not None:
-        if samples < 1:
-            raise ScenarioError(f"--samples must be >= 1, got {samples}")
-        mc = dataclasses.replace(mc, samples=samples)
+    check_executor(executor, workers)
+    mc = mc.with_samples(samples)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda message: None)
@@ -262,12 +262,7 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
                 say(f"  {controller} sample {record.values['sample']}: {record.status}: {record.error}")
 
         runner = Sweep(name=mc.name, bases=(), controller=controller, axes=())
-        n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
-        if todo:
-            if executor == "dask":
-                _run_dask(todo, runner, scheduler, n, on_done)
-            else:
-                _run_local(todo, runner, n, on_done)
+        run_cells(todo, runner, workers, executor, scheduler, on_done)
         results[controller] = [records[c.key] for c in cells]
     return results
 
@@ -340,6 +335,16 @@ def summary(mc: MonteCarlo, table: dict[str, dict[str, Any]]) -> str:
                      f"{r['constraint_violations']} | {r['samples_with_stop_hits']} | {r['samples_at_relief']} | "
                      f"{r['samples_slipping']} |")
     return "\n".join(lines) + "\n"
+
+
+def write_outputs(mc: MonteCarlo, results: dict[str, list[CellRecord]], out: Path) -> tuple[dict, str, list[Path]]:
+    """samples.csv, summary.md, cdf.png and box.png into `out`: (robustness table, summary text,
+    the files written)."""
+    table = robustness(results)
+    text = summary(mc, table)
+    written = [write_atomic(Path(out) / "samples.csv", samples_csv(mc, results)),
+               write_atomic(Path(out) / "summary.md", text)]
+    return table, text, written + write_figures(mc, results, out)
 
 
 def write_figures(mc: MonteCarlo, results: dict[str, list[CellRecord]], folder: Path) -> list[Path]:

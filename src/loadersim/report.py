@@ -106,25 +106,34 @@ def _markdown_tables(text: str) -> str:
     return "".join(out)
 
 
-RUN_ROWS = (
+def _block(metrics, block: str, key: str, spec: str, scale: float = 1.0) -> str:
+    """A value of a metrics dict (`hydraulics`, `digging`, `solve_time_ms`), scaled, or "-"."""
+    value = (getattr(metrics, block) or {}).get(key)
+    return _fmt(None if value is None else value * scale, spec)
+
+
+def _paper(paper: dict, key: str, spec: str, scale: float = 1.0) -> str:
+    return _fmt(None if paper.get(key) is None else paper[key] * scale, spec)
+
+
+RUN_ROWS = (  # label, (metrics, the paper's numbers for that controller) -> cell
     ("status", lambda m, p: "complete" if m.completed else "INCOMPLETE"),
     ("completion [%]", lambda m, p: _fmt(100 * m.completion, ".1f")),
     ("time to position 5 [s]", lambda m, p: _fmt(m.time_to_position_5, ".2f")),
     ("lateness [s]", lambda m, p: _fmt(m.lateness, "+.2f")),
     ("max e_d [mm]", lambda m, p: _fmt(m.max_e_d * 1e3, ".1f")),
-    ("max e_d, the paper [mm]", lambda m, p: _fmt(p.get("max_e_d") and p["max_e_d"] * 1e3, ".1f")),
+    ("max e_d, the paper [mm]", lambda m, p: _paper(p, "max_e_d", ".1f", 1e3)),
     ("max e_theta [deg]", lambda m, p: _fmt(m.max_e_theta_deg, ".2f")),
-    ("max e_theta, the paper [deg]", lambda m, p: _fmt(p.get("max_e_theta_deg"), ".2f")),
+    ("max e_theta, the paper [deg]", lambda m, p: _paper(p, "max_e_theta_deg", ".2f")),
     ("RMS e_d [mm]", lambda m, p: _fmt(m.rms_e_d * 1e3, ".1f")),
     ("max |tip - xi_r(t)| [mm]", lambda m, p: _fmt(m.max_e_t * 1e3, ".0f")),
     ("constraint violations", lambda m, p: str(m.constraint_violation_count)),
-    ("solve time median [ms]", lambda m, p: _fmt((m.solve_time_ms or {}).get("median"), ".3f")),
-    ("peak lift pressure [MPa]", lambda m, p: _fmt((m.hydraulics or {}).get("peak_p_lift_cap_MPa"), ".1f")),
-    ("time pump saturated [%]", lambda m, p: _fmt((m.hydraulics or {}).get("share_pump_saturated", None)
-                                                 and 100 * m.hydraulics["share_pump_saturated"], ".1f")),
-    ("hydraulic energy [kJ]", lambda m, p: _fmt((m.hydraulics or {}).get("hydraulic_energy_kJ"), ".1f")),
-    ("payload [kg]", lambda m, p: _fmt((m.digging or {}).get("payload_kg"), ".0f")),
-    ("energy per tonne [kJ/t]", lambda m, p: _fmt((m.digging or {}).get("energy_per_tonne_kJ"), ".1f")),
+    ("solve time median [ms]", lambda m, p: _block(m, "solve_time_ms", "median", ".3f")),
+    ("peak lift pressure [MPa]", lambda m, p: _block(m, "hydraulics", "peak_p_lift_cap_MPa", ".1f")),
+    ("time pump saturated [%]", lambda m, p: _block(m, "hydraulics", "share_pump_saturated", ".1f", 100)),
+    ("hydraulic energy [kJ]", lambda m, p: _block(m, "hydraulics", "hydraulic_energy_kJ", ".1f")),
+    ("payload [kg]", lambda m, p: _block(m, "digging", "payload_kg", ".0f")),
+    ("energy per tonne [kJ/t]", lambda m, p: _block(m, "digging", "energy_per_tonne_kJ", ".1f")),
 )
 
 

@@ -155,15 +155,61 @@ def _axis_values(spec, where: str) -> tuple:
     return values
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Reads and validates a sweep file; see the module docstring."""
+def read_study(path: str | Path, keys: tuple[str, ...], kind: str) -> tuple[Path, dict]:
+    """A study file (sweep, tune, Monte Carlo) read strictly: (its path, its table).
+
+    Raises:
+        ScenarioError: no such file, not TOML, or a key not in `keys` (named with the allowed ones).
+    """
     path = Path(path)
     if not path.is_file():
-        raise ScenarioError(f"sweep file not found: {path}")
+        raise ScenarioError(f"{kind} file not found: {path}")
     table = read_toml(path)
-    unknown = sorted(set(table) - set(SWEEP_KEYS))
+    unknown = sorted(set(table) - set(keys))
     if unknown:
-        raise ScenarioError(f"{path}: unknown key(s) {unknown}; allowed: {list(SWEEP_KEYS)}")
+        raise ScenarioError(f"{path}: unknown key(s) {unknown}; allowed: {list(keys)}")
+    return path, table
+
+
+def load_base(study: Path, name: str) -> Base:
+    """A study's base scenario: a file beside the study (or absolute), else a bundled name; its
+    includes merged and the whole of it validated once, here (a typo would fail every cell)."""
+    beside = Path(name) if Path(name).is_absolute() else study.parent / name
+    path = resolve_scenario_path(beside if beside.is_file() else name)
+    table = with_includes(read_toml(path), path)
+    try:
+        scenario = scenario_from_table(table, path)
+    except LoaderSimError as exc:
+        raise ScenarioError(f"{study}: base scenario: {exc}") from exc
+    return Base(scenario.name, path, table)
+
+
+def build_axes(grid: Any, controller: str, bases: tuple[Base, ...], where: str) -> tuple[Axis, ...]:
+    """The axes of a `[grid]` table (with a `scenario` axis first for several bases), each key
+    and value checked against the settings it varies.
+
+    Args:
+        where: how messages name the table, e.g. "sweep.toml: [grid]".
+    """
+    if not isinstance(grid, dict) or not grid:
+        raise ScenarioError(f"{where} is empty: name at least one axis, e.g. \"trajectory.s1\"")
+    allowed = _allowed_axes(controller)
+    axes = [Axis(SCENARIO_AXIS, tuple(b.name for b in bases))] if len(bases) > 1 else []
+    for key, spec in grid.items():
+        if key not in allowed:
+            raise ScenarioError(f"{where} unknown axis {key!r}; allowed: {list(allowed)}")
+        values = _axis_values(spec, f"{where} {key!r}")
+        for value in values:  # a value of the wrong type would fail every cell it is in
+            coerce_setting(allowed[key], value, f"{where} {key!r}")
+        axes.append(Axis(key, values))
+    if math.prod(len(a.values) for a in axes) > MAX_CELLS:
+        raise ScenarioError(f"{where}: the grid has more than {MAX_CELLS} cells")
+    return tuple(axes)
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Reads and validates a sweep file; see the module docstring."""
+    path, table = read_study(path, SWEEP_KEYS, "sweep")
     for key in ("base", "grid"):
         if key not in table:
             raise ScenarioError(f"{path}: missing key '{key}'")
@@ -171,17 +217,7 @@ def load_sweep(path: str | Path) -> Sweep:
     if not names or not all(isinstance(n, str) for n in names) or len(set(names)) != len(names):
         raise ScenarioError(f"{path}: base must be a scenario file or bundled name, or a list of "
                             f"distinct ones, got {brief(table['base'])}")
-    bases = []
-    for name in names:
-        base = Path(name)
-        beside = base if base.is_absolute() else path.parent / base
-        base_path = resolve_scenario_path(beside if beside.is_file() else name)  # or bundled
-        base_table = with_includes(read_toml(base_path), base_path)
-        try:  # a typo in the base would fail every cell the same way: fail once, now
-            scenario = scenario_from_table(base_table, base_path)
-        except LoaderSimError as exc:
-            raise ScenarioError(f"{path}: base scenario: {exc}") from exc
-        bases.append(Base(scenario.name, base_path, base_table))
+    bases = tuple(load_base(path, name) for name in names)
     if len({b.name for b in bases}) != len(bases):
         raise ScenarioError(f"{path}: base scenarios need distinct names, got {[b.name for b in bases]}")
     skip_invalid = table.get("skip_invalid", False)
@@ -194,23 +230,9 @@ def load_sweep(path: str | Path) -> Sweep:
         controllers.controller_class(controller)
     except ControllerNotFound as exc:
         raise ScenarioError(f"{path}: controller: {exc}") from exc
-    grid = table["grid"]
-    if not isinstance(grid, dict) or not grid:
-        raise ScenarioError(f"{path}: [grid] is empty: name at least one axis, e.g. \"trajectory.s1\"")
-    allowed = _allowed_axes(controller)
-    axes = [Axis(SCENARIO_AXIS, tuple(b.name for b in bases))] if len(bases) > 1 else []
-    for key, spec in grid.items():
-        if key not in allowed:
-            raise ScenarioError(f"{path}: [grid] unknown axis {key!r}; allowed: {list(allowed)}")
-        where = f"{path}: [grid] {key!r}"
-        values = _axis_values(spec, where)
-        for value in values:  # a value of the wrong type would fail every cell it is in
-            coerce_setting(allowed[key], value, where)
-        axes.append(Axis(key, values))
-    if math.prod(len(a.values) for a in axes) > MAX_CELLS:
-        raise ScenarioError(f"{path}: the grid has more than {MAX_CELLS} cells")
-    return Sweep(name=table.get("name", path.stem), bases=tuple(bases), controller=controller,
-                 axes=tuple(axes), description=table.get("description", ""), skip_invalid=skip_invalid)
+    axes = build_axes(table["grid"], controller, bases, f"{path}: [grid]")
+    return Sweep(name=table.get("name", path.stem), bases=bases, controller=controller,
+                 axes=axes, description=table.get("description", ""), skip_invalid=skip_invalid)
 
 
 def _model_digest(table: dict, base_path: Path) -> str:
@@ -455,10 +477,7 @@ def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: in
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str = "local",
               scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> list[CellRecord]:
     """Runs every cell not already in the store; returns all records in grid order."""
-    if executor not in ("local", "dask"):
-        raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
-    if workers is not None and workers < 1:  # before anything is written
-        raise ScenarioError(f"--workers must be >= 1, got {workers}")
+    check_executor(executor, workers)  # before anything is written
     all_cells = cells(sweep)
     store = ResultStore(out)
     write_manifest(out, kind="sweep", name=sweep.name, description=sweep.description,
@@ -492,10 +511,26 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
         say(f"[{done['n']:3d}/{len(todo)}] {vals}: {record.status}  "
             f"({elapsed:.0f} s elapsed, ~{eta:.0f} s left)")
 
-    n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))  # never more than cells
-    if todo:
-        if executor == "dask":
-            _run_dask(todo, sweep, scheduler, n_workers, on_done)
-        else:
-            _run_local(todo, sweep, n_workers, on_done)
+    run_cells(todo, sweep, workers, executor, scheduler, on_done)
     return [records[c.key] for c in all_cells]
+
+
+def check_executor(executor: str, workers: int | None) -> None:
+    """Refuses an unknown executor or a worker count below 1 (ScenarioError)."""
+    if executor not in ("local", "dask"):
+        raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
+    if workers is not None and workers < 1:
+        raise ScenarioError(f"--workers must be >= 1, got {workers}")
+
+
+def run_cells(todo: list[Cell], sweep: Sweep, workers: int | None, executor: str, scheduler: str | None,
+              on_done: Callable[[CellRecord], None]) -> None:
+    """Runs cells with `sweep.controller` on local processes or Dask, `on_done` for each record
+    (never more workers than cells; default: the cores)."""
+    if not todo:
+        return
+    n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+    if executor == "dask":
+        _run_dask(todo, sweep, scheduler, n_workers, on_done)
+    else:
+        _run_local(todo, sweep, n_workers, on_done)

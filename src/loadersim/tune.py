@@ -43,8 +43,8 @@ from loadersim import controllers as registry
 from loadersim.exceptions import ScenarioError, brief
 from loadersim.files import write_atomic
 from loadersim.outputs import write_manifest
-from loadersim.scenario import read_toml, set_dotted
-from loadersim.sweep import Base, CellRecord, Sweep, load_sweep, run_sweep
+from loadersim.scenario import set_dotted
+from loadersim.sweep import Base, CellRecord, Sweep, build_axes, load_base, read_study, run_sweep
 
 TUNE_KEYS = ("name", "description", "base", "controllers", "trials", "sampler", "seed", "objective",
              "incomplete_penalty", "lateness_weight", "parameters", "train", "test")
@@ -115,13 +115,7 @@ def _parameter(controller: str, label: str, spec: Any, where: str) -> Parameter:
 
 def load_tuning(path: str | Path) -> Tuning:
     """Reads and validates a tune file (module docstring); the grids are checked as sweeps."""
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"tune file not found: {path}")
-    table = read_toml(path)
-    unknown = sorted(set(table) - set(TUNE_KEYS))
-    if unknown:
-        raise ScenarioError(f"{path}: unknown key(s) {unknown}; allowed: {list(TUNE_KEYS)}")
+    path, table = read_study(path, TUNE_KEYS, "tune")
     for key in ("base", "controllers", "parameters", "train", "test"):
         if key not in table:
             raise ScenarioError(f"{path}: missing {key!r}")
@@ -157,34 +151,14 @@ def load_tuning(path: str | Path) -> Tuning:
     if not isinstance(lateness_weight, (int, float)) or isinstance(lateness_weight, bool) \
             or not 0 <= lateness_weight < math.inf:
         raise ScenarioError(f"{path}: lateness_weight must be a number >= 0 [m/s], got {brief(lateness_weight)}")
-    base = Path(table["base"])
-    base = base if base.is_absolute() or not (path.parent / base).is_file() else path.parent / base
-    grids = {}
-    for part in ("train", "test"):  # validated by the sweep loader, as a sweep file would be
-        grids[part] = load_sweep_text(path, part, str(base), names[0], table[part])
-    return Tuning(name=table.get("name", path.stem), base=base, controllers=tuple(names), parameters=params,
+    base = load_base(path, table["base"])
+    grids = {part: Sweep(name=part, bases=(base,), controller=names[0],
+                         axes=build_axes(table[part], names[0], (base,), f"{path}: [{part}]"))
+             for part in ("train", "test")}  # checked as a sweep's [grid] is
+    return Tuning(name=table.get("name", path.stem), base=base.path, controllers=tuple(names), parameters=params,
                   trials=trials, sampler=sampler, seed=seed, objective=objective, incomplete_penalty=float(penalty),
                   train=grids["train"], test=grids["test"], description=table.get("description", ""),
                   lateness_weight=float(lateness_weight))
-
-
-def load_sweep_text(path: Path, part: str, base: str, controller: str, grid: Any) -> Sweep:
-    """A tune file's grid as a Sweep (through `load_sweep`, so it is checked the same way)."""
-    import json
-    import tempfile
-
-    if not isinstance(grid, dict) or not grid:
-        raise ScenarioError(f"{path}: [{part}] must be a grid of at least one axis, e.g. \"trajectory.s1\" = [...]")
-    lines = [f"name = {json.dumps(part)}", f"base = {json.dumps(str(Path(base).resolve()) if Path(base).is_file() else base)}",
-             f"controller = {json.dumps(controller)}", "[grid]"]
-    lines += [f"{json.dumps(k)} = {json.dumps(v)}" for k, v in grid.items()]
-    with tempfile.TemporaryDirectory() as tmp:
-        file = Path(tmp) / f"{part}.toml"
-        file.write_text("\n".join(lines) + "\n")
-        try:
-            return load_sweep(file)
-        except ScenarioError as exc:
-            raise ScenarioError(f"{path}: [{part}]: {str(exc).split(': ', 1)[-1]}") from exc
 
 
 def settings_values(tuning: Tuning, controller: str, values: dict[str, float]) -> dict[str, Any]:

@@ -25,7 +25,7 @@ import gymnasium
 import numpy as np
 
 from loadersim.interface import Reference
-from loadersim.metrics import reached_end
+from loadersim.metrics import path_errors, reached_end
 from loadersim.scenario import Scenario, load_scenario
 from loadersim.simulation import build_plant, build_trajectory, pile_of, run_steps
 
@@ -34,7 +34,10 @@ END_RADIUS = 0.3
 """[m] the episode ends at position 5 only with the tip this close to it: a tip far off the
 path has its nearest path point at the end too (a random policy's). The bundled controllers
 reach the end within 0.22 m of it (PID digging gravel; docs/metrics.md)."""
-PROGRESS_WEIGHT, ERROR_WEIGHT, EFFORT_WEIGHT, FINISH_BONUS = 10.0, 10.0, 0.01, 1.0
+PROGRESS_WEIGHT = 10.0  # reward per whole path gained [1]
+ERROR_WEIGHT = 10.0  # penalty per metre of e_d, each step [1/m]
+EFFORT_WEIGHT = 0.01  # penalty per (m/s)² of command change, each step [s²/m²]
+FINISH_BONUS = 1.0  # at position 5 [1]
 
 
 class LoaderDigEnv(gymnasium.Env):
@@ -88,25 +91,17 @@ class LoaderDigEnv(gymnasium.Env):
             parts.append([m.drive_signals["payload"] / 1e3])
         return np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
 
-    def _errors(self, xi) -> tuple[float, float]:
-        arc = self.trajectory.nearest_arc(xi[:2])
-        target = self.trajectory.at_arc(arc)
-        return float(math.hypot(*(xi[:2] - target[:2]))), float(xi[2] - target[2])
+    def _errors(self, xi) -> tuple[float, float, float]:
+        """(e_d [m], e_θ [rad], progress [-]) of a tip pose, as the metrics measure them."""
+        e_d, e_th, arc = path_errors(self.trajectory, np.asarray(xi)[None, :])
+        return float(e_d[0]), float(e_th[0]), float(arc[0]) / self.trajectory.length
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if seed is not None:
-            self.plant._rng = np.random.default_rng(seed)
-        self.plant.reset()
-        if seed is not None:  # reset re-seeds the noise from the settings: the episode's seed wins
-            self.plant._rng = np.random.default_rng(seed)
-            self.measurement = self.plant.measure()
-        else:
-            self.measurement = self.plant.measure()
+        self.measurement = self.plant.reset(noise_seed=seed)  # the episode's seed seeds the noise too
         self.previous = np.zeros(3)
         self.steps = 0
-        self._last_progress = self._progress(self.plant.true_measurement.xi)
-        e_d, e_th = self._errors(self.plant.true_measurement.xi)
+        e_d, e_th, self._last_progress = self._errors(self.plant.true_measurement.xi)
         return self._observation(), {"e_d": e_d, "e_theta": e_th, "progress": self._last_progress, "t": 0.0}
 
     def step(self, action):
@@ -116,8 +111,7 @@ class LoaderDigEnv(gymnasium.Env):
         self.measurement = self.plant.step(u)
         true = self.plant.true_measurement
         self.steps += 1
-        progress = self._progress(true.xi)
-        e_d, e_th = self._errors(true.xi)
+        e_d, e_th, progress = self._errors(true.xi)
         done = (reached_end(self.trajectory, true.xi)
                 and math.hypot(*(true.xi[:2] - self.trajectory.positions[5])) <= END_RADIUS)
         reward = (PROGRESS_WEIGHT * (progress - self._last_progress) - ERROR_WEIGHT * e_d

@@ -86,7 +86,8 @@ class Plant:
         bucket_jid = name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)
         self._bucket_sign = -float(np.sign(m.jnt_axis[bucket_jid][1]))
         self._bucket_body = int(m.jnt_bodyid[bucket_jid])
-        self._drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
+        self.drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
+        """The vehicle, lift and tilt joints' dof addresses."""
         self.settings = settings or PlantSettings()
         self._external = np.zeros(m.nv)
         self.digging: Digging | None = None
@@ -99,7 +100,6 @@ class Plant:
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
             self.drives = level(m, self.data, self._plant_machine(), self.settings)
         self._noise_sigma = np.array(self.settings.measurement_noise)
-        self._rng = np.random.default_rng(self.settings.noise_seed)
         self.true_measurement: Measurement | None = None  # the last measurement without noise
         self.reset()
 
@@ -169,7 +169,7 @@ class Plant:
         physics step: times (n,) [s] and q (n, 3) [m] (for ring-downs; lag and hydraulic drives)."""
         if self.drives is None:
             raise SettingsError("sampling every physics step needs the lag or hydraulic drives")
-        self.drives.begin_period(np.asarray(command, dtype=float))
+        self.drives.begin_period(np.asarray(command, dtype=float), self.payload)
         t, q = [], []
         for _ in range(int(round(duration / self.timestep))):
             self.drives.physics_step()
@@ -178,6 +178,18 @@ class Plant:
         self._check_warnings()
         mujoco.mj_forward(self.model, self.data)
         return np.array(t), np.array(q)
+
+    def loop_jacobian(self) -> np.ndarray:
+        """J_c (3·n_loops, nv): how joint velocities open each loop closure (the site
+        Jacobian of one pin minus the other's), at the current pose (after a forward pass)."""
+        m, d = self.model, self.data
+        j1, j2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        rows = []
+        for i in self._loops:
+            mujoco.mj_jacSite(m, d, j1, None, m.eq_obj1id[i])
+            mujoco.mj_jacSite(m, d, j2, None, m.eq_obj2id[i])
+            rows.append(j1 - j2)
+        return np.vstack(rows)
 
     def static_drive_forces(self) -> np.ndarray:
         """Forces the vehicle, lift and tilt drives must exert [N] (+ extending) to hold the
@@ -195,15 +207,9 @@ class Plant:
         for body in np.flatnonzero(np.any(d.xfrc_applied[:, :3] != 0, axis=1)):
             mujoco.mj_jacBodyCom(m, d, jac, None, int(body))
             load -= jac.T @ d.xfrc_applied[body, :3]
-        rows = []
-        j1, j2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        for i in self._loops:
-            mujoco.mj_jacSite(m, d, j1, None, m.eq_obj1id[i])
-            mujoco.mj_jacSite(m, d, j2, None, m.eq_obj2id[i])
-            rows.append(j1 - j2)
         select = np.zeros((m.nv, 3))
-        select[self._drive_dofs, [0, 1, 2]] = 1.0
-        a = np.hstack([np.vstack(rows).T, select])
+        select[self.drive_dofs, [0, 1, 2]] = 1.0
+        a = np.hstack([self.loop_jacobian().T, select])
         x = np.linalg.lstsq(a, load, rcond=None)[0]
         d.qvel[:] = saved_qvel
         mujoco.mj_forward(m, d)
@@ -221,8 +227,12 @@ class Plant:
         """Physics step [s]."""
         return float(self.model.opt.timestep)
 
-    def reset(self) -> Measurement:
-        """Puts the machine at rest in its `home` keyframe (the flat dig pose) at t = 0."""
+    def reset(self, noise_seed: int | None = None) -> Measurement:
+        """Puts the machine at rest in its `home` keyframe (the flat dig pose) at t = 0.
+
+        Args:
+            noise_seed: seeds the measurement noise for this run (default: the settings' seed).
+        """
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
         if self.digging is not None:
             self.digging.reset()
@@ -232,7 +242,7 @@ class Plant:
             self.drives.reset()
             self.drives.hold(self.static_drive_forces()[1:])  # the load is carried from t = 0
         self._latency = deque([np.zeros(3)] * self.settings.latency_steps)
-        self._rng = np.random.default_rng(self.settings.noise_seed)
+        self._rng = np.random.default_rng(self.settings.noise_seed if noise_seed is None else noise_seed)
         self._bucket_ref = float(self.data.qpos[self._bucket_qpos])
         self._th3_ref = float(self.kinematics.drive_points(self._q(), check=False)["th3"])
         return self.measure()
@@ -254,11 +264,9 @@ class Plant:
             self.data.qfrc_applied[:] = self._external
             mujoco.mj_step(self.model, self.data, self._nstep)
         else:
-            if self.drives is not None:
-                self.drives.begin_period(u)
-                if self.digging is not None:  # the wheels carry the payload and the soil's pull
-                    self.drives.traction.payload = self.settings.payload + self.digging.payload
-                    self.drives.traction.set_normal_force(self.digging.downward_force)
+            if self.drives is not None:  # the wheels carry the payload and the soil's pull
+                soil = self.digging.downward_force if self.digging is not None else 0.0
+                self.drives.begin_period(u, self.payload, soil)
             else:
                 self.data.ctrl[:3] = u
             for _ in range(self._nstep):
@@ -267,7 +275,7 @@ class Plant:
                 if self.drives is not None:
                     self.drives.physics_step()
                 else:
-                    self.data.qfrc_applied[:] = self._external + self._soil_load
+                    self.data.qfrc_applied[:] = self._loads  # external + soil, from _dig
                     mujoco.mj_step(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)  # site positions at the end of the period
         self._check_warnings()
@@ -282,11 +290,15 @@ class Plant:
             mujoco.mj_step(self.model, self.data, self._nstep)
         self._check_warnings()
 
+    @property
+    def payload(self) -> float:
+        """The load in the bucket [kg]: the settings' constant one plus what was dug."""
+        return self.settings.payload + (self.digging.payload if self.digging is not None else 0.0)
+
     def _set_payload(self) -> None:
         """The payload's weight at the bucket's centre of mass (its inertia is neglected)."""
-        dug = self.digging.payload if self.digging is not None else 0.0
-        self.data.xfrc_applied[self._bucket_body, 2] = -(self.settings.payload + dug) * GRAVITY
-        self._payload_applied = dug
+        self.data.xfrc_applied[self._bucket_body, 2] = -self.payload * GRAVITY
+        self._payload_applied = self.digging.payload if self.digging is not None else 0.0
 
     def _dig(self) -> None:
         """The pile's force at the cutting edge for the coming physics step, as joint forces
@@ -300,8 +312,8 @@ class Plant:
             force[0], force[2] = fx, fy
             point[:] = tip
             mujoco.mj_applyFT(m, d, force, torque, point, self._bucket_body, self._soil_load)
+        np.add(self._external, self._soil_load, out=self._loads)
         if self.drives is not None:
-            np.add(self._external, self._soil_load, out=self._loads)
             self.drives.external = self._loads
         if self.digging.payload != self._payload_applied:
             self._set_payload()

@@ -146,13 +146,13 @@ class Traction:
     def __init__(self, model, mu: float, payload: float):
         self.mu = mu
         self.machine_mass = float(model.body_subtreemass[0])  # [kg], everything on the wheels
-        self.payload = payload
         self.limit = 0.0
-        self.set_normal_force()
+        self.set_normal_force(payload)
 
-    def set_normal_force(self, soil_vertical: float = 0.0) -> None:
-        """Resets the force bound from the weight and a downward soil force [N]."""
-        normal = (self.machine_mass + self.payload) * GRAVITY + soil_vertical
+    def set_normal_force(self, payload: float, soil_vertical: float = 0.0) -> None:
+        """Resets the force bound from the weight with a payload [kg] and a downward soil
+        force [N]."""
+        normal = (self.machine_mass + payload) * GRAVITY + soil_vertical
         self.limit = self.mu * max(normal, 0.0)
 
     @staticmethod
@@ -203,10 +203,11 @@ class _Drives:
         self.q_pump = 0.0
         self.vehicle.reset(float(self.data.qpos[self.index.qpos[0]]))
 
-    def begin_period(self, u) -> None:
-        """A new control period: the command to hold [m/s], and the traction limit."""
+    def begin_period(self, u, payload: float, soil_vertical: float = 0.0) -> None:
+        """A new control period: the command to hold [m/s], and the traction limit from the
+        payload [kg] and the soil's downward force [N] the wheels carry now."""
         self.held = (float(u[0]), float(u[1]), float(u[2]))
-        self.traction.set_normal_force()
+        self.traction.set_normal_force(payload, soil_vertical)
 
     def _next_command(self):
         if self.delay_steps:

@@ -180,16 +180,12 @@ class HydraulicMachine:
         Raises:
             ModelError: the model does not carry the hydraulics (names the missing numerics).
         """
-        import mujoco
-
-        def read(name: str) -> float | None:
-            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
-            return None if i < 0 else float(model.numeric_data[model.numeric_adr[i]])
+        from loadersim.geometry import model_numeric
 
         wanted = [f"{NUMERIC_PREFIX}{f.name}" for f in fields(Hydraulics)]
         wanted += [f"{CYLINDER_PREFIX}{n}_{k}" for n in CYLINDERS
                    for k in CYLINDER_KEYS]
-        values = {name: read(name) for name in wanted}
+        values = {name: model_numeric(model, name) for name in wanted}
         missing = [n for n, v in values.items() if v is None]
         if missing:
             raise ModelError(f"the model carries no hydraulics for the 'lag' and 'hydraulic' drives: "

@@ -140,17 +140,15 @@ def tool_from_model(model) -> Tool:
     Raises:
         ModelError: the model does not carry them (names what is missing).
     """
-    import mujoco
-
     from loadersim.exceptions import ModelError
+    from loadersim.geometry import model_numeric
 
     values = {}
     for k in TOOL_KEYS:
-        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, f"{TOOL_PREFIX}{k}")
-        if i < 0:
+        values[k] = model_numeric(model, f"{TOOL_PREFIX}{k}")
+        if values[k] is None:
             raise ModelError(f"the model carries no bucket tool for [soil]: missing custom numeric "
                              f"'{TOOL_PREFIX}{k}' (a geometry table [bucket] with {', '.join(TOOL_KEYS)})")
-        values[k] = float(model.numeric_data[model.numeric_adr[i]])
     return Tool(width=values["width"], rake=math.radians(values["rake_deg"]), blade_length=values["blade_length"],
                 side_length=values["side_plate_length"], side_thickness=values["side_plate_thickness"],
                 edge_thickness=values["edge_thickness"], edge_angle=math.radians(values["edge_angle_deg"]))
