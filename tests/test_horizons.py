@@ -3,7 +3,9 @@
 The paper's move blocking holds the last free input to the end of the horizon, so a longer Np
 makes the prediction fly straight on where the path turns: Group 2's max e_d grows from 27 mm
 (Np 10) to 89 mm (Np 40) at Nc = 2. The default tail follows the path's feasible inputs after
-the free moves; these tests hold the measured improvement and the paper's formulation in place.
+the free moves; spreading the moves over the horizon (`move_span`) removes the rest of the
+growth where there are enough of them (Nc ≥ 5). These tests hold the measured improvements and
+the paper's formulation in place.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from __future__ import annotations
 import pytest
 
 from loadersim.controllers.nmpc import NMPCSettings
+from loadersim.controllers.nmpc_problem import ProblemShape
+from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
 from loadersim.simulation import run_controller
 
@@ -19,7 +23,7 @@ def _max_e_d(plant, **settings):
     scenario = load_scenario("group2")
     scenario = scenario.replace(controller_settings={"nmpc": NMPCSettings(**settings)})
     m = run_controller(scenario, "nmpc", plant).metrics
-    assert m.completed
+    assert m.completed and m.constraint_violation_count == 0
     return m.max_e_d
 
 
@@ -42,10 +46,40 @@ def test_a_longer_horizon_costs_far_less_with_the_default_tail(default_by_np):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the target 'a longer horizon never worse by more than 10 %' is not met: default formulation, "
-    "Group 2, Nc 2: max e_d 31.5 mm (Np 10), 37.3 (Np 20, +18 %), 38.0 (Np 40, +21 %). The rest "
-    "of the growth sits after position 3, where the path asks the vehicle to reverse (structural); "
-    "see docs/nmpc.md. strict: if this starts to pass, say why."))
+    "the target 'a longer horizon never worse by more than 10 %' is not met at Nc 2: default "
+    "formulation, Group 2: max e_d 31.5 mm (Np 10), 37.3 (Np 20, +18 %), 38.0 (Np 40, +21 %); "
+    "not noise (±4 % path-speed changes move each by at most 4 mm). Np 10 is the best of Np 8…44 (a plateau "
+    "of 34-41 mm from Np 12); the peak sits at position 3 / on the rise, where the path asks the "
+    "vehicle to stop and reverse. Tried and measured in docs/nmpc.md: spread moves, decaying or "
+    "rate-limited tails, clipped tails, discounting, contouring/lag split: none holds at both "
+    "Np 20 and 40 with two moves. strict: if this starts to pass, say why."))
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     for n_p in (20, 40):
         assert default_by_np[n_p] <= 1.1 * default_by_np[10]
+
+
+def test_moves_spread_over_the_horizon_keep_long_horizons_from_tracking_worse(plant):
+    # Nc 5, the moves spread over the first half of the horizon: measured 30.9 (Np 20) and 33.0 mm
+    # (Np 40) against 52.0 mm for Np 40 with consecutive moves; the bound adds 10 % to the measured
+    # values for solver round-off across platforms, well below the consecutive layout's 52 mm.
+    spread = {n_p: _max_e_d(plant, n_p=n_p, n_c=5, move_span=n_p // 2 - 1) for n_p in (20, 40)}
+    consecutive = _max_e_d(plant, n_p=40, n_c=5)
+    assert spread[20] <= 1.1 * 0.0309 and spread[40] <= 1.1 * 0.0330
+    assert spread[40] < 0.75 * consecutive
+
+
+def test_the_blend_spreads_moves_as_straight_lines_and_defaults_to_the_papers_blocking():
+    ramp = ProblemShape(n_p=6, n_c=2, period=0.05, knots=(0, 3)).blend
+    assert ramp[:, 1] == pytest.approx([0, 1 / 3, 2 / 3, 1, 1, 1])
+    assert ramp.sum(axis=1) == pytest.approx(1.0)
+    assert ProblemShape(n_p=6, n_c=2, period=0.05, knots=(0, 3)).gaps == (1, 3)
+    held = ProblemShape(n_p=4, n_c=2, period=0.05).blend  # moves at steps 0 and 1, then held
+    assert held.tolist() == [[1, 0], [0, 1], [0, 1], [0, 1]]
+    assert NMPCSettings(n_p=40, n_c=5, move_span=19).knots == (0, 5, 10, 14, 19)  # even, rounded
+
+
+@pytest.mark.parametrize("kwargs", [dict(n_p=10, n_c=2, move_span=10), dict(n_p=10, n_c=3, move_span=1),
+                                    dict(n_p=10, n_c=1, move_span=3), dict(n_p=10, n_c=2, move_span=2.5)])
+def test_a_move_span_outside_the_horizon_is_refused_with_the_valid_range(kwargs):
+    with pytest.raises(SettingsError, match="move_span needs n_c >= 2 and an integer from"):
+        NMPCSettings(**kwargs)

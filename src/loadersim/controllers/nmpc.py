@@ -78,6 +78,13 @@ class NMPCSettings:
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
             "held": the last move held to Np, the paper's move blocking, with which a longer
             horizon tracks worse (docs/nmpc.md).
+        move_span: the prediction step at which the last free move sits [steps]. None (default,
+            the paper's): Nc − 1, the moves at steps 0 … Nc−1. Larger (up to Np − 1, Nc ≥ 2)
+            spreads the Nc moves evenly over steps 0 … move_span with straight lines between
+            them (a first-order hold: a ramp at the rate limit is one move, not many); the rate
+            bound and the Δu cost then count per step along each ramp. With Nc ≥ 5 and
+            move_span ≈ Np/2 a longer horizon no longer tracks worse; with Nc 2 it does not
+            help (docs/nmpc.md).
     """
 
     n_p: int = 10
@@ -95,6 +102,7 @@ class NMPCSettings:
     pump_limit: str = "auto"
     disturbance: str = "none"
     disturbance_gain: float = 0.3
+    move_span: int | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -122,19 +130,30 @@ class NMPCSettings:
             raise SettingsError(f"NMPC disturbance {self.disturbance!r} unknown; choose one of {DISTURBANCES}")
         if not 0 < self.disturbance_gain <= 1:
             raise SettingsError(f"NMPC disturbance_gain must be in (0, 1], got {self.disturbance_gain}")
+        if self.move_span is not None and not (isinstance(self.move_span, int) and self.n_c >= 2
+                                               and self.n_c - 1 <= self.move_span <= self.n_p - 1):
+            raise SettingsError(f"NMPC move_span needs n_c >= 2 and an integer from n_c - 1 to n_p - 1 "
+                                f"(here {self.n_c - 1} to {self.n_p - 1}), or no move_span; got {self.move_span!r}")
         if not 0 <= self.progress_min <= 1 <= self.progress_max < float("inf"):
             raise SettingsError("NMPC needs 0 <= progress_min <= 1 <= progress_max < inf (multiples "
                                 f"of v_r), got {self.progress_min} and {self.progress_max}")
 
+    @property
+    def knots(self) -> tuple[int, ...]:
+        """The prediction steps of the Nc free moves: 0 … Nc−1, or spread evenly up to `move_span`."""
+        if self.move_span is None:
+            return tuple(range(self.n_c))
+        return tuple(round(i * self.move_span / (self.n_c - 1)) for i in range(self.n_c))
 
-def predicted_drive(q0, plan, schedule, period: float, tail=None) -> np.ndarray:
+
+def predicted_drive(q0, plan, blend, period: float, tail=None) -> np.ndarray:
     """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, …) predicts from q0
-    (Eq. 22, move `schedule[k]` plus `tail[k]` at step k, see `ProblemShape.schedule` and
-    `NMPC._tail`), shape (3, Np) [m]."""
-    schedule = np.asarray(schedule)
-    n_c = int(schedule.max()) + 1
+    (Eq. 22, the moves blended by `blend` (Np, Nc) plus `tail[k]` at step k, see
+    `ProblemShape.blend` and `NMPC._tail`), shape (3, Np) [m]."""
+    blend = np.asarray(blend)
+    n_c = blend.shape[1]
     u = np.asarray(plan)[:3 * n_c].reshape(n_c, 3)
-    steps = u[schedule] + (0.0 if tail is None else np.asarray(tail))
+    steps = blend @ u + (0.0 if tail is None else np.asarray(tail))
     return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
 
 
@@ -148,9 +167,11 @@ class NMPC(Controller):
     def __init__(self, settings: NMPCSettings, context):
         super().__init__(settings, context)
         s = settings
-        shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring")
+        shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
+                             knots=s.knots)
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v)
         self._bounds = context.constraints.arrays(context.period)
+        self._blend = shape.blend
         self._pump = self._pump_rows(s, context)
         self.backend = s.solver
         if s.solver == "ipopt":
@@ -206,13 +227,17 @@ class NMPC(Controller):
             return np.concatenate([np.tile(previous, shape.n_c), np.full(shape.n_v, v_ref), [0.0]])
         u = self._plan[:shape.n_u].reshape(shape.n_c, 3)
         v = self._plan[shape.n_u:shape.n_u + shape.n_v]
-        return np.concatenate([u[1:].ravel(), u[-1], v[1:], v[-1:], self._plan[-1:]])
+        if shape.knots == tuple(range(shape.n_c)):
+            return np.concatenate([u[1:].ravel(), u[-1], v[1:], v[-1:], self._plan[-1:]])
+        later = [min(k + 1, shape.n_p - 1) for k in shape.knots]  # each knot one step on
+        v_next = (self._blend @ v)[later] if shape.n_v else v
+        return np.concatenate([(self._blend @ u)[later].ravel(), v_next, self._plan[-1:]])
 
     def _feasible(self, z: np.ndarray, previous: np.ndarray, v_ref: float) -> bool:
         """Whether a QP answer is finite and inside every hard bound (within round-off)."""
         s = self.settings
         u = z[:self.problem.shape.n_u].reshape(s.n_c, 3)
-        du = np.diff(np.vstack([previous, u]), axis=0)
+        du = np.diff(np.vstack([previous, u]), axis=0) / np.asarray(self.problem.shape.gaps)[:, None]
         u_min, u_max, du_min, du_max = self._bounds
         lo, hi = self.problem.z_bounds(u_min, u_max, s.progress_min * v_ref, s.progress_max * v_ref)
         worst = max((lo - z).max(), (z - hi).max(), (du_min - du).max(), (du - du_max).max())
@@ -239,7 +264,8 @@ class NMPC(Controller):
         inputs = path_inputs(self.context.kinematics, trajectory, arcs, T, self.settings.q1, self._bounds)
         if inputs is None:
             return None
-        return inputs - inputs[list(self.problem.shape.move_starts)]
+        shape = self.problem.shape
+        return inputs - self._blend @ inputs[list(shape.knots)]
 
     def _expected_speeds(self, z0: np.ndarray, v_ref: float) -> np.ndarray:
         """Progress speed at each prediction step [m/s]: the warm start's in contouring, v_r
@@ -247,7 +273,7 @@ class NMPC(Controller):
         shape = self.problem.shape
         if not shape.contouring:
             return np.full(shape.n_p, v_ref)
-        return z0[shape.n_u:shape.n_u + shape.n_v][list(shape.schedule)]
+        return self._blend @ z0[shape.n_u:shape.n_u + shape.n_v]
 
     def _start_of_horizon(self, measurement, trajectory) -> float:
         """s_0 [m]: the nearest path point to the tip (Eqs. 25–26), or in contouring the
@@ -301,7 +327,7 @@ class NMPC(Controller):
         self.last_params = p
         shape = self.problem.shape
         predicted = self.context.kinematics.forward(
-            predicted_drive(measurement.q, z, shape.schedule, T,
+            predicted_drive(measurement.q, z, self._blend, T,
                             (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]]),
             check=False)[:2].T  # (Np, 2) [m]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),

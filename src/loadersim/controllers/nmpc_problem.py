@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from loadersim.exceptions import SettingsError
 from loadersim.kinematics import Kinematics
 from loadersim.trajectory import SEGMENT_NAMES
 
@@ -55,23 +56,41 @@ TABLE_COLUMNS = 5  # per segment in `Trajectory.segment_table`: a_i, ℓ_i, dx/d
 
 @dataclass(frozen=True)
 class ProblemShape:
-    """Horizons [steps], period T [s] and whether the path progress is a decision."""
+    """Horizons [steps], period T [s], whether the path progress is a decision, and where the
+    free moves sit in the horizon (`knots`)."""
 
     n_p: int
     n_c: int
     period: float
     contouring: bool = False
+    knots: tuple[int, ...] | None = None
+
+    def __post_init__(self) -> None:
+        knots = tuple(range(self.n_c)) if self.knots is None else tuple(int(k) for k in self.knots)
+        if len(knots) != self.n_c or knots[0] != 0 or any(b <= a for a, b in zip(knots, knots[1:])) \
+                or knots[-1] >= self.n_p:
+            raise SettingsError(f"NMPC knots must rise from 0 to below Np = {self.n_p}, one per move, got {knots}")
+        object.__setattr__(self, "knots", knots)
 
     @property
-    def schedule(self) -> tuple[int, ...]:
-        """The move applied at each prediction step: moves 0 … Nc−1 at steps 0 … Nc−1, the
-        last one to the end of the horizon (plus the tail, a parameter)."""
-        return tuple(min(k, self.n_c - 1) for k in range(self.n_p))
+    def gaps(self) -> tuple[int, ...]:
+        """Steps between consecutive knots, the first from the previous command (1)."""
+        return (1,) + tuple(b - a for a, b in zip(self.knots, self.knots[1:]))
 
     @property
-    def move_starts(self) -> tuple[int, ...]:
-        """The first step of the move applied at each prediction step."""
-        return self.schedule  # held blocking: move i starts at step i
+    def blend(self) -> np.ndarray:
+        """(Np, Nc): step k's input is Σ_i blend[k, i]·u_i — move i at knot i, straight lines
+        between knots (first-order hold), the last move held from its knot to Np (plus the tail,
+        a parameter). Knots 0 … Nc−1 give the paper's move blocking."""
+        out = np.zeros((self.n_p, self.n_c))
+        for k in range(self.n_p):
+            i = int(np.searchsorted(self.knots, k, side="right")) - 1
+            if i == self.n_c - 1:
+                out[k, i] = 1.0
+            else:
+                a = (k - self.knots[i]) / (self.knots[i + 1] - self.knots[i])
+                out[k, i], out[k, i + 1] = 1.0 - a, a
+        return out
 
     @property
     def n_u(self) -> int:
@@ -108,6 +127,12 @@ def parameter_slices(n_p: int) -> dict[str, slice]:
         out[name] = slice(start, start + size)
         start += size
     return out
+
+
+def _blended(moves, row):
+    """Σ_i row[i]·moves[i] over the nonzero coefficients (a coefficient 1 adds no product)."""
+    terms = [m if c == 1 else float(c) * m for m, c in zip(moves, row) if c != 0]
+    return sum(terms[1:], terms[0])
 
 
 def path_expr(s, xi0, table) -> ca.SX:
@@ -148,16 +173,21 @@ class NMPCProblem:
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
-        for k, i in enumerate(s.schedule):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k = move i
-            q = q + s.period * (u[i] + tail[:, k] + par["disturbance"])
-            arc = arc + s.period * (v[i] if s.contouring else par["v_ref"])  # Eqs. 25-26 if paper
+        blend = s.blend
+        for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k the moves blended
+            q = q + s.period * (_blended(u, blend[k]) + tail[:, k] + par["disturbance"])
+            v_k = _blended(v, blend[k]) if s.contouring else par["v_ref"]  # Eqs. 25-26 if paper
+            arc = arc + s.period * v_k
             target = path_expr(arc, par["xi0"], table)
             residuals.append(w1 * (kinematics.forward_expr(q) - target))  # Eq. 27, 1st term
             strokes += [q[1] + eps, q[1] - eps, q[2] + eps, q[2] - eps]
             if s.contouring:
-                progress.append(np.sqrt(q_v) * (v[i] - par["v_ref"]))
-        deltas = [u[0] - par["u_prev"]] + [u[i] - u[i - 1] for i in range(1, s.n_c)]  # Eq. 28
-        residuals += [w2 * d for d in deltas] + progress
+                progress.append(np.sqrt(q_v) * (v_k - par["v_ref"]))
+        # Eq. 28: the change per step, between knots spread over gap steps
+        deltas = [u[0] - par["u_prev"]] + [(u[i] - u[i - 1]) / s.gaps[i] if s.gaps[i] > 1 else u[i] - u[i - 1]
+                                          for i in range(1, s.n_c)]
+        # a ramp over g steps changes by d per step g times: g·‖d‖² (√g on the residual)
+        residuals += [(w2 * np.sqrt(g) if g > 1 else w2) * d for d, g in zip(deltas, s.gaps)] + progress
         residuals.append(ca.sqrt(q3) * eps)
         r = ca.vertcat(*residuals)
         pump = par["pump"]  # A/Q_P: lift +, lift −, tilt +, tilt −
