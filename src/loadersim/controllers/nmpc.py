@@ -221,7 +221,9 @@ class NMPC(Controller):
     def _shifted(self, previous: np.ndarray, v_ref: float = 0.0) -> np.ndarray:
         """The previous plan one step on: (u_1, …, u_{Nc−1}, u_{Nc−1}, [v likewise], ε);
         feasible for the rate bounds against the command just applied, since it was the
-        previous solution. The first plan holds `previous` and progresses at v_ref [m/s]."""
+        previous solution. With spread moves (`move_span`), each move becomes the previous
+        plan's input one step after its knot. The first plan holds `previous` and progresses at
+        v_ref [m/s]."""
         shape = self.problem.shape
         if self._plan is None:
             return np.concatenate([np.tile(previous, shape.n_c), np.full(shape.n_v, v_ref), [0.0]])
@@ -249,8 +251,8 @@ class NMPC(Controller):
         return bool(np.isfinite(z).all() and worst <= FEASIBILITY_TOLERANCE)
 
     def _tail(self, trajectory, s0: float, speeds: np.ndarray) -> np.ndarray | None:
-        """How each predicted step's input differs from its move's first step, (Np, 3) [m/s];
-        None for held inputs.
+        """How each predicted step's input differs from the blend of the moves at that step
+        (`ProblemShape.blend`), (Np, 3) [m/s]; None for held inputs.
 
         "feedforward": the inputs that follow the path as well as Eq. 19 allows along the
         expected progress s0 + T·Σ speeds (`feedforward.path_inputs`), so a move held to the

@@ -2,9 +2,10 @@
 
 Prediction model: the drive coordinates are the state, q_{k+1} = q_k + T·(u_k + d), ξ_k = Φk(q_k) —
 the paper's kinematic model discretised exactly (Eq. 22), d an estimated constant drive-rate
-disturbance (a parameter; zero unless the offset-free option estimates it). Moves u_0 … u_{Nc−1} are free; after the
-last one each step's input is that move plus a tail offset given as a parameter (zero: the
-paper's held input; see `NMPC._tail`).
+disturbance (a parameter; zero unless the offset-free option estimates it). Moves u_0 … u_{Nc−1} are free,
+at steps 0 … Nc−1 (the paper's) or spread over the horizon at `ProblemShape.knots` with straight
+lines between them; after the last one each step's input is that move plus a tail offset given
+as a parameter (zero: the paper's held input; see `NMPC._tail`).
 
 Reference: the path ξ(s) of arc length s, passed as data (`Trajectory.segment_table`) and
 evaluated symbolically, so one compiled function serves every trajectory. Where on the path the
@@ -20,7 +21,8 @@ k-th reference lies, s_k, depends on the tracking mode:
 Unknowns z = (u_0, …, u_{Nc−1}, [v_0, …, v_{Nc−1}], ε). Because q_k is affine in z, every
 constraint is linear in z:
 
-    u_min ≤ u_i ≤ u_max,  Δu_min ≤ u_i − u_{i−1} ≤ Δu_max  (u_{−1} = previous command; hard)
+    u_min ≤ u_i ≤ u_max,  Δu_min ≤ (u_i − u_{i−1})/g_i ≤ Δu_max  (u_{−1} = previous command,
+                                                 g_i the steps between knots, 1 unless spread; hard)
     v_min ≤ v_i ≤ v_max                                      (contouring only; hard)
     L_min − ε ≤ l_{·,k} ≤ L_max + ε,  ε ≥ 0                 (cylinder strokes; soft)
     Σ_i A_i(σ_i)/Q_P · σ_i·u_i ≤ 1 for the 4 sign patterns σ   (pump flow of lift + tilt, per move;
