@@ -171,7 +171,6 @@ class NMPC(Controller):
                              knots=s.knots)
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v)
         self._bounds = context.constraints.arrays(context.period)
-        self._blend = shape.blend
         self._pump = self._pump_rows(s, context)
         self.backend = s.solver
         if s.solver == "ipopt":
@@ -219,21 +218,18 @@ class NMPC(Controller):
         return np.array(sol["x"]).ravel(), float(sol["f"])
 
     def _shifted(self, previous: np.ndarray, v_ref: float = 0.0) -> np.ndarray:
-        """The previous plan one step on: (u_1, …, u_{Nc−1}, u_{Nc−1}, [v likewise], ε);
+        """The previous plan one step on: each move becomes the previous plan's input one step
+        after its knot ((u_1, …, u_{Nc−1}, u_{Nc−1}, [v likewise], ε) for consecutive moves);
         feasible for the rate bounds against the command just applied, since it was the
-        previous solution. With spread moves (`move_span`), each move becomes the previous
-        plan's input one step after its knot. The first plan holds `previous` and progresses at
-        v_ref [m/s]."""
+        previous solution. The first plan holds `previous` and progresses at v_ref [m/s]."""
         shape = self.problem.shape
         if self._plan is None:
             return np.concatenate([np.tile(previous, shape.n_c), np.full(shape.n_v, v_ref), [0.0]])
         u = self._plan[:shape.n_u].reshape(shape.n_c, 3)
         v = self._plan[shape.n_u:shape.n_u + shape.n_v]
-        if shape.knots == tuple(range(shape.n_c)):
-            return np.concatenate([u[1:].ravel(), u[-1], v[1:], v[-1:], self._plan[-1:]])
         later = [min(k + 1, shape.n_p - 1) for k in shape.knots]  # each knot one step on
-        v_next = (self._blend @ v)[later] if shape.n_v else v
-        return np.concatenate([(self._blend @ u)[later].ravel(), v_next, self._plan[-1:]])
+        v_next = (shape.blend @ v)[later] if shape.n_v else v
+        return np.concatenate([(shape.blend @ u)[later].ravel(), v_next, self._plan[-1:]])
 
     def _feasible(self, z: np.ndarray, previous: np.ndarray, v_ref: float) -> bool:
         """Whether a QP answer is finite and inside every hard bound (within round-off)."""
@@ -267,7 +263,7 @@ class NMPC(Controller):
         if inputs is None:
             return None
         shape = self.problem.shape
-        return inputs - self._blend @ inputs[list(shape.knots)]
+        return inputs - shape.blend @ inputs[list(shape.knots)]
 
     def _expected_speeds(self, z0: np.ndarray, v_ref: float) -> np.ndarray:
         """Progress speed at each prediction step [m/s]: the warm start's in contouring, v_r
@@ -275,7 +271,7 @@ class NMPC(Controller):
         shape = self.problem.shape
         if not shape.contouring:
             return np.full(shape.n_p, v_ref)
-        return self._blend @ z0[shape.n_u:shape.n_u + shape.n_v]
+        return shape.blend @ z0[shape.n_u:shape.n_u + shape.n_v]
 
     def _start_of_horizon(self, measurement, trajectory) -> float:
         """s_0 [m]: the nearest path point to the tip (Eqs. 25–26), or in contouring the
@@ -329,7 +325,7 @@ class NMPC(Controller):
         self.last_params = p
         shape = self.problem.shape
         predicted = self.context.kinematics.forward(
-            predicted_drive(measurement.q, z, self._blend, T,
+            predicted_drive(measurement.q, z, shape.blend, T,
                             (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]]),
             check=False)[:2].T  # (Np, 2) [m]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),

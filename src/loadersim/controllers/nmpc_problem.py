@@ -39,6 +39,7 @@ dense QP solved exactly by DAQP; all of it is one CasADi Function.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -79,7 +80,7 @@ class ProblemShape:
         """Steps between consecutive knots, the first from the previous command (1)."""
         return (1,) + tuple(b - a for a, b in zip(self.knots, self.knots[1:]))
 
-    @property
+    @cached_property
     def blend(self) -> np.ndarray:
         """(Np, Nc): step k's input is Σ_i blend[k, i]·u_i — move i at knot i, straight lines
         between knots (first-order hold), the last move held from its knot to Np (plus the tail,
@@ -185,10 +186,11 @@ class NMPCProblem:
             strokes += [q[1] + eps, q[1] - eps, q[2] + eps, q[2] - eps]
             if s.contouring:
                 progress.append(np.sqrt(q_v) * (v_k - par["v_ref"]))
-        # Eq. 28: the change per step, between knots spread over gap steps
+        # Eq. 28: the change per step, between knots spread over g steps; a ramp changes by d per
+        # step g times, so it costs g·‖d‖² (√g on the residual). Gap 1 writes no factor at all,
+        # so the paper's layout keeps its generated function (and its cached compiled library).
         deltas = [u[0] - par["u_prev"]] + [(u[i] - u[i - 1]) / s.gaps[i] if s.gaps[i] > 1 else u[i] - u[i - 1]
                                           for i in range(1, s.n_c)]
-        # a ramp over g steps changes by d per step g times: g·‖d‖² (√g on the residual)
         residuals += [(w2 * np.sqrt(g) if g > 1 else w2) * d for d, g in zip(deltas, s.gaps)] + progress
         residuals.append(ca.sqrt(q3) * eps)
         r = ca.vertcat(*residuals)
