@@ -51,11 +51,28 @@ def test_a_longer_horizon_costs_far_less_with_the_default_tail(default_by_np):
     "not noise (±4 % path-speed changes move each by at most 4 mm). Np 10 is the best of Np 8…44 (a plateau "
     "of 34-41 mm from Np 12); the peak sits at position 3 / on the rise, where the path asks the "
     "vehicle to stop and reverse. Tried and measured in docs/nmpc.md: spread moves, decaying or "
-    "rate-limited tails, clipped tails, discounting, contouring/lag split: none holds at both "
-    "Np 20 and 40 with two moves. strict: if this starts to pass, say why."))
+    "rate-limited tails, clipped tails, discounting, windowed corrections, a pre-stabilised tail: "
+    "none holds at both Np 20 and 40 with two moves. The contour/lag split (lag_weight, tested "
+    "below) meets the target but costs 2.5x in max e_theta, so it is an option, not the default. "
+    "strict: if this starts to pass, say why."))
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     for n_p in (20, 40):
         assert default_by_np[n_p] <= 1.1 * default_by_np[10]
+
+
+SPLIT = dict(n_c=2, lag_weight=0.03, lag_band=0.05, q_v=100.0)
+
+
+def test_with_the_contour_lag_split_a_longer_horizon_tracks_no_worse(plant):
+    # Measured: max e_d 28.8 (Np 10), 29.7 (Np 20), 27.6 mm (Np 40), against 31.5 / 37.3 / 38.0 mm
+    # without the split. The 10 % target, and each within 10 % of its measured value
+    # (solver round-off across platforms; the corner and the rise decide the max, and small
+    # changes move it by a few mm, docs/nmpc.md).
+    by_np = {n_p: _max_e_d(plant, n_p=n_p, **SPLIT) for n_p in (10, 20, 40)}
+    for n_p, measured in ((10, 0.0288), (20, 0.0297), (40, 0.0276)):
+        assert by_np[n_p] <= 1.1 * measured
+    for n_p in (20, 40):
+        assert by_np[n_p] <= 1.1 * by_np[10]
 
 
 def test_moves_spread_over_the_horizon_keep_long_horizons_from_tracking_worse(plant):

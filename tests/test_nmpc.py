@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from loadersim.controllers import ControlContext, Reference
 from loadersim.controllers import codegen
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
+from loadersim.controllers.nmpc_problem import NMPCProblem, path_tangent_expr
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
 from loadersim.simulation import build_trajectory, run_controller
@@ -94,6 +96,9 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(q3=float("inf")), "q3 must be > 0 and finite"),
     (dict(tracking="nearest"), "choose one of"),
     (dict(solver="osqp"), "choose one of"),
+    (dict(tracking="paper", lag_weight=0.1), "tracking = 'paper' has none"),
+    (dict(lag_weight=0.0), "lag_weight must be > 0"),
+    (dict(lag_band=-0.01), "lag_band must be >= 0"),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
@@ -156,3 +161,33 @@ def test_an_nmpc_that_keeps_failing_brakes_instead_of_driving_on(plant, monkeypa
     assert np.abs(result.u[-1]).max() < 1e-12  # stopped within the rate limits
     assert result.metrics.constraint_violation_count == 0 and not result.metrics.completed
     assert result.metrics.solver_fallbacks == len(status) - 40
+
+
+def test_the_contour_lag_split_at_weight_one_is_the_unsplit_cost(plant):
+    # With equal x/y weights, λ = 1 and a band no lag reaches, ‖W e_c‖² + ‖W e_l‖² = ‖W e‖²
+    # (e_c ⊥ e_l): the split changes the weighting and nothing else. Random plans, real params.
+    scenario = load_scenario("group2")
+    trajectory = build_trajectory(scenario, plant)
+    reference = Reference(trajectory, plant.kinematics)
+    split = _controller(plant, scenario, lag_weight=1.0, lag_band=1e3)
+    st = split.settings
+    plain = NMPCProblem(plant.kinematics, split.problem.shape, st.q1, st.q2, st.q3, 1, st.q_v, lag_weight=None)
+    split.compute(plant.reset(), reference, np.zeros(3))
+    p = split.last_params
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        z = np.abs(rng.normal(0.0, 0.2, split.problem.shape.n_z))
+        assert float(split.problem.cost(z, p)) == pytest.approx(float(plain.cost(z, p)), rel=1e-12)
+
+
+def test_the_path_tangent_is_its_segments_and_the_last_one_past_the_end(plant):
+    trajectory = build_trajectory(load_scenario("group2"), plant)
+    table = trajectory.segment_table()
+    s = ca.SX.sym("s")
+    tangent = ca.Function("t", [s], [ca.vertcat(*path_tangent_expr(s, ca.DM(table)))])
+    for i, (start, length) in enumerate(table[:, :2]):
+        if length > 0:
+            assert np.array(tangent(start + 0.5 * length)).ravel() == pytest.approx(table[i, 2:4])
+            assert np.hypot(*table[i, 2:4]) == pytest.approx(1.0)  # unit: arc length is x-y length
+    last = table[table[:, 1] > 0][-1, 2:4]
+    assert np.array(tangent(trajectory.length + 0.3)).ravel() == pytest.approx(last)

@@ -60,6 +60,17 @@ class NMPCSettings:
             [s²/m²]: 1e3 ≈ 1/(3 cm/s)², so running 3 cm/s slow costs as much as a 1 cm miss.
             Larger: less late, but corners cut harder; smaller: closer to the path, later
             (docs/nmpc.md has the trade-off measured).
+        lag_weight: contouring only, λ: the weight of the tip's position error along the path
+            (lag) relative to its weight across it (the contour error, what e_d measures) [-].
+            None (default): no split, both weighted alike. A small λ lets the reference wait
+            where the tip cannot follow instead of pulling the tip across the path: with λ
+            0.03, lag_band 0.05 and q_v 100 a longer horizon no longer tracks worse at Nc 2 and
+            max e_d drops in Groups 1–3, but e_θ grows (docs/nmpc.md, "The contouring/lag
+            split"). With the paper's tracking points it is an error (they have no lag).
+        lag_band: with a lag_weight only, the lag [m] up to which λ applies; the excess beyond
+            costs the full weight, so the reference cannot run away from a tip that cannot
+            follow (0.05: ±5 cm; without it the 90th percentile of max e_d over 100 random
+            paths is 141 instead of 94 mm).
         progress_max: contouring only, the largest progress speed as a multiple of v_r [-].
         progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
             the reference moves on at least this fast whatever the tip does, so the NMPC cannot
@@ -103,6 +114,8 @@ class NMPCSettings:
     disturbance: str = "none"
     disturbance_gain: float = 0.3
     move_span: int | None = None
+    lag_weight: float | None = None
+    lag_band: float = 0.05
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -124,6 +137,14 @@ class NMPCSettings:
             raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
         if not 0 < self.q_v < float("inf"):
             raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
+        if self.lag_weight is not None:
+            if self.tracking != "contouring":
+                raise SettingsError("NMPC lag_weight splits the error along the contouring reference; "
+                                    f"tracking = {self.tracking!r} has none (leave lag_weight out)")
+            if not (isinstance(self.lag_weight, (int, float)) and 0 < self.lag_weight < float("inf")):
+                raise SettingsError(f"NMPC lag_weight must be > 0 and finite, got {self.lag_weight!r}")
+        if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
+            raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
         if self.pump_limit not in PUMP_LIMITS:
             raise SettingsError(f"NMPC pump_limit {self.pump_limit!r} unknown; choose one of {PUMP_LIMITS}")
         if self.disturbance not in DISTURBANCES:
@@ -169,7 +190,8 @@ class NMPC(Controller):
         s = settings
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
                              knots=s.knots)
-        self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v)
+        self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
+                                   None if s.lag_weight is None else float(s.lag_weight), s.lag_band)
         self._bounds = context.constraints.arrays(context.period)
         self._pump = self._pump_rows(s, context)
         self.backend = s.solver

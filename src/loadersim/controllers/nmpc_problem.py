@@ -32,8 +32,16 @@ The four pump rows together say A_l|u_l| + A_t|u_t| ≤ Q_P, the extending side'
 and the retracting side's for u < 0.
 
 Cost (Eq. 27, plus the progress term): Σ_k ‖ξ_k − ξ(s_k)‖²_Q1 + Σ_i ‖Δu_i‖²_Q2
-+ Σ_k q_v (v_k − v_r)² + Q3·ε². The fast path takes a fixed number of Gauss–Newton steps, each a
-dense QP solved exactly by DAQP; all of it is one CasADi Function.
++ Σ_k q_v (v_k − v_r)² + Q3·ε². In contouring the position part of the first term may be split
+along the path's tangent t at s_k (model predictive contouring control, when a `lag_weight` λ
+is given): the contour error e − (t·e)·t across the path costs ‖·‖²_Q1, the
+lag error (t·e)·t along it λ·‖·‖²_Q1 and, where |t·e| exceeds the band b, the excess the full
+weight again; the orientation keeps its weight, and at the path's end (s_k ≥ its length) the
+error is not split. A small λ lets the reference wait where the tip cannot follow, instead of
+pulling the tip across the path towards a reference that runs ahead (corner cutting, and at a
+long horizon a plan bent by far points a held move cannot reach); the band keeps the reference
+from running away, the progress cost sets the pace. The fast path takes a fixed number of
+Gauss–Newton steps, each a dense QP solved exactly by DAQP; all of it is one CasADi Function.
 """
 
 from __future__ import annotations
@@ -138,6 +146,19 @@ def _blended(moves, row):
     return sum(terms[1:], terms[0])
 
 
+def path_tangent_expr(s, table) -> tuple[ca.SX, ca.SX]:
+    """(dx/ds, dy/ds) of the path at arc length s [m] as CasADi expressions, a unit vector: the
+    segment that holds s; past the end the last non-empty segment's (the path is clipped there,
+    so its own derivative would be zero)."""
+    tangent = [table[0, 2], table[0, 3]]
+    for i in range(1, SEGMENTS):  # the last non-empty segment
+        tangent = [ca.if_else(table[i, 1] > 0, table[i, 2 + j], tangent[j]) for j in range(2)]
+    for i in reversed(range(SEGMENTS)):  # the first non-empty segment that ends after s
+        inside = ca.logic_and(s < table[i, 0] + table[i, 1], table[i, 1] > 0)
+        tangent = [ca.if_else(inside, table[i, 2 + j], tangent[j]) for j in range(2)]
+    return tangent[0], tangent[1]
+
+
 def path_expr(s, xi0, table) -> ca.SX:
     """ξ(s), the path of Eq. 18 as a function of arc length s [m], from a path table (5, 5), as a
     CasADi expression: ξ_0 + Σ slope_i·clip(s − a_i, 0, ℓ_i)."""
@@ -158,10 +179,18 @@ class NMPCProblem:
         q3: weight of the stroke slack ε [1/m²].
         gn_iterations: Gauss–Newton steps in the fast path.
         q_v: weight of the progress-speed deficit (v_k − v_r)² [s²/m²] (contouring only).
+        lag_weight: λ, the lag error's weight relative to the contour error's [-] (contouring
+            only); None: the position error is not split (λ = 1 with equal x and y weights).
+        lag_band: the lag [m] up to which λ applies; beyond it the excess costs the full
+            weight again, so the reference cannot run away from a tip that cannot follow.
     """
 
     def __init__(self, kinematics: Kinematics, shape: ProblemShape, q1, q2, q3: float,
-                 gn_iterations: int, q_v: float = 0.0):
+                 gn_iterations: int, q_v: float = 0.0, lag_weight: float | None = None,
+                 lag_band: float = 0.0):
+        if lag_weight is not None and not shape.contouring:
+            raise SettingsError("the lag weight splits the error along a contouring reference; "
+                                "the paper's tracking points have none")
         self.shape = s = shape
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
@@ -176,13 +205,23 @@ class NMPCProblem:
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
+        end = table[SEGMENTS - 1, 0] + table[SEGMENTS - 1, 1]  # the path's length [m]
         blend = s.blend
         for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k the moves blended
             q = q + s.period * (_blended(u, blend[k]) + tail[:, k] + par["disturbance"])
             v_k = _blended(v, blend[k]) if s.contouring else par["v_ref"]  # Eqs. 25-26 if paper
             arc = arc + s.period * v_k
             target = path_expr(arc, par["xi0"], table)
-            residuals.append(w1 * (kinematics.forward_expr(q) - target))  # Eq. 27, 1st term
+            error = kinematics.forward_expr(q) - target
+            if lag_weight is None:
+                residuals.append(w1 * error)  # Eq. 27, 1st term
+            else:  # split along the tangent: contour (across) and lag (along), see the module doc
+                tx, ty = (ca.if_else(arc < end, d, 0) for d in path_tangent_expr(arc, table))  # end: no lag
+                along = tx * error[0] + ty * error[1]
+                beyond = along - ca.fmin(ca.fmax(along, -lag_band), lag_band)  # at the x weight (= y by default)
+                residuals.append(ca.vertcat(w1[0] * (error[0] - along * tx), w1[1] * (error[1] - along * ty),
+                                            w1[2] * error[2], np.sqrt(lag_weight) * w1[0] * along * tx,
+                                            np.sqrt(lag_weight) * w1[1] * along * ty, w1[0] * beyond))
             strokes += [q[1] + eps, q[1] - eps, q[2] + eps, q[2] - eps]
             if s.contouring:
                 progress.append(np.sqrt(q_v) * (v_k - par["v_ref"]))
