@@ -1,5 +1,5 @@
-"""Benchmark: NMPC solve time per step (compiled, interpreted, tuned IPOPT) on the closed-loop
-Group 2 run, and a whole run's wall time against bare MuJoCo stepping of the same simulated time
+"""Benchmark: NMPC solve time per step (compiled, interpreted, tuned IPOPT; compiled with the
+contour/lag split at Np 10 and 40) on the closed-loop Group 2 run, and a whole run's wall time against bare MuJoCo stepping of the same simulated time
 (the same commands replayed open loop, so MuJoCo's constraint solver does the same work).
 
     python benchmarks/bench_nmpc.py [--repeats 3]
@@ -27,9 +27,12 @@ def main() -> None:
     args = parser.parse_args()
     scenario = load_scenario("group2")
     plant = Plant()
-    solve, wall = {}, {}
-    for solver in ("compiled", "interpreted", "ipopt"):
-        s = scenario.replace(controller_settings={"nmpc": NMPCSettings(solver=solver)})
+    solve, wall, last = {}, {}, {}
+    split = dict(lag_weight=0.03, lag_band=0.05, q_v=100.0)  # docs/nmpc.md, the contouring/lag split
+    variants = {"compiled": {}, "interpreted": dict(solver="interpreted"), "ipopt": dict(solver="ipopt"),
+                "split Np 10": split, "Np 40": dict(n_p=40), "split Np 40": dict(n_p=40, **split)}
+    for solver, settings in variants.items():
+        s = scenario.replace(controller_settings={"nmpc": NMPCSettings(**settings)})
         run_controller(s, "nmpc", plant)  # warm-up: builds and compiles
         times, walls = [], []
         for _ in range(args.repeats):
@@ -38,6 +41,8 @@ def main() -> None:
             walls.append(r.wall_time)
         solve[solver] = np.concatenate(times) * 1e3
         wall[solver] = statistics.median(walls)
+        last[solver] = r
+    r = last["compiled"]  # the default: the run the bare stepping is compared with
     sim_time = float(r.t[-1] + plant.control_period)
     # Whole run against the same motion replayed open loop (MuJoCo's share of the run), in
     # interleaved pairs so that the shared machine's drift hits both sides of each ratio alike.
