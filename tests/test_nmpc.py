@@ -180,7 +180,7 @@ def test_the_contour_lag_split_at_weight_one_is_the_unsplit_cost(plant):
         assert float(split.problem.cost(z, p)) == pytest.approx(float(plain.cost(z, p)), rel=1e-12)
 
 
-def test_the_path_tangent_is_its_segments_and_the_last_one_past_the_end(plant):
+def test_the_path_tangent_is_its_segments_and_zero_past_the_end(plant):
     trajectory = build_trajectory(load_scenario("group2"), plant)
     table = trajectory.segment_table()
     s = ca.SX.sym("s")
@@ -189,5 +189,4 @@ def test_the_path_tangent_is_its_segments_and_the_last_one_past_the_end(plant):
         if length > 0:
             assert np.array(tangent(start + 0.5 * length)).ravel() == pytest.approx(table[i, 2:4])
             assert np.hypot(*table[i, 2:4]) == pytest.approx(1.0)  # unit: arc length is x-y length
-    last = table[table[:, 1] > 0][-1, 2:4]
-    assert np.array(tangent(trajectory.length + 0.3)).ravel() == pytest.approx(last)
+    assert np.array(tangent(trajectory.length + 0.3)).ravel().tolist() == [0.0, 0.0]  # the end: no lag

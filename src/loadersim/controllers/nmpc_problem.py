@@ -147,12 +147,9 @@ def _blended(moves, row):
 
 
 def path_tangent_expr(s, table) -> tuple[ca.SX, ca.SX]:
-    """(dx/ds, dy/ds) of the path at arc length s [m] as CasADi expressions, a unit vector: the
-    segment that holds s; past the end the last non-empty segment's (the path is clipped there,
-    so its own derivative would be zero)."""
-    tangent = [table[0, 2], table[0, 3]]
-    for i in range(1, SEGMENTS):  # the last non-empty segment
-        tangent = [ca.if_else(table[i, 1] > 0, table[i, 2 + j], tangent[j]) for j in range(2)]
+    """(dx/ds, dy/ds) of the path at arc length s [m] as CasADi expressions: the unit tangent of
+    the segment that holds s, zero from the path's end on (the end point has no along)."""
+    tangent = [0.0, 0.0]
     for i in reversed(range(SEGMENTS)):  # the first non-empty segment that ends after s
         inside = ca.logic_and(s < table[i, 0] + table[i, 1], table[i, 1] > 0)
         tangent = [ca.if_else(inside, table[i, 2 + j], tangent[j]) for j in range(2)]
@@ -205,7 +202,6 @@ class NMPCProblem:
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
-        end = table[SEGMENTS - 1, 0] + table[SEGMENTS - 1, 1]  # the path's length [m]
         blend = s.blend
         for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k the moves blended
             q = q + s.period * (_blended(u, blend[k]) + tail[:, k] + par["disturbance"])
@@ -216,7 +212,7 @@ class NMPCProblem:
             if lag_weight is None:
                 residuals.append(w1 * error)  # Eq. 27, 1st term
             else:  # split along the tangent: contour (across) and lag (along), see the module doc
-                tx, ty = (ca.if_else(arc < end, d, 0) for d in path_tangent_expr(arc, table))  # end: no lag
+                tx, ty = path_tangent_expr(arc, table)  # zero past the end: no split there
                 along = tx * error[0] + ty * error[1]
                 beyond = along - ca.fmin(ca.fmax(along, -lag_band), lag_band)  # at the x weight (= y by default)
                 residuals.append(ca.vertcat(w1[0] * (error[0] - along * tx), w1[1] * (error[1] - along * ty),
