@@ -17,6 +17,9 @@ from loadersim.controllers.feedforward import path_inputs
 from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape
 from loadersim.exceptions import SettingsError, brief
 
+DEFAULT_LAG_BAND = 0.05
+"""[m] the lag a `lag_weight` lets through at its weight unless `lag_band` says otherwise:
+measured with λ 0.03 (0.03 m brings the horizon growth back, 0.1 m trades more e_θ)."""
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
 PUMP_LIMITS = ("auto", "on", "off")
 DISTURBANCES = ("none", "estimate")
@@ -64,13 +67,13 @@ class NMPCSettings:
             (lag) relative to its weight across it (the contour error, what e_d measures) [-].
             None (default): no split, both weighted alike. A small λ lets the reference wait
             where the tip cannot follow instead of pulling the tip across the path: with λ
-            0.03, lag_band 0.05 and q_v 100 a longer horizon no longer tracks worse at Nc 2 and
+            0.03 and q_v 100 a longer horizon no longer tracks worse at Nc 2 and
             max e_d drops in Groups 1–3, but e_θ grows (docs/nmpc.md, "The contouring/lag
             split"). With the paper's tracking points it is an error (they have no lag).
         lag_band: with a lag_weight only, the lag [m] up to which λ applies; the excess beyond
             costs the full weight, so the reference cannot run away from a tip that cannot
-            follow (0.05: ±5 cm; without it the 90th percentile of max e_d over 100 random
-            paths is 141 instead of 94 mm).
+            follow. None: DEFAULT_LAG_BAND, ±5 cm (without a band the 90th percentile of max
+            e_d over 100 random paths is 141 instead of 94 mm); an error without a lag_weight.
         progress_max: contouring only, the largest progress speed as a multiple of v_r [-].
         progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
             the reference moves on at least this fast whatever the tip does, so the NMPC cannot
@@ -115,7 +118,7 @@ class NMPCSettings:
     disturbance_gain: float = 0.3
     move_span: int | None = None
     lag_weight: float | None = None
-    lag_band: float = 0.05
+    lag_band: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -143,8 +146,12 @@ class NMPCSettings:
                                     f"tracking = {self.tracking!r} has none (leave lag_weight out)")
             if not (isinstance(self.lag_weight, (int, float)) and 0 < self.lag_weight < float("inf")):
                 raise SettingsError(f"NMPC lag_weight must be > 0 and finite, got {self.lag_weight!r}")
-        if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
-            raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
+        if self.lag_band is not None:
+            if self.lag_weight is None:
+                raise SettingsError("NMPC lag_band bounds the lag the lag_weight lets through; give a "
+                                    "lag_weight too, or leave lag_band out")
+            if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
+                raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
         if self.pump_limit not in PUMP_LIMITS:
             raise SettingsError(f"NMPC pump_limit {self.pump_limit!r} unknown; choose one of {PUMP_LIMITS}")
         if self.disturbance not in DISTURBANCES:
@@ -191,7 +198,7 @@ class NMPC(Controller):
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
                              knots=s.knots)
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
-                                   None if s.lag_weight is None else float(s.lag_weight), s.lag_band)
+                                   *self._split(s))
         self._bounds = context.constraints.arrays(context.period)
         self._pump = self._pump_rows(s, context)
         self.backend = s.solver
@@ -207,6 +214,14 @@ class NMPC(Controller):
             self.backend = "compiled" if fn is not None else "interpreted"
             self._step = fn or codegen.interpreted(self.problem.step)
             self._solve = self._solve_fast
+
+    @staticmethod
+    def _split(settings: NMPCSettings) -> tuple[float | None, float]:
+        """(λ, band [m]) of the contour/lag split; λ None: no split."""
+        if settings.lag_weight is None:
+            return None, 0.0
+        band = DEFAULT_LAG_BAND if settings.lag_band is None else float(settings.lag_band)
+        return float(settings.lag_weight), band
 
     @staticmethod
     def _pump_rows(settings: NMPCSettings, context) -> np.ndarray | None:
