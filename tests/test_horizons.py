@@ -10,6 +10,8 @@ the paper's formulation in place.
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from loadersim.controllers.nmpc import NMPCSettings
@@ -73,6 +75,18 @@ def test_with_the_contour_lag_split_a_longer_horizon_tracks_no_worse(plant):
         assert by_np[n_p] <= 1.1 * measured
     for n_p in (20, 40):
         assert by_np[n_p] <= 1.1 * by_np[10]
+
+
+def test_the_split_keeps_slow_paths_on_time_with_a_speed_relative_progress_weight(plant):
+    # q_v 100 is an absolute weight: at v_r 0.05 m/s the split ran Group 2 5.7 s late (measured,
+    # 7 % of the 83 s nominal). Held at 0.5 m/s and scaled by (0.5/v_r)² it is on time (measured
+    # −0.10 s); the bound is the 5 % the default is held to (tests/test_finishing.py).
+    base = load_scenario("group2")
+    scenario = base.replace(trajectory=dataclasses.replace(base.trajectory, speed=0.05),
+                            controller_settings={"nmpc": NMPCSettings(**SPLIT, q_v_speed=0.5)})
+    m = run_controller(scenario, "nmpc", plant).metrics
+    assert m.completed and abs(m.lateness) < 0.05 * m.nominal_time_to_position_5
+    assert m.max_e_d < 0.035  # measured 31.2 mm (the default: 36.1)
 
 
 def test_moves_spread_over_the_horizon_keep_long_horizons_from_tracking_worse(plant):

@@ -100,6 +100,8 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(lag_weight=0.0), "lag_weight must be > 0"),
     (dict(lag_weight=0.1, lag_band=-0.01), "lag_band must be >= 0"),
     (dict(lag_band=0.1), "give a lag_weight too"),
+    (dict(q_v_speed=0.0), "q_v_speed must be a path speed > 0"),
+    (dict(tracking="paper", q_v_speed=0.5), "needs tracking = \"contouring\""),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):

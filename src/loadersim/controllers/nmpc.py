@@ -63,6 +63,11 @@ class NMPCSettings:
             [s²/m²]: 1e3 ≈ 1/(3 cm/s)², so running 3 cm/s slow costs as much as a 1 cm miss.
             Larger: less late, but corners cut harder; smaller: closer to the path, later
             (docs/nmpc.md has the trade-off measured).
+        q_v_speed: contouring only, the path speed v_r [m/s] at which q_v holds as given; at
+            the run's v_r the weight is q_v·(q_v_speed/v_r)², so running a given share of v_r
+            slow costs the same at every speed. None (default): q_v as given at every speed.
+            The split below needs it on slow paths (q_v 100 is too weak at 0.05 m/s: Group 2
+            then runs 5.7 s late, with q_v_speed 0.5 on time).
         lag_weight: contouring only, λ: the weight of the tip's position error along the path
             (lag) relative to its weight across it (the contour error, what e_d measures) [-].
             None (default): no split, both weighted alike. A small λ lets the reference wait
@@ -119,6 +124,7 @@ class NMPCSettings:
     move_span: int | None = None
     lag_weight: float | None = None
     lag_band: float | None = None
+    q_v_speed: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -140,6 +146,11 @@ class NMPCSettings:
             raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
         if not 0 < self.q_v < float("inf"):
             raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
+        if self.q_v_speed is not None and not (self.tracking == "contouring" and isinstance(self.q_v_speed, (int, float))
+                                               and 0 < self.q_v_speed < float("inf")):
+            raise SettingsError("NMPC q_v_speed must be a path speed > 0 [m/s] and needs tracking = "
+                                f"\"contouring\" (the paper's tracking points have no progress cost); got "
+                                f"{self.q_v_speed!r} with tracking = {self.tracking!r}")
         if self.lag_weight is not None:
             if self.tracking != "contouring":
                 raise SettingsError("NMPC lag_weight splits the error along the contouring reference; "
@@ -198,7 +209,7 @@ class NMPC(Controller):
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
                              knots=s.knots)
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
-                                   *self._split(s))
+                                   *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed))
         self._bounds = context.constraints.arrays(context.period)
         self._pump = self._pump_rows(s, context)
         self.backend = s.solver

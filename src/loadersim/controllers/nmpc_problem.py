@@ -32,7 +32,7 @@ The four pump rows together say A_l|u_l| + A_t|u_t| ≤ Q_P, the extending side'
 and the retracting side's for u < 0.
 
 Cost (Eq. 27, plus the progress term): Σ_k ‖ξ_k − ξ(s_k)‖²_Q1 + Σ_i ‖Δu_i‖²_Q2
-+ Σ_k q_v (v_k − v_r)² + Q3·ε². In contouring the position part of the first term may be split
++ Σ_k q_v (v_k − v_r)² + Q3·ε² (q_v × (q_v_speed/v_r)² when q_v_speed is given). In contouring the position part of the first term may be split
 along the path's tangent t at s_k (model predictive contouring control, when a `lag_weight` λ
 is given): the contour error e − (t·e)·t across the path costs ‖·‖²_Q1, the
 lag error (t·e)·t along it λ·‖·‖²_Q1 and, where |t·e| exceeds the band b, the excess the full
@@ -176,6 +176,8 @@ class NMPCProblem:
         q3: weight of the stroke slack ε [1/m²].
         gn_iterations: Gauss–Newton steps in the fast path.
         q_v: weight of the progress-speed deficit (v_k − v_r)² [s²/m²] (contouring only).
+        q_v_speed: the path speed [m/s] at which q_v holds as given, scaled by (q_v_speed/v_r)²
+            at the run's v_r; None: q_v as given at every speed.
         lag_weight: λ, the lag error's weight relative to the contour error's [-] (contouring
             only); None: the position error is not split (λ = 1 with equal x and y weights).
         lag_band: the lag [m] up to which λ applies; beyond it the excess costs the full
@@ -184,7 +186,7 @@ class NMPCProblem:
 
     def __init__(self, kinematics: Kinematics, shape: ProblemShape, q1, q2, q3: float,
                  gn_iterations: int, q_v: float = 0.0, lag_weight: float | None = None,
-                 lag_band: float = 0.0):
+                 lag_band: float = 0.0, q_v_speed: float | None = None):
         if lag_weight is not None and not shape.contouring:
             raise SettingsError("the lag weight splits the error along a contouring reference; "
                                 "the paper's tracking points have none")
@@ -220,7 +222,8 @@ class NMPCProblem:
                                             np.sqrt(lag_weight) * w1[1] * along * ty, w1[0] * beyond))
             strokes += [q[1] + eps, q[1] - eps, q[2] + eps, q[2] - eps]
             if s.contouring:
-                progress.append(np.sqrt(q_v) * (v_k - par["v_ref"]))
+                deficit = v_k - par["v_ref"]
+                progress.append(np.sqrt(q_v) * (deficit if q_v_speed is None else q_v_speed * deficit / par["v_ref"]))
         # Eq. 28: the change per step, between knots spread over g steps; a ramp changes by d per
         # step g times, so it costs g·‖d‖² (√g on the residual). Gap 1 writes no factor at all,
         # so the paper's layout keeps its generated function (and its cached compiled library).
