@@ -55,7 +55,8 @@ def test_a_longer_horizon_costs_far_less_with_the_default_tail(default_by_np):
     "vehicle to stop and reverse. Tried and measured in docs/nmpc.md: spread moves, decaying or "
     "rate-limited tails, clipped tails, discounting, windowed corrections, a pre-stabilised tail: "
     "none holds at both Np 20 and 40 with two moves. The contour/lag split (lag_weight, tested "
-    "below) meets the target but costs 2.5x in max e_theta, so it is an option, not the default. "
+    "below) meets the target on the kinematic plant only (not with drive lag or hydraulics) and "
+    "costs 2.5x in max e_theta, so it is an option, not the default. "
     "strict: if this starts to pass, say why."))
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     for n_p in (20, 40):
@@ -66,7 +67,7 @@ SPLIT = dict(n_c=2, lag_weight=0.03, lag_band=0.05, q_v=100.0)
 
 
 def test_with_the_contour_lag_split_a_longer_horizon_tracks_no_worse(plant):
-    # Measured: max e_d 28.8 (Np 10), 29.7 (Np 20), 27.6 mm (Np 40), against 31.5 / 37.3 / 38.0 mm
+    # On the kinematic plant (with drive lag it does not hold, docs/nmpc.md). Measured: max e_d 28.8 (Np 10), 29.7 (Np 20), 27.6 mm (Np 40), against 31.5 / 37.3 / 38.0 mm
     # without the split. The 10 % target, and each within 10 % of its measured value
     # (solver round-off across platforms; the corner and the rise decide the max, and small
     # changes move it by a few mm, docs/nmpc.md).

@@ -72,8 +72,8 @@ class NMPCSettings:
             (lag) relative to its weight across it (the contour error, what e_d measures) [-].
             None (default): no split, both weighted alike. A small λ lets the reference wait
             where the tip cannot follow instead of pulling the tip across the path: with λ
-            0.03 and q_v 100 a longer horizon no longer tracks worse at Nc 2 and
-            max e_d drops in Groups 1–3, but e_θ grows (docs/nmpc.md, "The contouring/lag
+            0.03 and q_v 100 a longer horizon no longer tracks worse at Nc 2 on the kinematic
+            plant (not with drive lag) and max e_d drops in Groups 1–3, but e_θ grows (docs/nmpc.md, "The contouring/lag
             split"). With the paper's tracking points it is an error (they have no lag).
         lag_band: with a lag_weight only, the lag [m] up to which λ applies; the excess beyond
             costs the full weight, so the reference cannot run away from a tip that cannot
