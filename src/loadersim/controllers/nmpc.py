@@ -73,8 +73,9 @@ class NMPCSettings:
             None (default): no split, both weighted alike. A small λ lets the reference wait
             where the tip cannot follow instead of pulling the tip across the path: with λ
             0.03 and q_v 100 a longer horizon no longer tracks worse at Nc 2 on the kinematic
-            plant (not with drive lag) and max e_d drops in Groups 1–3, but e_θ grows (docs/nmpc.md, "The contouring/lag
-            split"). With the paper's tracking points it is an error (they have no lag).
+            plant (not with drive lag) and max e_d drops in Groups 1–3, but e_θ grows
+            (docs/nmpc.md, "The contouring/lag split"). With the paper's tracking points it is
+            an error (they have no lag).
         lag_band: with a lag_weight only, the lag [m] up to which λ applies; the excess beyond
             costs the full weight, so the reference cannot run away from a tip that cannot
             follow. None: DEFAULT_LAG_BAND, ±5 cm (without a band the 90th percentile of max
@@ -146,11 +147,12 @@ class NMPCSettings:
             raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
         if not 0 < self.q_v < float("inf"):
             raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
-        if self.q_v_speed is not None and not (self.tracking == "contouring" and isinstance(self.q_v_speed, (int, float))
-                                               and 0 < self.q_v_speed < float("inf")):
-            raise SettingsError("NMPC q_v_speed must be a path speed > 0 [m/s] and needs tracking = "
-                                f"\"contouring\" (the paper's tracking points have no progress cost); got "
-                                f"{self.q_v_speed!r} with tracking = {self.tracking!r}")
+        if self.q_v_speed is not None:
+            if not (isinstance(self.q_v_speed, (int, float)) and 0 < self.q_v_speed < float("inf")):
+                raise SettingsError(f"NMPC q_v_speed must be a path speed > 0 [m/s], got {self.q_v_speed!r}")
+            if self.tracking != "contouring":
+                raise SettingsError("NMPC q_v_speed scales the progress cost, which needs tracking = "
+                                    f"\"contouring\"; tracking = {self.tracking!r} has none")
         if self.lag_weight is not None:
             if self.tracking != "contouring":
                 raise SettingsError("NMPC lag_weight splits the error along the contouring reference; "

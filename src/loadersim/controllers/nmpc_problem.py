@@ -32,16 +32,17 @@ The four pump rows together say A_l|u_l| + A_t|u_t| ≤ Q_P, the extending side'
 and the retracting side's for u < 0.
 
 Cost (Eq. 27, plus the progress term): Σ_k ‖ξ_k − ξ(s_k)‖²_Q1 + Σ_i ‖Δu_i‖²_Q2
-+ Σ_k q_v (v_k − v_r)² + Q3·ε² (q_v × (q_v_speed/v_r)² when q_v_speed is given). In contouring the position part of the first term may be split
-along the path's tangent t at s_k (model predictive contouring control, when a `lag_weight` λ
-is given): the contour error e − (t·e)·t across the path costs ‖·‖²_Q1, the
-lag error (t·e)·t along it λ·‖·‖²_Q1 and, where |t·e| exceeds the band b, the excess the full
-weight again; the orientation keeps its weight, and at the path's end (s_k ≥ its length) the
-error is not split. A small λ lets the reference wait where the tip cannot follow, instead of
-pulling the tip across the path towards a reference that runs ahead (corner cutting, and at a
-long horizon a plan bent by far points a held move cannot reach); the band keeps the reference
-from running away, the progress cost sets the pace. The fast path takes a fixed number of
-Gauss–Newton steps, each a dense QP solved exactly by DAQP; all of it is one CasADi Function.
++ Σ_k q_v (v_k − v_r)² + Q3·ε², q_v × (q_v_speed/v_r)² when a `q_v_speed` is given. In
+contouring the position part of the first term may be split along the path's tangent t at s_k
+(model predictive contouring control, when a `lag_weight` λ is given): the contour error
+e − (t·e)·t across the path costs ‖·‖²_Q1, the lag error (t·e)·t along it λ·‖·‖²_Q1 and, where
+|t·e| exceeds the band b, the excess the full weight again; the orientation keeps its weight,
+and from the path's end on (s_k ≥ its length) the error is not split. A small λ lets the
+reference wait where the tip cannot follow, instead of pulling the tip across the path towards
+a reference that runs ahead (corner cutting, and at a long horizon a plan bent by far points a
+held move cannot reach); the band keeps the reference from running away, the progress cost sets
+the pace. The fast path takes a fixed number of Gauss–Newton steps, each a dense QP solved
+exactly by DAQP; all of it is one CasADi Function.
 """
 
 from __future__ import annotations
