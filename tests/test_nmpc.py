@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -9,10 +11,11 @@ import pytest
 from loadersim.controllers import ControlContext, Reference
 from loadersim.controllers import codegen
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
-from loadersim.controllers.nmpc_problem import NMPCProblem, path_tangent_expr
+from loadersim.controllers.nmpc_problem import NMPCProblem, lag_factors, path_tangent_expr
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
-from loadersim.simulation import build_trajectory, run_controller
+from loadersim.plant import Plant
+from loadersim.simulation import build_controller, build_trajectory, run_controller
 
 
 def _controller(plant, scenario, **settings):
@@ -102,6 +105,7 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(lag_band=0.1), "give a lag_weight too"),
     (dict(q_v_speed=0.0), "q_v_speed must be a path speed > 0"),
     (dict(tracking="paper", q_v_speed=0.5), "needs tracking = \"contouring\""),
+    (dict(drive_lag="auto-ish"), "choose one of"),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
@@ -193,3 +197,34 @@ def test_the_path_tangent_is_its_segments_and_zero_past_the_end(plant):
             assert np.array(tangent(start + 0.5 * length)).ravel() == pytest.approx(table[i, 2:4])
             assert np.hypot(*table[i, 2:4]) == pytest.approx(1.0)  # unit: arc length is x-y length
     assert np.array(tangent(trajectory.length + 0.3)).ravel().tolist() == [0.0, 0.0]  # the end: no lag
+
+
+def test_the_drive_lag_model_needs_valves():
+    scenario = load_scenario("group2", {"controllers.nmpc.drive_lag": "on"})
+    with pytest.raises(SettingsError, match="drive_lag = \"on\" needs hydraulic drives"):
+        build_controller(scenario, "nmpc", Plant())
+
+
+def test_the_drive_lag_factors_give_back_the_time_constant_and_nothing_without_lag():
+    decay, gain = lag_factors([0.0, math.exp(-0.05 / 0.08), 0.5], 0.05)
+    assert gain[0] == 0.0  # a = 0: no lag, q moves by T·u exactly
+    assert gain[1] == pytest.approx(0.08 * (1 - decay[1]))  # τ(1 − a) with τ = 0.08 s
+    assert gain[2] == pytest.approx(0.05 / math.log(2) * 0.5)
+
+
+@pytest.mark.parametrize("drive_lag, final_below, first_step_gap_below", [("off", None, None), ("on", 6e-3, 3e-3)])
+def test_with_the_drive_lag_the_nmpc_stops_at_position_5_on_the_lag_plant(drive_lag, final_below,
+                                                                         first_step_gap_below):
+    # Group 2 on the lag plant, Np 10. Without the lag the plan brakes too late and u_min = 0
+    # cannot take the overshoot back: measured final miss 23.4 mm, the published prediction's
+    # first point 12.6 mm off the next measured tip. With it: 3.5 mm and 1.2 mm (bounds ~1.7x,
+    # solver round-off and the servo's stiffness, which the lag model leaves out).
+    scenario = load_scenario("group2", {"plant.drives": "lag", "controllers.nmpc.drive_lag": drive_lag})
+    plant = Plant(settings=scenario.plant)
+    r = run_controller(scenario, "nmpc", plant)
+    gap = np.hypot(*(r.diagnostics["predicted_tip"][:-1, 0, :] - r.xi[1:, :2]).T).max()
+    assert r.metrics.completed and r.metrics.constraint_violation_count == 0
+    if final_below is None:
+        assert r.e_d[-1] > 15e-3 and gap > 8e-3  # what the option is for
+    else:
+        assert r.e_d[-1] < final_below and gap < first_step_gap_below

@@ -7,6 +7,7 @@ where a C compiler exists (`codegen`), CasADi's interpreter otherwise, with the 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from loadersim.controllers.base import Command, Controller
 from loadersim.controllers.feedforward import path_inputs
-from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape
+from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape, lag_factors
 from loadersim.exceptions import SettingsError, brief
 
 DEFAULT_LAG_BAND = 0.05
@@ -23,6 +24,7 @@ measured with λ 0.03 (0.03 m brings the horizon growth back, 0.1 m trades more 
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
 PUMP_LIMITS = ("auto", "on", "off")
 DISTURBANCES = ("none", "estimate")
+DRIVE_LAGS = ("off", "on")
 DISTURBANCE_LIMIT = 0.5
 """[m/s] the estimate is kept within ±this: a larger rate error is a fault, not a disturbance."""
 MAX_FALLBACKS_IN_A_ROW = 5
@@ -93,6 +95,12 @@ class NMPCSettings:
             differs from the prediction q_k + T·(u + d) and added to the prediction.
         disturbance_gain: the estimator's gain per step, (0, 1] [-] (a steady-state Kalman
             gain for a random-walk disturbance): 0.3 settles in about 10 periods.
+        drive_lag: "off" (default): the prediction moves the drives at the commanded rates.
+            "on": the lift and tilt rates follow the commands through the valves' first-order
+            lag (the machine's spool time constant, nominal; the lag and hydraulic plants),
+            the rates run from the commands sent, so the plan brakes in time: Group 2's final
+            stop on the lag plant misses position 5 by 3.5 mm instead of 23 mm (u_min = 0 lets
+            no overshoot be taken back). Needs hydraulic drives; dead time is not modelled.
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
@@ -126,6 +134,7 @@ class NMPCSettings:
     lag_weight: float | None = None
     lag_band: float | None = None
     q_v_speed: float | None = None
+    drive_lag: str = "off"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -165,6 +174,8 @@ class NMPCSettings:
                                     "lag_weight too, or leave lag_band out")
             if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
                 raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
+        if self.drive_lag not in DRIVE_LAGS:
+            raise SettingsError(f"NMPC drive_lag {self.drive_lag!r} unknown; choose one of {DRIVE_LAGS}")
         if self.pump_limit not in PUMP_LIMITS:
             raise SettingsError(f"NMPC pump_limit {self.pump_limit!r} unknown; choose one of {PUMP_LIMITS}")
         if self.disturbance not in DISTURBANCES:
@@ -187,15 +198,24 @@ class NMPCSettings:
         return tuple(round(i * self.move_span / (self.n_c - 1)) for i in range(self.n_c))
 
 
-def predicted_drive(q0, plan, blend, period: float, tail=None) -> np.ndarray:
+def predicted_drive(q0, plan, blend, period: float, tail=None, lag=None) -> np.ndarray:
     """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, …) predicts from q0
     (Eq. 22, the moves blended by `blend` (Np, Nc) plus `tail[k]` at step k, see
-    `ProblemShape.blend` and `NMPC._tail`), shape (3, Np) [m]."""
+    `ProblemShape.blend` and `NMPC._tail`; with `lag` = (rates w_0 [m/s], decay a per drive)
+    through the drive lag of `nmpc_problem`), shape (3, Np) [m]."""
     blend = np.asarray(blend)
     n_c = blend.shape[1]
     u = np.asarray(plan)[:3 * n_c].reshape(n_c, 3)
     steps = blend @ u + (0.0 if tail is None else np.asarray(tail))
-    return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
+    if lag is None:
+        return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
+    w, (decay, gain) = np.asarray(lag[0], float), lag_factors(lag[1], period)
+    q, out = np.asarray(q0, float), []
+    for u_k in steps:
+        q = q + period * u_k + gain * (w - u_k)
+        w = u_k + decay * (w - u_k)
+        out.append(q)
+    return np.array(out).T
 
 
 class NMPC(Controller):
@@ -208,8 +228,9 @@ class NMPC(Controller):
     def __init__(self, settings: NMPCSettings, context):
         super().__init__(settings, context)
         s = settings
+        self._lag_decay = self._drive_lag_decay(s, context)
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
-                             knots=s.knots)
+                             knots=s.knots, lag_decay=None if self._lag_decay is None else tuple(self._lag_decay))
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
                                    *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed))
         self._bounds = context.constraints.arrays(context.period)
@@ -227,6 +248,17 @@ class NMPC(Controller):
             self.backend = "compiled" if fn is not None else "interpreted"
             self._step = fn or codegen.interpreted(self.problem.step)
             self._solve = self._solve_fast
+
+    @staticmethod
+    def _drive_lag_decay(settings: NMPCSettings, context) -> np.ndarray | None:
+        """e^(−T/τ) per drive (vehicle 0: no valve), or None without a lag model."""
+        if settings.drive_lag == "off":
+            return None
+        if context.hydraulics is None:
+            raise SettingsError("NMPC drive_lag = \"on\" needs hydraulic drives ([plant] drives = \"lag\" "
+                                "or \"hydraulic\"): the kinematic plant has no valves")
+        a = math.exp(-context.period / context.hydraulics.circuit.spool_time_constant)
+        return np.array([0.0, a, a])
 
     @staticmethod
     def _split(settings: NMPCSettings) -> tuple[float | None, float]:
@@ -250,6 +282,7 @@ class NMPC(Controller):
                          machine.tilt.area_rod]) / q
 
     def reset(self) -> None:
+        self._rates = np.zeros(3)  # with a drive lag: the drives' rates w [m/s], from rest
         self._plan: np.ndarray | None = None  # z of the previous step
         self._disturbance = np.zeros(3)  # d [m/s], offset-free option
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # (q, u) of the previous step
@@ -354,8 +387,11 @@ class NMPC(Controller):
         tail = self._tail(trajectory, s0, self._expected_speeds(z0, v_ref))
         if self._path is None or self._path[0] is not trajectory:  # the path as data, once a run
             self._path = (trajectory, trajectory.at_arc(0.0), trajectory.segment_table())
+        if self._lag_decay is not None:  # the rates after the last command acted for a period
+            self._rates = previous + self._lag_decay * (self._rates - previous)
         p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
-                                *self._path[1:], self._bounds, tail, self._pump, self._estimate(measurement.q))
+                                *self._path[1:], self._bounds, tail, self._pump, self._estimate(measurement.q),
+                                self._rates)
         start = time.perf_counter()
         z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
@@ -376,7 +412,8 @@ class NMPC(Controller):
         shape = self.problem.shape
         predicted = self.context.kinematics.forward(
             predicted_drive(measurement.q, z, shape.blend, T,
-                            (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]]),
+                            (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]],
+                            None if self._lag_decay is None else (self._rates, self._lag_decay)),
             check=False)[:2].T  # (Np, 2) [m]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
                        "cost": cost, "progress": s0, "plan": z.copy(), "predicted_tip": predicted}

@@ -2,7 +2,10 @@
 
 Prediction model: the drive coordinates are the state, q_{k+1} = q_k + T·(u_k + d), ξ_k = Φk(q_k) —
 the paper's kinematic model discretised exactly (Eq. 22), d an estimated constant drive-rate
-disturbance (a parameter; zero unless the offset-free option estimates it). Moves u_0 … u_{Nc−1} are free,
+disturbance (a parameter; zero unless the offset-free option estimates it). With a drive lag
+(`ProblemShape.lag_decay`, the valves' first-order lag τ of the lag and hydraulic plants) the
+drive rates w are states too, exact for an input held over a period: w_{k+1} = u_k + (w_k − u_k)·a,
+q_{k+1} = q_k + T·u_k + (w_k − u_k)·τ(1 − a), a = e^(−T/τ), w_0 a parameter. Moves u_0 … u_{Nc−1} are free,
 at steps 0 … Nc−1 (the paper's) or spread over the horizon at `ProblemShape.knots` with straight
 lines between them; after the last one each step's input is that move plus a tail offset given
 as a parameter (zero: the paper's held input; see `NMPC._tail`).
@@ -68,16 +71,20 @@ TABLE_COLUMNS = 5  # per segment in `Trajectory.segment_table`: a_i, ℓ_i, dx/d
 
 @dataclass(frozen=True)
 class ProblemShape:
-    """Horizons [steps], period T [s], whether the path progress is a decision, and where the
-    free moves sit in the horizon (`knots`)."""
+    """Horizons [steps], period T [s], whether the path progress is a decision, where the free
+    moves sit in the horizon (`knots`) and, with a drive lag, each drive's decay per period
+    a = e^(−T/τ) (`lag_decay`, 0 = no lag; None: no lag state at all)."""
 
     n_p: int
     n_c: int
     period: float
     contouring: bool = False
     knots: tuple[int, ...] | None = None
+    lag_decay: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.lag_decay is not None and not (len(self.lag_decay) == 3 and all(0 <= a < 1 for a in self.lag_decay)):
+            raise SettingsError(f"NMPC lag decay needs 3 factors e^(-T/τ) in [0, 1), got {self.lag_decay}")
         knots = tuple(range(self.n_c)) if self.knots is None else tuple(int(k) for k in self.knots)
         if len(knots) != self.n_c or knots[0] != 0 or any(b <= a for a, b in zip(knots, knots[1:])) \
                 or knots[-1] >= self.n_p:
@@ -117,28 +124,37 @@ class ProblemShape:
         return self.n_u + self.n_v + 1
 
 
-def parameter_blocks(n_p: int) -> tuple[tuple[str, int], ...]:
+def parameter_blocks(n_p: int, lagged: bool = False) -> tuple[tuple[str, int], ...]:
     """The parameter vector's named blocks, in order: state q0 [m], previous command [m/s],
     progress s_0 [m], nominal, smallest and largest progress speed [m/s], the pose at position 0
     and the path table (`Trajectory.segment_table`, row-major), the Eq. 19 bounds [m/s], and the
     tail (Np × 3) [m/s]: what each step's input adds to its move's (zero: held inputs); the pump
     row coefficients A/Q_P of lift extend, lift retract, tilt extend, tilt retract [s/m] (zeros:
-    no pump limit); the drive-rate disturbance d [m/s]."""
+    no pump limit); the drive-rate disturbance d [m/s]; with a drive lag (`lagged`), the drive
+    rates w_0 now [m/s]."""
     return (("q0", 3), ("u_prev", 3), ("s0", 1), ("v_ref", 1), ("v_min", 1), ("v_max", 1), ("xi0", 3),
             ("path", TABLE_COLUMNS * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3),
-            ("tail", 3 * n_p), ("pump", 4), ("disturbance", 3))
+            ("tail", 3 * n_p), ("pump", 4), ("disturbance", 3)) + ((("rates", 3),) if lagged else ())
 
 PUMP_SIGNS = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 """Sign patterns (lift, tilt) of the four pump rows."""
 
 
-def parameter_slices(n_p: int) -> dict[str, slice]:
+def parameter_slices(n_p: int, lagged: bool = False) -> dict[str, slice]:
     """Where each block of `parameter_blocks` lies in the parameter vector."""
     out, start = {}, 0
-    for name, size in parameter_blocks(n_p):
+    for name, size in parameter_blocks(n_p, lagged):
         out[name] = slice(start, start + size)
         start += size
     return out
+
+
+def lag_factors(decay, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(a, τ(1 − a)) per drive [-, s] from the decay a = e^(−T/τ) per period T [s]; a = 0 (no
+    lag) gives a gain of 0."""
+    a = np.asarray(decay, float)
+    tau = np.where(a > 0, -period / np.log(np.where(a > 0, a, 0.5)), 0.0)
+    return a, tau * (1.0 - a)
 
 
 def _blended(moves, row):
@@ -194,8 +210,8 @@ class NMPCProblem:
         self.shape = s = shape
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
-        self.slices = parameter_slices(s.n_p)
-        p = ca.SX.sym("p", self.slices["disturbance"].stop)
+        self.slices = parameter_slices(s.n_p, s.lag_decay is not None)
+        p = ca.SX.sym("p", max(sl.stop for sl in self.slices.values()))
         par = {name: p[sl] for name, sl in self.slices.items()}
         tail = ca.reshape(par["tail"], 3, s.n_p)  # column k: step k's input minus its move's
         table = ca.reshape(par["path"], TABLE_COLUMNS, SEGMENTS).T  # row-major (segment, column)
@@ -205,9 +221,17 @@ class NMPCProblem:
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
+        if s.lag_decay is not None:
+            decay, lag_gain = (ca.DM(f) for f in lag_factors(s.lag_decay, s.period))
+            w = par["rates"]
         blend = s.blend
         for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k the moves blended
-            q = q + s.period * (_blended(u, blend[k]) + tail[:, k] + par["disturbance"])
+            u_k = _blended(u, blend[k]) + tail[:, k] + par["disturbance"]
+            if s.lag_decay is None:
+                q = q + s.period * u_k
+            else:  # the valves' lag, exact for u_k held over the period (module doc)
+                q = q + s.period * u_k + lag_gain * (w - u_k)
+                w = u_k + decay * (w - u_k)
             v_k = _blended(v, blend[k]) if s.contouring else par["v_ref"]  # Eqs. 25-26 if paper
             arc = arc + s.period * v_k
             target = path_expr(arc, par["xi0"], table)
@@ -278,16 +302,18 @@ class NMPCProblem:
         return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
 
     def params(self, q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
-               bounds: tuple, tail=None, pump=None, disturbance=None) -> np.ndarray:
+               bounds: tuple, tail=None, pump=None, disturbance=None, rates=None) -> np.ndarray:
         """Packs the parameter vector in the order of `parameter_blocks` (units there); `tail`
         (Np, 3) defaults to zeros (held inputs), `pump` (4,) to zeros (no limit), `disturbance`
-        (3,) to zeros."""
+        (3,) and, with a drive lag, `rates` (3,) to zeros."""
         u_min, u_max, du_min, du_max = (np.clip(b, -BIG, BIG) for b in bounds)
         tail = np.zeros((self.shape.n_p, 3)) if tail is None else np.asarray(tail, float)
         pump = np.zeros(4) if pump is None else pump
         disturbance = np.zeros(3) if disturbance is None else disturbance
         parts = [q0, u_prev, [s0], [v_ref], [v_min], [min(v_max, BIG)], xi0, np.asarray(table, float).ravel(),
                  u_min, u_max, du_min, du_max, tail.ravel(), pump, disturbance]
+        if self.shape.lag_decay is not None:
+            parts.append(np.zeros(3) if rates is None else rates)
         return np.concatenate([np.asarray(x, float).ravel() for x in parts])
 
     def z_bounds(self, u_min, u_max, v_min: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
