@@ -203,6 +203,11 @@ def test_the_drive_lag_model_needs_valves():
     scenario = load_scenario("group2", {"controllers.nmpc.drive_lag": "on"})
     with pytest.raises(SettingsError, match="drive_lag = \"on\" needs hydraulic drives"):
         build_controller(scenario, "nmpc", Plant())
+    auto = load_scenario("group2", {"controllers.nmpc.drive_lag": "auto"})
+    assert build_controller(auto, "nmpc", Plant()).problem.shape.lag_decay is None  # kinematic: none
+    lagged = load_scenario("group2", {"controllers.nmpc.drive_lag": "auto", "plant.drives": "lag"})
+    decay = build_controller(lagged, "nmpc", Plant(settings=lagged.plant)).problem.shape.lag_decay
+    assert decay == pytest.approx((0.0, math.exp(-0.05 / 0.08), math.exp(-0.05 / 0.08)))  # τ 80 ms
 
 
 def test_the_drive_lag_factors_give_back_the_time_constant_and_nothing_without_lag():

@@ -24,7 +24,7 @@ measured with λ 0.03 (0.03 m brings the horizon growth back, 0.1 m trades more 
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
 PUMP_LIMITS = ("auto", "on", "off")
 DISTURBANCES = ("none", "estimate")
-DRIVE_LAGS = ("off", "on")
+DRIVE_LAGS = ("auto", "on", "off")
 DISTURBANCE_LIMIT = 0.5
 """[m/s] the estimate is kept within ±this: a larger rate error is a fault, not a disturbance."""
 MAX_FALLBACKS_IN_A_ROW = 5
@@ -95,12 +95,14 @@ class NMPCSettings:
             differs from the prediction q_k + T·(u + d) and added to the prediction.
         disturbance_gain: the estimator's gain per step, (0, 1] [-] (a steady-state Kalman
             gain for a random-walk disturbance): 0.3 settles in about 10 periods.
-        drive_lag: "off" (default): the prediction moves the drives at the commanded rates.
-            "on": the lift and tilt rates follow the commands through the valves' first-order
-            lag (the machine's spool time constant, nominal; the lag and hydraulic plants),
-            the rates run from the commands sent, so the plan brakes in time: Group 2's final
-            stop on the lag plant misses position 5 by 3.5 mm instead of 23 mm (u_min = 0 lets
-            no overshoot be taken back). Needs hydraulic drives; dead time is not modelled.
+        drive_lag: "off" (default, the paper's): the prediction moves the drives at the
+            commanded rates. "on": the lift and tilt rates follow the commands through the
+            valves' first-order lag (the machine's nominal spool time constant; the lag and
+            hydraulic plants), run from the commands sent, so the plan brakes in time: Group 2's
+            final stop on the lag plant misses position 5 by 3.5 mm instead of 23 mm (u_min = 0
+            lets no overshoot be taken back) and the published prediction is 1.2 instead of
+            12.6 mm off; an error on the kinematic plant. "auto": "on" with hydraulic drives,
+            "off" without. Dead time is not modelled (docs/nmpc.md).
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
@@ -252,7 +254,7 @@ class NMPC(Controller):
     @staticmethod
     def _drive_lag_decay(settings: NMPCSettings, context) -> np.ndarray | None:
         """e^(−T/τ) per drive (vehicle 0: no valve), or None without a lag model."""
-        if settings.drive_lag == "off":
+        if settings.drive_lag == "off" or (settings.drive_lag == "auto" and context.hydraulics is None):
             return None
         if context.hydraulics is None:
             raise SettingsError("NMPC drive_lag = \"on\" needs hydraulic drives ([plant] drives = \"lag\" "
