@@ -102,7 +102,8 @@ class NMPCSettings:
             final stop on the lag plant misses position 5 by 3.5 mm instead of 23 mm (u_min = 0
             lets no overshoot be taken back) and the published prediction is 1.2 instead of
             12.6 mm off; an error on the kinematic plant. "auto": "on" with hydraulic drives,
-            "off" without. Dead time is not modelled (docs/nmpc.md).
+            "off" without. Dead time is not modelled, and the disturbance estimate's one-step
+            model stays lag-free (docs/nmpc.md).
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
