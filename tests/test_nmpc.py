@@ -14,8 +14,11 @@ from loadersim.controllers.nmpc import NMPC, NMPCSettings
 from loadersim.controllers.nmpc_problem import NMPCProblem, lag_factors, path_tangent_expr
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
+from loadersim.montecarlo import load_montecarlo, sample_cells
 from loadersim.plant import Plant
-from loadersim.simulation import build_controller, build_trajectory, run_controller
+from loadersim.paths import scenarios_dir
+from loadersim.scenario import scenario_from_table
+from loadersim.simulation import build_controller, build_plant, build_trajectory, run_controller
 
 
 def _controller(plant, scenario, **settings):
@@ -106,6 +109,7 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(q_v_speed=0.0), "q_v_speed must be a path speed > 0"),
     (dict(tracking="paper", q_v_speed=0.5), "needs tracking = \"contouring\""),
     (dict(drive_lag="auto-ish"), "choose one of"),
+    (dict(tip_offset="measured"), "choose one of"),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
@@ -233,3 +237,28 @@ def test_with_the_drive_lag_the_nmpc_stops_at_position_5_on_the_lag_plant(drive_
         assert r.e_d[-1] > 15e-3 and gap > 8e-3  # what the option is for
     else:
         assert r.e_d[-1] < final_below and gap < first_step_gap_below
+
+
+def test_the_tip_offset_changes_nothing_where_the_model_is_the_machine(plant):
+    # On the nominal kinematic plant Φk(q) is the measured tip to MuJoCo's compliance, so the
+    # offset stays ~0 and the run is the default's (measured: max e_d identical to 0.1 mm).
+    scenario = load_scenario("group2")
+    plain = run_controller(scenario, "nmpc", plant).metrics
+    offset = run_controller(scenario.replace(controller_settings={"nmpc": NMPCSettings(tip_offset="estimate")}),
+                            "nmpc", plant).metrics
+    assert offset.max_e_d == pytest.approx(plain.max_e_d, abs=5e-4)
+
+
+def test_with_the_drive_lag_a_machine_unlike_its_model_needs_the_tip_offset_to_finish(tmp_path):
+    # Monte Carlo sample 13 of montecarlo_group2.toml (hydraulic plant, pins moved by 2 mm σ, the
+    # controller keeps the nominal model). Stopping exactly where Φk(q) says the end is leaves the
+    # real tip short (measured: completion 99.58 %, never finishes); with the tip offset it
+    # finishes (measured completion 100 %, max e_d 34.7 mm).
+    mc = load_montecarlo(scenarios_dir() / "montecarlo_group2.toml")
+    cell = sample_cells(mc.with_samples(14), tmp_path)[13]
+    scenario = scenario_from_table(cell.table, mc.base)
+    world = build_plant(scenario)
+    runs = {offset: run_controller(scenario.replace(controller_settings={"nmpc": NMPCSettings(
+        drive_lag="on", tip_offset=offset)}), "nmpc", world).metrics for offset in ("none", "estimate")}
+    assert not runs["none"].completed and runs["none"].completion > 0.99
+    assert runs["estimate"].completed and runs["estimate"].max_e_d < 0.040

@@ -25,6 +25,10 @@ SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
 PUMP_LIMITS = ("auto", "on", "off")
 DISTURBANCES = ("none", "estimate")
 DRIVE_LAGS = ("auto", "on", "off")
+TIP_OFFSETS = ("none", "estimate")
+TIP_OFFSET_GAIN = 0.1
+"""Per step, the share of the newest measured tip-minus-Φk(q) miss the tip offset takes on: a
+10-period (0.5 s) filter, so 2 mm of sensor noise moves it by about 0.5 mm."""
 DISTURBANCE_LIMIT = 0.5
 """[m/s] the estimate is kept within ±this: a larger rate error is a fault, not a disturbance."""
 MAX_FALLBACKS_IN_A_ROW = 5
@@ -104,6 +108,10 @@ class NMPCSettings:
             12.6 mm off; an error on the kinematic plant. "auto": "on" with hydraulic drives,
             "off" without. Dead time is not modelled, and the disturbance estimate's one-step
             model stays lag-free (docs/nmpc.md).
+        tip_offset: "none" (default, the paper's): the tip is Φk(q), the controller's kinematic
+            model of the measured drives. "estimate": the prediction adds the filtered
+            difference between the measured tip and Φk(q) (`TIP_OFFSET_GAIN`), so a machine
+            whose pins differ from the model's is steered by where its tip really is.
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
@@ -138,6 +146,7 @@ class NMPCSettings:
     lag_band: float | None = None
     q_v_speed: float | None = None
     drive_lag: str = "off"
+    tip_offset: str = "none"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -177,6 +186,8 @@ class NMPCSettings:
                                     "lag_weight too, or leave lag_band out")
             if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
                 raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
+        if self.tip_offset not in TIP_OFFSETS:
+            raise SettingsError(f"NMPC tip_offset {self.tip_offset!r} unknown; choose one of {TIP_OFFSETS}")
         if self.drive_lag not in DRIVE_LAGS:
             raise SettingsError(f"NMPC drive_lag {self.drive_lag!r} unknown; choose one of {DRIVE_LAGS}")
         if self.pump_limit not in PUMP_LIMITS:
@@ -233,7 +244,8 @@ class NMPC(Controller):
         s = settings
         self._lag_decay = self._drive_lag_decay(s, context)
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
-                             knots=s.knots, lag_decay=None if self._lag_decay is None else tuple(self._lag_decay))
+                             knots=s.knots, lag_decay=None if self._lag_decay is None else tuple(self._lag_decay),
+                             tip_offset=s.tip_offset == "estimate")
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
                                    *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed))
         self._bounds = context.constraints.arrays(context.period)
@@ -286,6 +298,7 @@ class NMPC(Controller):
 
     def reset(self) -> None:
         self._rates = np.zeros(3)  # with a drive lag: the drives' rates w [m/s], from rest
+        self._tip_offset: np.ndarray | None = None  # measured tip − Φk(q) [m, m, rad], filtered
         self._plan: np.ndarray | None = None  # z of the previous step
         self._disturbance = np.zeros(3)  # d [m/s], offset-free option
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # (q, u) of the previous step
@@ -367,6 +380,18 @@ class NMPC(Controller):
             return nearest
         return self._progress
 
+    def _offset(self, measurement) -> np.ndarray | None:
+        """The tip offset (measured tip − Φk(q)) [m, m, rad], filtered by TIP_OFFSET_GAIN per
+        step from its first value; None when the option is off."""
+        if self.settings.tip_offset == "none":
+            return None
+        miss = np.asarray(measurement.xi, float) - self.context.kinematics.forward(measurement.q, check=False)
+        if self._tip_offset is None:
+            self._tip_offset = miss
+        else:
+            self._tip_offset = self._tip_offset + TIP_OFFSET_GAIN * (miss - self._tip_offset)
+        return self._tip_offset
+
     def _estimate(self, q: np.ndarray) -> np.ndarray | None:
         """The drive-rate disturbance d [m/s] updated from the last prediction's miss (offset-
         free MPC): d += K·(q − q_k−1 − T·(u_k−1 + d))/T; None when the option is off."""
@@ -394,7 +419,7 @@ class NMPC(Controller):
             self._rates = previous + self._lag_decay * (self._rates - previous)
         p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
                                 *self._path[1:], self._bounds, tail, self._pump, self._estimate(measurement.q),
-                                self._rates)
+                                self._rates, self._offset(measurement))
         start = time.perf_counter()
         z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
@@ -418,6 +443,8 @@ class NMPC(Controller):
                             (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]],
                             None if self._lag_decay is None else (self._rates, self._lag_decay)),
             check=False)[:2].T  # (Np, 2) [m]
+        if self._tip_offset is not None:
+            predicted = predicted + self._tip_offset[:2]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
                        "cost": cost, "progress": s0, "plan": z.copy(), "predicted_tip": predicted}
         if shape.contouring:

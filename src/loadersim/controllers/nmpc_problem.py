@@ -81,6 +81,7 @@ class ProblemShape:
     contouring: bool = False
     knots: tuple[int, ...] | None = None
     lag_decay: tuple[float, float, float] | None = None
+    tip_offset: bool = False
 
     def __post_init__(self) -> None:
         if self.lag_decay is not None and not (len(self.lag_decay) == 3 and all(0 <= a < 1 for a in self.lag_decay)):
@@ -112,6 +113,11 @@ class ProblemShape:
         return out
 
     @property
+    def optional_blocks(self) -> tuple[str, ...]:
+        """The 3-vector parameter blocks this problem adds to `parameter_blocks`' fixed ones."""
+        return (("rates",) if self.lag_decay is not None else ()) + (("tip_offset",) if self.tip_offset else ())
+
+    @property
     def n_u(self) -> int:
         return 3 * self.n_c
 
@@ -124,26 +130,27 @@ class ProblemShape:
         return self.n_u + self.n_v + 1
 
 
-def parameter_blocks(n_p: int, lagged: bool = False) -> tuple[tuple[str, int], ...]:
+def parameter_blocks(n_p: int, optional: tuple[str, ...] = ()) -> tuple[tuple[str, int], ...]:
     """The parameter vector's named blocks, in order: state q0 [m], previous command [m/s],
     progress s_0 [m], nominal, smallest and largest progress speed [m/s], the pose at position 0
     and the path table (`Trajectory.segment_table`, row-major), the Eq. 19 bounds [m/s], and the
     tail (Np × 3) [m/s]: what each step's input adds to its move's (zero: held inputs); the pump
     row coefficients A/Q_P of lift extend, lift retract, tilt extend, tilt retract [s/m] (zeros:
-    no pump limit); the drive-rate disturbance d [m/s]; with a drive lag (`lagged`), the drive
-    rates w_0 now [m/s]."""
+    no pump limit); the drive-rate disturbance d [m/s]; then the `optional` 3-vectors
+    (`ProblemShape.optional_blocks`): ``rates``, the drive rates w_0 now with a drive lag [m/s];
+    ``tip_offset``, measured tip minus Φk(q) [m, m, rad]."""
     return (("q0", 3), ("u_prev", 3), ("s0", 1), ("v_ref", 1), ("v_min", 1), ("v_max", 1), ("xi0", 3),
             ("path", TABLE_COLUMNS * SEGMENTS), ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3),
-            ("tail", 3 * n_p), ("pump", 4), ("disturbance", 3)) + ((("rates", 3),) if lagged else ())
+            ("tail", 3 * n_p), ("pump", 4), ("disturbance", 3)) + tuple((name, 3) for name in optional)
 
 PUMP_SIGNS = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 """Sign patterns (lift, tilt) of the four pump rows."""
 
 
-def parameter_slices(n_p: int, lagged: bool = False) -> dict[str, slice]:
+def parameter_slices(n_p: int, optional: tuple[str, ...] = ()) -> dict[str, slice]:
     """Where each block of `parameter_blocks` lies in the parameter vector."""
     out, start = {}, 0
-    for name, size in parameter_blocks(n_p, lagged):
+    for name, size in parameter_blocks(n_p, optional):
         out[name] = slice(start, start + size)
         start += size
     return out
@@ -210,7 +217,7 @@ class NMPCProblem:
         self.shape = s = shape
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
-        self.slices = parameter_slices(s.n_p, s.lag_decay is not None)
+        self.slices = parameter_slices(s.n_p, s.optional_blocks)
         p = ca.SX.sym("p", max(sl.stop for sl in self.slices.values()))
         par = {name: p[sl] for name, sl in self.slices.items()}
         tail = ca.reshape(par["tail"], 3, s.n_p)  # column k: step k's input minus its move's
@@ -235,7 +242,8 @@ class NMPCProblem:
             v_k = _blended(v, blend[k]) if s.contouring else par["v_ref"]  # Eqs. 25-26 if paper
             arc = arc + s.period * v_k
             target = path_expr(arc, par["xi0"], table)
-            error = kinematics.forward_expr(q) - target
+            tip = kinematics.forward_expr(q)
+            error = (tip + par["tip_offset"] if s.tip_offset else tip) - target
             if lag_weight is None:
                 residuals.append(w1 * error)  # Eq. 27, 1st term
             else:  # split along the tangent: contour (across) and lag (along), see the module doc
@@ -302,18 +310,19 @@ class NMPCProblem:
         return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
 
     def params(self, q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
-               bounds: tuple, tail=None, pump=None, disturbance=None, rates=None) -> np.ndarray:
+               bounds: tuple, tail=None, pump=None, disturbance=None, rates=None,
+               tip_offset=None) -> np.ndarray:
         """Packs the parameter vector in the order of `parameter_blocks` (units there); `tail`
         (Np, 3) defaults to zeros (held inputs), `pump` (4,) to zeros (no limit), `disturbance`
-        (3,) and, with a drive lag, `rates` (3,) to zeros."""
+        (3,), and where the shape has them `rates` (3,) and `tip_offset` (3,), to zeros."""
         u_min, u_max, du_min, du_max = (np.clip(b, -BIG, BIG) for b in bounds)
         tail = np.zeros((self.shape.n_p, 3)) if tail is None else np.asarray(tail, float)
         pump = np.zeros(4) if pump is None else pump
         disturbance = np.zeros(3) if disturbance is None else disturbance
         parts = [q0, u_prev, [s0], [v_ref], [v_min], [min(v_max, BIG)], xi0, np.asarray(table, float).ravel(),
                  u_min, u_max, du_min, du_max, tail.ravel(), pump, disturbance]
-        if self.shape.lag_decay is not None:
-            parts.append(np.zeros(3) if rates is None else rates)
+        given = {"rates": rates, "tip_offset": tip_offset}
+        parts += [np.zeros(3) if given[name] is None else given[name] for name in self.shape.optional_blocks]
         return np.concatenate([np.asarray(x, float).ravel() for x in parts])
 
     def z_bounds(self, u_min, u_max, v_min: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
