@@ -11,7 +11,7 @@ import pytest
 from loadersim.controllers import ControlContext, Reference
 from loadersim.controllers import codegen
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
-from loadersim.controllers.nmpc_problem import NMPCProblem, lag_factors, path_tangent_expr
+from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_tangent_expr
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
 from loadersim.montecarlo import load_montecarlo, sample_cells
@@ -208,14 +208,15 @@ def test_the_drive_lag_model_needs_valves():
     with pytest.raises(SettingsError, match="drive_lag = \"on\" needs hydraulic drives"):
         build_controller(scenario, "nmpc", Plant())
     auto = load_scenario("group2", {"controllers.nmpc.drive_lag": "auto"})
-    assert build_controller(auto, "nmpc", Plant()).problem.shape.lag_decay is None  # kinematic: none
+    assert build_controller(auto, "nmpc", Plant()).problem.shape.lag is None  # kinematic: none
     lagged = load_scenario("group2", {"controllers.nmpc.drive_lag": "auto", "plant.drives": "lag"})
-    decay = build_controller(lagged, "nmpc", Plant(settings=lagged.plant)).problem.shape.lag_decay
+    decay = build_controller(lagged, "nmpc", Plant(settings=lagged.plant)).problem.shape.lag[0]
     assert decay == pytest.approx((0.0, math.exp(-0.05 / 0.08), math.exp(-0.05 / 0.08)))  # τ 80 ms
 
 
-def test_the_drive_lag_factors_give_back_the_time_constant_and_nothing_without_lag():
-    decay, gain = lag_factors([0.0, math.exp(-0.05 / 0.08), 0.5], 0.05)
+def test_the_drive_lag_factors_are_exact_for_a_held_input_and_nothing_without_lag():
+    decay, gain = ProblemShape(n_p=2, n_c=1, period=0.05, lag_time=(0.0, 0.08, 0.05 / math.log(2))).lag
+    assert decay[2] == pytest.approx(0.5)  # e^(−T/τ)
     assert gain[0] == 0.0  # a = 0: no lag, q moves by T·u exactly
     assert gain[1] == pytest.approx(0.08 * (1 - decay[1]))  # τ(1 − a) with τ = 0.08 s
     assert gain[2] == pytest.approx(0.05 / math.log(2) * 0.5)

@@ -7,7 +7,6 @@ where a C compiler exists (`codegen`), CasADi's interpreter otherwise, with the 
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -15,7 +14,7 @@ import numpy as np
 
 from loadersim.controllers.base import Command, Controller
 from loadersim.controllers.feedforward import path_inputs
-from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape, lag_factors
+from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape
 from loadersim.exceptions import SettingsError, brief
 
 DEFAULT_LAG_BAND = 0.05
@@ -27,13 +26,16 @@ DISTURBANCES = ("none", "estimate")
 DRIVE_LAGS = ("auto", "on", "off")
 TIP_OFFSETS = ("none", "estimate")
 TIP_OFFSET_GAIN = 0.1
-"""Per step, the share of the newest measured tip-minus-Φk(q) miss the tip offset takes on: a
-10-period (0.5 s) filter, so 2 mm of sensor noise moves it by about 0.5 mm."""
+"""[-] per step, the share of the newest measured tip-minus-Φk(q) miss the tip offset takes on:
+a 10-period (0.5 s) filter, so 2 mm of sensor noise moves it by about 0.5 mm (σ·√(g/(2 − g)))."""
 DISTURBANCE_LIMIT = 0.5
 """[m/s] the estimate is kept within ±this: a larger rate error is a fault, not a disturbance."""
 MAX_FALLBACKS_IN_A_ROW = 5
 """After this many failed solves in a row the NMPC stops replaying its old plan and brakes
 toward zero within the rate limits (status "braking"), instead of driving on blind."""
+CHOICES = {"solver": SOLVERS, "tail": TAILS, "tracking": TRACKING_MODES, "pump_limit": PUMP_LIMITS,
+           "disturbance": DISTURBANCES, "drive_lag": DRIVE_LAGS, "tip_offset": TIP_OFFSETS}
+"""The settings that take one of a few names, with their names."""
 FEASIBILITY_TOLERANCE = 1e-5
 """A QP answer outside a hard bound by more than this [m/s] counts as a failure. DAQP meets
 bounds to about 1e-6; the applied command is clipped to the bounds exactly afterwards."""
@@ -160,12 +162,9 @@ class NMPCSettings:
             raise SettingsError(f"NMPC q3 must be > 0 and finite, got {self.q3}")
         if not (isinstance(self.gn_iterations, int) and self.gn_iterations >= 1):
             raise SettingsError(f"NMPC gn_iterations must be an integer >= 1, got {self.gn_iterations}")
-        if self.solver not in SOLVERS:
-            raise SettingsError(f"NMPC solver {self.solver!r} unknown; choose one of {SOLVERS}")
-        if self.tail not in TAILS:
-            raise SettingsError(f"NMPC tail {self.tail!r} unknown; choose one of {TAILS}")
-        if self.tracking not in TRACKING_MODES:
-            raise SettingsError(f"NMPC tracking {self.tracking!r} unknown; choose one of {TRACKING_MODES}")
+        for name, choices in CHOICES.items():
+            if getattr(self, name) not in choices:
+                raise SettingsError(f"NMPC {name} {getattr(self, name)!r} unknown; choose one of {choices}")
         if not 0 < self.q_v < float("inf"):
             raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
         if self.q_v_speed is not None:
@@ -186,14 +185,6 @@ class NMPCSettings:
                                     "lag_weight too, or leave lag_band out")
             if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
                 raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
-        if self.tip_offset not in TIP_OFFSETS:
-            raise SettingsError(f"NMPC tip_offset {self.tip_offset!r} unknown; choose one of {TIP_OFFSETS}")
-        if self.drive_lag not in DRIVE_LAGS:
-            raise SettingsError(f"NMPC drive_lag {self.drive_lag!r} unknown; choose one of {DRIVE_LAGS}")
-        if self.pump_limit not in PUMP_LIMITS:
-            raise SettingsError(f"NMPC pump_limit {self.pump_limit!r} unknown; choose one of {PUMP_LIMITS}")
-        if self.disturbance not in DISTURBANCES:
-            raise SettingsError(f"NMPC disturbance {self.disturbance!r} unknown; choose one of {DISTURBANCES}")
         if not 0 < self.disturbance_gain <= 1:
             raise SettingsError(f"NMPC disturbance_gain must be in (0, 1], got {self.disturbance_gain}")
         if self.move_span is not None and not (isinstance(self.move_span, int) and self.n_c >= 2
@@ -215,7 +206,7 @@ class NMPCSettings:
 def predicted_drive(q0, plan, blend, period: float, tail=None, lag=None) -> np.ndarray:
     """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, …) predicts from q0
     (Eq. 22, the moves blended by `blend` (Np, Nc) plus `tail[k]` at step k, see
-    `ProblemShape.blend` and `NMPC._tail`; with `lag` = (rates w_0 [m/s], decay a per drive)
+    `ProblemShape.blend` and `NMPC._tail`; with `lag` = (rates w_0 [m/s], `ProblemShape.lag`)
     through the drive lag of `nmpc_problem`), shape (3, Np) [m]."""
     blend = np.asarray(blend)
     n_c = blend.shape[1]
@@ -223,7 +214,7 @@ def predicted_drive(q0, plan, blend, period: float, tail=None, lag=None) -> np.n
     steps = blend @ u + (0.0 if tail is None else np.asarray(tail))
     if lag is None:
         return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
-    w, (decay, gain) = np.asarray(lag[0], float), lag_factors(lag[1], period)
+    w, (decay, gain) = np.asarray(lag[0], float), lag[1]
     q, out = np.asarray(q0, float), []
     for u_k in steps:
         q = q + period * u_k + gain * (w - u_k)
@@ -242,9 +233,8 @@ class NMPC(Controller):
     def __init__(self, settings: NMPCSettings, context):
         super().__init__(settings, context)
         s = settings
-        self._lag_decay = self._drive_lag_decay(s, context)
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
-                             knots=s.knots, lag_decay=None if self._lag_decay is None else tuple(self._lag_decay),
+                             knots=s.knots, lag_time=self._lag_time(s, context),
                              tip_offset=s.tip_offset == "estimate")
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
                                    *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed))
@@ -265,15 +255,25 @@ class NMPC(Controller):
             self._solve = self._solve_fast
 
     @staticmethod
-    def _drive_lag_decay(settings: NMPCSettings, context) -> np.ndarray | None:
-        """e^(−T/τ) per drive (vehicle 0: no valve), or None without a lag model."""
-        if settings.drive_lag == "off" or (settings.drive_lag == "auto" and context.hydraulics is None):
+    def _hydraulics_for(name: str, value: str, context, lacks: str):
+        """The machine's hydraulics for an "auto" / "on" / "off" setting, or None where it is
+        off ("auto" on the kinematic plant included); "on" there is an error."""
+        if value == "off" or (value == "auto" and context.hydraulics is None):
             return None
         if context.hydraulics is None:
-            raise SettingsError("NMPC drive_lag = \"on\" needs hydraulic drives ([plant] drives = \"lag\" "
-                                "or \"hydraulic\"): the kinematic plant has no valves")
-        a = math.exp(-context.period / context.hydraulics.circuit.spool_time_constant)
-        return np.array([0.0, a, a])
+            raise SettingsError(f"NMPC {name} = \"on\" needs hydraulic drives ([plant] drives = \"lag\" or "
+                                f"\"hydraulic\"): the kinematic plant has no {lacks}")
+        return context.hydraulics
+
+    @classmethod
+    def _lag_time(cls, settings: NMPCSettings, context) -> tuple[float, float, float] | None:
+        """τ per drive [s] for the prediction: the valves' spool time constant on lift and tilt,
+        none on the vehicle (a force servo, no valve); None without a lag model."""
+        machine = cls._hydraulics_for("drive_lag", settings.drive_lag, context, "valves")
+        if machine is None:
+            return None
+        tau = machine.circuit.spool_time_constant
+        return (0.0, tau, tau)
 
     @staticmethod
     def _split(settings: NMPCSettings) -> tuple[float | None, float]:
@@ -286,12 +286,9 @@ class NMPC(Controller):
     @staticmethod
     def _pump_rows(settings: NMPCSettings, context) -> np.ndarray | None:
         """A/Q_P of lift +, lift −, tilt +, tilt − [s/m], or None for no pump limit."""
-        machine = context.hydraulics
-        if settings.pump_limit == "off" or (settings.pump_limit == "auto" and machine is None):
-            return None
+        machine = NMPC._hydraulics_for("pump_limit", settings.pump_limit, context, "pump")
         if machine is None:
-            raise SettingsError("NMPC pump_limit = \"on\" needs hydraulic drives ([plant] drives = "
-                                "\"lag\" or \"hydraulic\"): the kinematic plant has no pump")
+            return None
         q = machine.circuit.pump_flow
         return np.array([machine.lift.area_cap, machine.lift.area_rod, machine.tilt.area_cap,
                          machine.tilt.area_rod]) / q
@@ -415,8 +412,9 @@ class NMPC(Controller):
         tail = self._tail(trajectory, s0, self._expected_speeds(z0, v_ref))
         if self._path is None or self._path[0] is not trajectory:  # the path as data, once a run
             self._path = (trajectory, trajectory.at_arc(0.0), trajectory.segment_table())
-        if self._lag_decay is not None:  # the rates after the last command acted for a period
-            self._rates = previous + self._lag_decay * (self._rates - previous)
+        lag = self.problem.shape.lag
+        if lag is not None:  # the rates after the last command acted for a period
+            self._rates = previous + lag[0] * (self._rates - previous)
         p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
                                 *self._path[1:], self._bounds, tail, self._pump, self._estimate(measurement.q),
                                 self._rates, self._offset(measurement))
@@ -441,7 +439,7 @@ class NMPC(Controller):
         predicted = self.context.kinematics.forward(
             predicted_drive(measurement.q, z, shape.blend, T,
                             (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]],
-                            None if self._lag_decay is None else (self._rates, self._lag_decay)),
+                            None if lag is None else (self._rates, lag)),
             check=False)[:2].T  # (Np, 2) [m]
         if self._tip_offset is not None:
             predicted = predicted + self._tip_offset[:2]

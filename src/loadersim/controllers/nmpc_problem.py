@@ -3,11 +3,11 @@
 Prediction model: the drive coordinates are the state, q_{k+1} = q_k + T·(u_k + d), ξ_k = Φk(q_k) —
 the paper's kinematic model discretised exactly (Eq. 22), d an estimated constant drive-rate
 disturbance (a parameter; zero unless the offset-free option estimates it). With a drive lag
-(`ProblemShape.lag_decay`, the valves' first-order lag τ of the lag and hydraulic plants) the
-drive rates w are states too, exact for an input held over a period: w_{k+1} = u_k + (w_k − u_k)·a,
-q_{k+1} = q_k + T·u_k + (w_k − u_k)·τ(1 − a), a = e^(−T/τ), w_0 a parameter. Moves u_0 … u_{Nc−1} are free,
-at steps 0 … Nc−1 (the paper's) or spread over the horizon at `ProblemShape.knots` with straight
-lines between them; after the last one each step's input is that move plus a tail offset given
+(`ProblemShape.lag_time`, the valves' first-order lag τ of the lag and hydraulic plants) the
+drive rates w are states too, exact for an input held over a period:
+w_{k+1} = u_k + (w_k − u_k)·a, q_{k+1} = q_k + T·u_k + (w_k − u_k)·τ(1 − a), a = e^(−T/τ), w_0 a
+parameter. Moves u_0 … u_{Nc−1} are free, at steps 0 … Nc−1 (the paper's) or spread over the
+horizon at `ProblemShape.knots` with straight lines between them; after the last one each step's input is that move plus a tail offset given
 as a parameter (zero: the paper's held input; see `NMPC._tail`).
 
 Reference: the path ξ(s) of arc length s, passed as data (`Trajectory.segment_table`) and
@@ -72,20 +72,22 @@ TABLE_COLUMNS = 5  # per segment in `Trajectory.segment_table`: a_i, ℓ_i, dx/d
 @dataclass(frozen=True)
 class ProblemShape:
     """Horizons [steps], period T [s], whether the path progress is a decision, where the free
-    moves sit in the horizon (`knots`) and, with a drive lag, each drive's decay per period
-    a = e^(−T/τ) (`lag_decay`, 0 = no lag; None: no lag state at all)."""
+    moves sit in the horizon (`knots`), with a drive lag each drive's time constant τ [s]
+    (`lag_time`, 0 = no lag on that drive; None: no lag state at all), and whether the measured
+    tip's offset from Φk(q) is a parameter (`tip_offset`)."""
 
     n_p: int
     n_c: int
     period: float
     contouring: bool = False
     knots: tuple[int, ...] | None = None
-    lag_decay: tuple[float, float, float] | None = None
+    lag_time: tuple[float, float, float] | None = None
     tip_offset: bool = False
 
     def __post_init__(self) -> None:
-        if self.lag_decay is not None and not (len(self.lag_decay) == 3 and all(0 <= a < 1 for a in self.lag_decay)):
-            raise SettingsError(f"NMPC lag decay needs 3 factors e^(-T/τ) in [0, 1), got {self.lag_decay}")
+        if self.lag_time is not None and not (len(self.lag_time) == 3 and all(0 <= t < float("inf")
+                                                                             for t in self.lag_time)):
+            raise SettingsError(f"NMPC lag needs 3 time constants >= 0 [s], got {self.lag_time}")
         knots = tuple(range(self.n_c)) if self.knots is None else tuple(int(k) for k in self.knots)
         if len(knots) != self.n_c or knots[0] != 0 or any(b <= a for a, b in zip(knots, knots[1:])) \
                 or knots[-1] >= self.n_p:
@@ -112,10 +114,20 @@ class ProblemShape:
                 out[k, i], out[k, i + 1] = 1.0 - a, a
         return out
 
+    @cached_property
+    def lag(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(a, τ(1 − a)) per drive [-, s] of the drive lag, a = e^(−T/τ) (0 and 0 where τ = 0);
+        None without a lag."""
+        if self.lag_time is None:
+            return None
+        tau = np.asarray(self.lag_time, float)
+        a = np.exp(-self.period / np.where(tau > 0, tau, 1.0)) * (tau > 0)
+        return a, tau * (1.0 - a)
+
     @property
     def optional_blocks(self) -> tuple[str, ...]:
         """The 3-vector parameter blocks this problem adds to `parameter_blocks`' fixed ones."""
-        return (("rates",) if self.lag_decay is not None else ()) + (("tip_offset",) if self.tip_offset else ())
+        return (("rates",) if self.lag_time is not None else ()) + (("tip_offset",) if self.tip_offset else ())
 
     @property
     def n_u(self) -> int:
@@ -154,14 +166,6 @@ def parameter_slices(n_p: int, optional: tuple[str, ...] = ()) -> dict[str, slic
         out[name] = slice(start, start + size)
         start += size
     return out
-
-
-def lag_factors(decay, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """(a, τ(1 − a)) per drive [-, s] from the decay a = e^(−T/τ) per period T [s]; a = 0 (no
-    lag) gives a gain of 0."""
-    a = np.asarray(decay, float)
-    tau = np.where(a > 0, -period / np.log(np.where(a > 0, a, 0.5)), 0.0)
-    return a, tau * (1.0 - a)
 
 
 def _blended(moves, row):
@@ -228,21 +232,21 @@ class NMPCProblem:
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
-        if s.lag_decay is not None:
-            decay, lag_gain = (ca.DM(f) for f in lag_factors(s.lag_decay, s.period))
+        if s.lag is not None:
+            decay, lag_gain = (ca.DM(f) for f in s.lag)
             w = par["rates"]
         blend = s.blend
         for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k the moves blended
             u_k = _blended(u, blend[k]) + tail[:, k] + par["disturbance"]
-            if s.lag_decay is None:
+            if s.lag is None:
                 q = q + s.period * u_k
-            else:  # the valves' lag, exact for u_k held over the period (module doc)
+            else:  # Eq. 22 with the valves' lag, exact for u_k held over the period (module doc)
                 q = q + s.period * u_k + lag_gain * (w - u_k)
                 w = u_k + decay * (w - u_k)
             v_k = _blended(v, blend[k]) if s.contouring else par["v_ref"]  # Eqs. 25-26 if paper
             arc = arc + s.period * v_k
             target = path_expr(arc, par["xi0"], table)
-            tip = kinematics.forward_expr(q)
+            tip = kinematics.forward_expr(q)  # ξ_k = Φk(q_k), plus the measured offset if asked
             error = (tip + par["tip_offset"] if s.tip_offset else tip) - target
             if lag_weight is None:
                 residuals.append(w1 * error)  # Eq. 27, 1st term
