@@ -56,7 +56,9 @@ def test_a_longer_horizon_costs_far_less_with_the_default_tail(default_by_np):
     "rate-limited tails, clipped tails, discounting, windowed corrections, a pre-stabilised tail: "
     "none holds at both Np 20 and 40 with two moves. The contour/lag split (lag_weight, tested "
     "below) meets the target on the kinematic plant only (not with drive lag or hydraulics) and "
-    "costs 2.5x in max e_theta, so it is an option, not the default. "
+    "costs 2.5x in max e_theta, so it is an option, not the default. At Nc 2 a longer horizon "
+    "is worse in every measure (max e_theta x2.3, rms e_d +18 % at Np 40); e_d flattens only where "
+    "theta takes the miss (docs/nmpc.md, 'A longer horizon in every measure'). "
     "strict: if this starts to pass, say why."))
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     for n_p in (20, 40):
