@@ -214,6 +214,19 @@ def test_the_drive_lag_model_needs_valves():
     assert decay == pytest.approx((0.0, math.exp(-0.05 / 0.08), math.exp(-0.05 / 0.08)))  # τ 80 ms
 
 
+@pytest.mark.parametrize("drives, machine", [("kinematic", False), ("lag", True), ("hydraulic", True)])
+def test_by_default_the_prediction_has_the_valves_and_the_tip_offset_on_a_machine_only(drives, machine):
+    # "auto" for both: the paper's kinematic prediction on its kinematic plant, the valves' lag
+    # and the measured tip's offset where the drives are hydraulic.
+    scenario = load_scenario("group2", {"plant.drives": drives})
+    shape = build_controller(scenario, "nmpc", Plant(settings=scenario.plant)).problem.shape
+    assert (shape.lag is not None, shape.tip_offset) == (machine, machine)
+    paper = load_scenario("group2", {"plant.drives": drives, "controllers.nmpc.drive_lag": "off",
+                                     "controllers.nmpc.tip_offset": "none"})
+    shape = build_controller(paper, "nmpc", Plant(settings=paper.plant)).problem.shape
+    assert (shape.lag, shape.tip_offset) == (None, False)  # the paper's prediction stays selectable
+
+
 def test_the_drive_lag_factors_are_exact_for_a_held_input_and_nothing_without_lag():
     decay, gain = ProblemShape(n_p=2, n_c=1, period=0.05, lag_time=(0.0, 0.08, 0.05 / math.log(2))).lag
     assert decay[2] == pytest.approx(0.5)  # e^(−T/τ)

@@ -88,8 +88,9 @@ def test_nmpc_inputs_are_smoother_than_pids(paper_runs, group):
 
 @pytest.mark.xfail(strict=True, reason=(
     "the smoothness claim fails on the hydraulic plant too, where valve lag and oil compliance could "
-    "have made PID jitter: Group 2 total variation NMPC 2.30 vs PID 1.64 m/s, sign reversals 57 vs "
-    "35; Group 3: 2.46 vs 1.94, 63 vs 45. NMPC's own corrections grow with the lag (1.69 -> 2.30 in "
+    "have made PID jitter: Group 2 total variation NMPC 1.87 vs PID 1.64 m/s, sign reversals 53 vs "
+    "35; Group 3: 2.03 vs 1.94, 57 vs 45 (with the paper's kinematic prediction: 2.30 "
+    "and 2.46). NMPC's own corrections grow with the lag (1.69 -> 1.87 in "
     "Group 2). strict: if this starts to pass, say why."))
 @pytest.mark.parametrize("group", ["group2", "group3"])
 def test_nmpc_inputs_are_smoother_than_pids_on_the_hydraulic_plant(group):

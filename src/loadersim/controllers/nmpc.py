@@ -24,7 +24,7 @@ SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
 PUMP_LIMITS = ("auto", "on", "off")
 DISTURBANCES = ("none", "estimate")
 DRIVE_LAGS = ("auto", "on", "off")
-TIP_OFFSETS = ("none", "estimate")
+TIP_OFFSETS = ("auto", "none", "estimate")
 TIP_OFFSET_GAIN = 0.1
 """[-] per step, the share of the newest measured tip-minus-Φk(q) miss the tip offset takes on:
 a 10-period (0.5 s) filter, so 2 mm of sensor noise moves it by about 0.5 mm (σ·√(g/(2 − g)))."""
@@ -101,19 +101,22 @@ class NMPCSettings:
             differs from the prediction q_k + T·(u + d) and added to the prediction.
         disturbance_gain: the estimator's gain per step, (0, 1] [-] (a steady-state Kalman
             gain for a random-walk disturbance): 0.3 settles in about 10 periods.
-        drive_lag: "off" (default, the paper's): the prediction moves the drives at the
+        drive_lag: "auto" (default): "on" with hydraulic drives ("lag" or "hydraulic"), "off"
+            on the kinematic plant. "off" (the paper's): the prediction moves the drives at the
             commanded rates. "on": the lift and tilt rates follow the commands through the
-            valves' first-order lag (the machine's nominal spool time constant; the lag and
-            hydraulic plants), run from the commands sent, so the plan brakes in time: Group 2's
-            final stop on the lag plant misses position 5 by 3.5 mm instead of 23 mm (u_min = 0
-            lets no overshoot be taken back) and the published prediction is 1.2 instead of
-            12.6 mm off; an error on the kinematic plant. "auto": "on" with hydraulic drives,
-            "off" without. Dead time is not modelled, and the disturbance estimate's one-step
+            valves' first-order lag (the machine's nominal spool time constant), run from the
+            commands sent, so the plan brakes in time: Group 2's final stop on the lag plant
+            misses position 5 by 3.5 mm instead of 23 mm (u_min = 0 lets no overshoot be taken
+            back) and the published prediction is 1.2 instead of 12.6 mm off; an error on the
+            kinematic plant. Dead time is not modelled, and the disturbance estimate's one-step
             model stays lag-free (docs/nmpc.md).
-        tip_offset: "none" (default, the paper's): the tip is Φk(q), the controller's kinematic
-            model of the measured drives. "estimate": the prediction adds the filtered
-            difference between the measured tip and Φk(q) (`TIP_OFFSET_GAIN`), so a machine
-            whose pins differ from the model's is steered by where its tip really is.
+        tip_offset: "auto" (default): "estimate" with hydraulic drives (a machine, whose pins
+            may differ from its model), "none" on the kinematic plant (the paper's, where the
+            model is the machine). "none": the tip is Φk(q), the controller's kinematic model of
+            the measured drives. "estimate": the prediction adds the filtered difference between
+            the measured tip and Φk(q) (`TIP_OFFSET_GAIN`), so a machine whose pins differ from
+            the model's is steered by where its tip really is (with the drive lag it is what
+            lets the Monte Carlo study's perturbed machines finish, docs/nmpc.md).
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
@@ -147,8 +150,8 @@ class NMPCSettings:
     lag_weight: float | None = None
     lag_band: float | None = None
     q_v_speed: float | None = None
-    drive_lag: str = "off"
-    tip_offset: str = "none"
+    drive_lag: str = "auto"
+    tip_offset: str = "auto"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -235,7 +238,7 @@ class NMPC(Controller):
         s = settings
         shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
                              knots=s.knots, lag_time=self._lag_time(s, context),
-                             tip_offset=s.tip_offset == "estimate")
+                             tip_offset=self._estimates_tip_offset(s, context))
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
                                    *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed))
         self._bounds = context.constraints.arrays(context.period)
@@ -274,6 +277,13 @@ class NMPC(Controller):
             return None
         tau = machine.circuit.spool_time_constant
         return (0.0, tau, tau)
+
+    @staticmethod
+    def _estimates_tip_offset(settings: NMPCSettings, context) -> bool:
+        """Whether the prediction adds the measured tip offset: "estimate", or "auto" on a plant
+        with hydraulic drives (a machine, whose pins may differ from its model); never on the
+        kinematic plant under "auto", where the model is the machine by construction."""
+        return settings.tip_offset == "estimate" or (settings.tip_offset == "auto" and context.hydraulics is not None)
 
     @staticmethod
     def _split(settings: NMPCSettings) -> tuple[float | None, float]:
@@ -380,7 +390,7 @@ class NMPC(Controller):
     def _offset(self, measurement) -> np.ndarray | None:
         """The tip offset (measured tip − Φk(q)) [m, m, rad], filtered by TIP_OFFSET_GAIN per
         step from its first value; None when the option is off."""
-        if self.settings.tip_offset == "none":
+        if not self.problem.shape.tip_offset:
             return None
         miss = np.asarray(measurement.xi, float) - self.context.kinematics.forward(measurement.q, check=False)
         if self._tip_offset is None:
