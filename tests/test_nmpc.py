@@ -10,6 +10,7 @@ import pytest
 
 from loadersim.controllers import ControlContext, Reference
 from loadersim.controllers import codegen
+from loadersim.controllers.delay import CommandPipeline, advance
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
 from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_tangent_expr
 from loadersim.exceptions import SettingsError
@@ -110,6 +111,9 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(tracking="paper", q_v_speed=0.5), "needs tracking = \"contouring\""),
     (dict(drive_lag="auto-ish"), "choose one of"),
     (dict(tip_offset="measured"), "choose one of"),
+    (dict(delay=-0.05), "delay must be from 0 to 1.0 s"),
+    (dict(delay=1.5), "delay must be from 0 to 1.0 s"),
+    (dict(delay="0.05"), "delay must be from 0 to 1.0 s"),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
@@ -276,3 +280,52 @@ def test_with_the_drive_lag_a_machine_unlike_its_model_needs_the_tip_offset_to_f
         drive_lag="on", tip_offset=offset)}), "nmpc", world).metrics for offset in ("none", "estimate")}
     assert not runs["none"].completed and runs["none"].completion > 0.99
     assert runs["estimate"].completed and runs["estimate"].max_e_d < 0.040
+
+
+def test_the_command_pipeline_holds_what_has_not_acted_yet():
+    T = 0.05
+    none = CommandPipeline(0.0, T)
+    none.push(np.ones(3))
+    assert [dt for _, dt in none.pending()] == [0.0]  # nothing pending: the measured state is the start
+    assert [(u.tolist(), dt) for u, dt in none.last_period()] == [([0, 0, 0], 0.0), ([1, 1, 1], T)]
+    late = CommandPipeline(0.075, T)  # 1.5 periods: n = 1, r = 25 ms
+    for k in (1, 2, 3):
+        late.push(np.full(3, float(k)))  # u_{k-3} = 1, u_{k-2} = 2, u_{k-1} = 3
+    assert [(u[0], dt) for u, dt in late.pending()] == [(2.0, pytest.approx(0.025)), (3.0, T)]
+    assert [(u[0], dt) for u, dt in late.last_period()] == [(1.0, pytest.approx(0.025)), (2.0, pytest.approx(0.025))]
+    # through the drive lag the pipeline moves q exactly as the prediction's model (Eq. 22 with the lag)
+    tau, u = 0.08, np.array([0.3, 0.1, -0.1])
+    q, w = advance(np.zeros(3), np.zeros(3), [(u, T)], (0.0, tau, tau))
+    a = math.exp(-T / tau)
+    assert q == pytest.approx([0.3 * T, 0.1 * (T - tau * (1 - a)), -0.1 * (T - tau * (1 - a))])
+    assert w == pytest.approx([0.3, 0.1 * (1 - a), -0.1 * (1 - a)])
+    assert advance(np.ones(3), w, [(u, 0.0)], (0.0, tau, tau))[0].tolist() == [1.0, 1.0, 1.0]
+
+
+@pytest.mark.parametrize("delay, close_to_the_undelayed", [(0.0, False), (0.05, True)])
+def test_a_known_command_delay_is_compensated(plant, delay, close_to_the_undelayed):
+    # Group 2 with every command one period late (a bus cycle). Uncompensated, measured: max e_d
+    # 40.3 mm and Δu total variation 3.04 m/s against 31.5 mm and 1.69 without the delay. Told
+    # the delay, the NMPC plans from the drives its last command will have moved and runs as if
+    # there were none (measured: 31.5 mm, 1.69 m/s, only 0.05 s later); the bounds allow 1 mm and
+    # 5 % for solver round-off.
+    plain = run_controller(load_scenario("group2"), "nmpc", plant).metrics
+    scenario = load_scenario("group2", {"plant.latency_steps": 1, "controllers.nmpc.delay": delay})
+    m = run_controller(scenario, "nmpc", Plant(settings=scenario.plant)).metrics
+    tv, tv_plain = sum(m.total_variation.values()), sum(plain.total_variation.values())
+    assert m.completed and m.constraint_violation_count == 0
+    if close_to_the_undelayed:
+        assert abs(m.max_e_d - plain.max_e_d) < 1e-3 and abs(tv - tv_plain) < 0.05 * tv_plain
+    else:
+        assert m.max_e_d > plain.max_e_d + 5e-3 and tv > 1.5 * tv_plain  # what the setting is for
+
+
+def test_the_valves_dead_time_is_compensated_through_the_drive_lag():
+    # Group 2 on the hydraulic plant with a 0.1 s valve dead time (two periods): uncompensated
+    # measured 50.6 mm max e_d, 42.6 mm short of / past position 5 at the end; told the delay (the
+    # pipeline runs through the drive-lag model) 29.9 mm and 4.8 mm, the dead-time-free run's
+    # 28.6 and 5.7. The bounds sit between, with 10 % above the measured values.
+    scenario = load_scenario("group2", {"plant.drives": "hydraulic", "plant.dead_time": 0.1,
+                                        "controllers.nmpc.delay": 0.1})
+    r = run_controller(scenario, "nmpc", build_plant(scenario))
+    assert r.metrics.completed and r.metrics.max_e_d < 0.033 and r.e_d[-1] < 0.006

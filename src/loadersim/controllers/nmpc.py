@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim.controllers.base import Command, Controller
+from loadersim.controllers.delay import CommandPipeline, advance
 from loadersim.controllers.feedforward import path_inputs
 from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape
 from loadersim.exceptions import SettingsError, brief
@@ -28,6 +29,8 @@ TIP_OFFSETS = ("auto", "none", "estimate")
 TIP_OFFSET_GAIN = 0.1
 """[-] per step, the share of the newest measured tip-minus-Φk(q) miss the tip offset takes on:
 a 10-period (0.5 s) filter, so 2 mm of sensor noise moves it by about 0.5 mm (σ·√(g/(2 − g)))."""
+MAX_DELAY = 1.0
+"""[s] the longest command delay the NMPC compensates (the plant's dead time has the same limit)."""
 DISTURBANCE_LIMIT = 0.5
 """[m/s] the estimate is kept within ±this: a larger rate error is a fault, not a disturbance."""
 MAX_FALLBACKS_IN_A_ROW = 5
@@ -108,8 +111,8 @@ class NMPCSettings:
             commands sent, so the plan brakes in time: Group 2's final stop on the lag plant
             misses position 5 by 3.5 mm instead of 23 mm (u_min = 0 lets no overshoot be taken
             back) and the published prediction is 1.2 instead of 12.6 mm off; an error on the
-            kinematic plant. Dead time is not modelled, and the disturbance estimate's one-step
-            model stays lag-free (docs/nmpc.md).
+            kinematic plant. A dead time is `delay`'s; the disturbance estimate's one-step model
+            stays lag-free (docs/nmpc.md).
         tip_offset: "auto" (default): "estimate" with hydraulic drives (a machine, whose pins
             may differ from its model), "none" on the kinematic plant (the paper's, where the
             model is the machine). "none": the tip is Φk(q), the controller's kinematic model of
@@ -117,6 +120,12 @@ class NMPCSettings:
             the measured tip and Φk(q) (`TIP_OFFSET_GAIN`), so a machine whose pins differ from
             the model's is steered by where its tip really is (with the drive lag it is what
             lets the Monte Carlo study's perturbed machines finish, docs/nmpc.md).
+        delay: the time from computing a command to its acting on the drives [s], as the
+            designer knows it (loop latency, `[plant] latency_steps`·T, plus the valves'
+            `[plant] dead_time`); the prediction then starts from the measured drives moved on
+            by the commands still in the pipeline (`controllers.delay`, through the drive lag
+            where that is on). 0 (default, the paper's): none. The controller is told, never
+            measures it: a delay the machine has and the setting does not know stays uncompensated.
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
@@ -152,6 +161,7 @@ class NMPCSettings:
     q_v_speed: float | None = None
     drive_lag: str = "auto"
     tip_offset: str = "auto"
+    delay: float = 0.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -188,6 +198,9 @@ class NMPCSettings:
                                     "lag_weight too, or leave lag_band out")
             if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
                 raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
+        if not (isinstance(self.delay, (int, float)) and 0 <= self.delay <= MAX_DELAY):
+            raise SettingsError(f"NMPC delay must be from 0 to {MAX_DELAY} s (the time from a command to its "
+                                f"effect, [plant] latency_steps·T + dead_time), got {self.delay!r}")
         if not 0 < self.disturbance_gain <= 1:
             raise SettingsError(f"NMPC disturbance_gain must be in (0, 1], got {self.disturbance_gain}")
         if self.move_span is not None and not (isinstance(self.move_span, int) and self.n_c >= 2
@@ -242,6 +255,7 @@ class NMPC(Controller):
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
                                    *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed))
         self._bounds = context.constraints.arrays(context.period)
+        self._pipeline = CommandPipeline(float(s.delay), context.period)
         self._pump = self._pump_rows(s, context)
         self.backend = s.solver
         if s.solver == "ipopt":
@@ -304,7 +318,8 @@ class NMPC(Controller):
                          machine.tilt.area_rod]) / q
 
     def reset(self) -> None:
-        self._rates = np.zeros(3)  # with a drive lag: the drives' rates w [m/s], from rest
+        self._rates = np.zeros(3)  # with a drive lag: the drives' rates w [m/s] now, from rest
+        self._pipeline.reset()
         self._tip_offset: np.ndarray | None = None  # measured tip − Φk(q) [m, m, rad], filtered
         self._plan: np.ndarray | None = None  # z of the previous step
         self._disturbance = np.zeros(3)  # d [m/s], offset-free option
@@ -379,10 +394,10 @@ class NMPC(Controller):
             return np.full(shape.n_p, v_ref)
         return shape.blend @ z0[shape.n_u:shape.n_u + shape.n_v]
 
-    def _start_of_horizon(self, measurement, trajectory) -> float:
-        """s_0 [m]: the nearest path point to the tip (Eqs. 25–26), or in contouring the
-        controller's own progress, which only moves forward."""
-        nearest = trajectory.nearest_arc(measurement.xi[:2])
+    def _start_of_horizon(self, tip, trajectory) -> float:
+        """s_0 [m]: the nearest path point to the tip (x, y) [m] (Eqs. 25–26), or in contouring
+        the controller's own progress, which only moves forward."""
+        nearest = trajectory.nearest_arc(tip)
         if self.settings.tracking == "paper" or self._progress is None:
             return nearest
         return self._progress
@@ -417,17 +432,25 @@ class NMPC(Controller):
         previous = np.asarray(previous, dtype=float)
         trajectory = reference.trajectory
         v_ref = trajectory.settings.speed
-        s0 = self._start_of_horizon(measurement, trajectory)
+        shape = self.problem.shape
+        disturbance, offset = self._estimate(measurement.q), self._offset(measurement)
+        # The drives as the first move will find them: the rates after the last period's commands
+        # acted (run from the commands sent), then the commands still in the pipeline (none
+        # without a delay).
+        self._pipeline.push(previous)
+        self._rates = advance(measurement.q, self._rates, self._pipeline.last_period(), shape.lag_time)[1]
+        q0, rates0 = advance(measurement.q, self._rates, self._pipeline.pending(), shape.lag_time, disturbance)
+        tip = measurement.xi[:2]
+        if self._pipeline.steps or self._pipeline.rest:  # where the tip will be when the move acts
+            tip = self.context.kinematics.forward(q0, check=False)[:2] + (0.0 if offset is None else offset[:2])
+        s0 = self._start_of_horizon(tip, trajectory)
         z0 = self._shifted(previous, v_ref)
         tail = self._tail(trajectory, s0, self._expected_speeds(z0, v_ref))
         if self._path is None or self._path[0] is not trajectory:  # the path as data, once a run
             self._path = (trajectory, trajectory.at_arc(0.0), trajectory.segment_table())
-        lag = self.problem.shape.lag
-        if lag is not None:  # the rates after the last command acted for a period
-            self._rates = previous + lag[0] * (self._rates - previous)
-        p = self.problem.params(measurement.q, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
-                                *self._path[1:], self._bounds, tail, self._pump, self._estimate(measurement.q),
-                                self._rates, self._offset(measurement))
+        lag = shape.lag
+        p = self.problem.params(q0, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
+                                *self._path[1:], self._bounds, tail, self._pump, disturbance, rates0, offset)
         start = time.perf_counter()
         z, cost = self._solve(z0, p)
         solve_time = time.perf_counter() - start
@@ -445,11 +468,10 @@ class NMPC(Controller):
             self._failed_in_a_row = 0
         self._plan = z
         self.last_params = p
-        shape = self.problem.shape
         predicted = self.context.kinematics.forward(
-            predicted_drive(measurement.q, z, shape.blend, T,
+            predicted_drive(q0, z, shape.blend, T,
                             (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]],
-                            None if lag is None else (self._rates, lag)),
+                            None if lag is None else (rates0, lag)),
             check=False)[:2].T  # (Np, 2) [m]
         if self._tip_offset is not None:
             predicted = predicted + self._tip_offset[:2]
