@@ -329,3 +329,12 @@ def test_the_valves_dead_time_is_compensated_through_the_drive_lag():
                                         "controllers.nmpc.delay": 0.1})
     r = run_controller(scenario, "nmpc", build_plant(scenario))
     assert r.metrics.completed and r.metrics.max_e_d < 0.033 and r.e_d[-1] < 0.006
+
+
+def test_the_contouring_progress_only_moves_forward_and_stops_at_the_path_end(plant):
+    # The reference's progress is the controller's own state: never back, and not past the end
+    # (before the clamp the recorded progress ran on to 8.6 m on Group 2's 4.17 m path).
+    r = run_controller(load_scenario("group2"), "nmpc", plant)
+    progress = r.diagnostics["progress"]
+    assert np.all(np.diff(progress) >= 0) and progress.max() <= r.trajectory.length
+    assert progress[-1] == pytest.approx(r.trajectory.length)

@@ -479,7 +479,9 @@ class NMPC(Controller):
                        "cost": cost, "progress": s0, "plan": z.copy(), "predicted_tip": predicted}
         if shape.contouring:
             v0 = float(z[shape.n_u])
-            self._progress = s0 + T * v0  # the reference never moves back
+            # the reference never moves back, nor past the path's end (beyond it the reference
+            # is the end point anyway; unclamped, the recorded progress ran on to twice the length)
+            self._progress = min(s0 + T * v0, trajectory.length)
             diagnostics["progress_speed"] = v0
         # Remove solver round-off (< FEASIBILITY_TOLERANCE) so no bound is ever exceeded.
         u = self.context.constraints.apply(z[:3], previous, T)  # the first move is applied
