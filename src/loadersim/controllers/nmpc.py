@@ -125,7 +125,8 @@ class NMPCSettings:
             `[plant] dead_time`); the prediction then starts from the measured drives moved on
             by the commands still in the pipeline (`controllers.delay`, through the drive lag
             where that is on). 0 (default, the paper's): none. The controller is told, never
-            measures it: a delay the machine has and the setting does not know stays uncompensated.
+            measures it: a delay the machine has and the setting does not know stays
+            uncompensated. The disturbance estimate's one-step model stays delay-free.
         tail: what the predicted inputs do after the Nc free moves. "feedforward" (default):
             the last move plus the change of the inputs that follow the path as well as Eq. 19
             allows (`controllers.feedforward`), so the prediction turns where the path turns;
