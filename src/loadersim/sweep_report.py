@@ -173,7 +173,7 @@ def _value_label(axis, value) -> str:
 
 
 def write_sweep_figures(sweep: Sweep, records: list[CellRecord], folder: Path, options=None) -> list[Path]:
-    """For a grid of two setting axes: lines.png (max e_d, lateness and solve time against the
+    """For a grid of two setting axes: lines.png (max e_d, max e_θ, lateness and solve time against the
     first axis, a line per value of the second, a column per scenario); with one scenario also
     max_errors.png (Figs 15–16: max errors against the first axis) and heatmap.png (max e_d
     over the grid). Returns the files written."""
@@ -270,9 +270,10 @@ def _digging_figure(sweep: Sweep, records, path: Path, plt, options) -> Path:
 def _lines_figure(sweep: Sweep, records, path: Path, plt, options) -> Path:
     a0, a1 = grid_axes(sweep)
     names = scenarios(sweep)
-    rows = (("max_e_d", 1e3, "max |e_d| [mm]"), ("lateness", 1.0, "lateness [s]"),
-            ("solve_time_ms", 1.0, "solve time median [ms]"))
-    fig, axes = plt.subplots(len(rows), len(names), figsize=(4.5 * len(names) + 1, 8), dpi=options.dpi,
+    # e_θ beside e_d: a setting can buy position accuracy with orientation (docs/nmpc.md)
+    rows = (("max_e_d", 1e3, "max |e_d| [mm]"), ("max_e_theta_deg", 1.0, "max |e_θ| [°]"),
+            ("lateness", 1.0, "lateness [s]"), ("solve_time_ms", 1.0, "solve time median [ms]"))
+    fig, axes = plt.subplots(len(rows), len(names), figsize=(4.5 * len(names) + 1, 10), dpi=options.dpi,
                              sharex=True, squeeze=False)
     numeric = all(isinstance(v, (int, float)) for v in a0.values)
     x = np.asarray(a0.values, float) if numeric else np.arange(len(a0.values))
