@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from loadersim.montecarlo import load_montecarlo, run_montecarlo
+from loadersim.experiments.montecarlo import load_montecarlo, run_montecarlo
 from loadersim.paths import scenarios_dir
 
 PLANTS = {

@@ -17,7 +17,7 @@ from loadersim.paths import scenarios_dir
 from loadersim.plant import Plant
 from loadersim.scenario import load_scenario
 from loadersim.simulation import run_controller
-from loadersim.sweep import load_sweep, run_sweep
+from loadersim.experiments.sweep import load_sweep, run_sweep
 
 
 def main() -> None:

@@ -27,8 +27,8 @@ def run_small_sweep(tmp_path, grid: str, base: str = "group2", controller: str =
     import csv
 
     from loadersim.paths import scenarios_dir
-    from loadersim.sweep import load_sweep, run_sweep
-    from loadersim.sweep_report import write_cells_csv, write_sweep_figures
+    from loadersim.experiments.sweep import load_sweep, run_sweep
+    from loadersim.experiments.sweep_report import write_cells_csv, write_sweep_figures
 
     path = tmp_path / f"{name}.toml"
     path.write_text(f'name = "{name}"\nbase = "{scenarios_dir() / (base + ".toml")}"\n'

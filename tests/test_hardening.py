@@ -17,7 +17,7 @@ from loadersim import cli, controllers
 from loadersim.controllers import Command, Controller
 from loadersim.exceptions import MESSAGE_VALUE_LIMIT
 from loadersim.paths import default_model_path, scenarios_dir
-from loadersim.sweep import ResultStore, load_sweep, run_sweep
+from loadersim.experiments.sweep import ResultStore, load_sweep, run_sweep
 
 GROUP2 = scenarios_dir() / "group2.toml"
 

@@ -9,7 +9,7 @@ import io
 import pytest
 
 from loadersim.exceptions import ScenarioError
-from loadersim.montecarlo import (draw, load_montecarlo, robustness, run_montecarlo, samples_csv, summary,
+from loadersim.experiments.montecarlo import (draw, load_montecarlo, robustness, run_montecarlo, samples_csv, summary,
                                   write_figures)
 from loadersim.paths import scenarios_dir
 

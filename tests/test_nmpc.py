@@ -15,7 +15,7 @@ from loadersim.controllers.nmpc import NMPC, NMPCSettings
 from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_tangent_expr
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
-from loadersim.montecarlo import load_montecarlo, sample_cells
+from loadersim.experiments.montecarlo import load_montecarlo, sample_cells
 from loadersim.plant import Plant
 from loadersim.paths import scenarios_dir
 from loadersim.scenario import scenario_from_table

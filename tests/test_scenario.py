@@ -86,9 +86,9 @@ def test_controller_settings_are_parsed_into_their_dataclass(tmp_path):
 
 def test_every_bundled_scenario_loads_and_every_study_is_listed_apart(capsys):
     from loadersim.cli import main
-    from loadersim.montecarlo import load_montecarlo
+    from loadersim.experiments.montecarlo import load_montecarlo
     from loadersim.paths import scenarios_dir
-    from loadersim.tune import load_tuning
+    from loadersim.experiments.tune import load_tuning
 
     for name in bundled_scenarios():
         load_scenario(name)

@@ -174,7 +174,7 @@ def test_soil_settings_are_checked():
 def test_a_digging_sweep_reports_payload_energy_and_where_it_slipped(tmp_path):
     from conftest import run_small_sweep
 
-    from loadersim.sweep_report import DIGGING_COLUMNS, summary
+    from loadersim.experiments.sweep_report import DIGGING_COLUMNS, summary
 
     sweep, records, rows = run_small_sweep(
         tmp_path, '"trajectory.s1" = [0.6, 1.3]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n', base="dig_gravel")

@@ -12,8 +12,8 @@ import pytest
 
 from loadersim.exceptions import ScenarioError
 from loadersim.paths import scenarios_dir
-from loadersim.sweep import ResultStore, cells, load_sweep, run_sweep
-from loadersim.sweep_report import summary, write_cells_csv, write_sweep_figures
+from loadersim.experiments.sweep import ResultStore, cells, load_sweep, run_sweep
+from loadersim.experiments.sweep_report import summary, write_cells_csv, write_sweep_figures
 
 BASE = scenarios_dir() / "group2.toml"
 
@@ -147,7 +147,7 @@ def test_pool_workers_exit_when_the_sweep_is_killed(tmp_path):
     psutil = pytest.importorskip("psutil")
     path = _sweep_file(tmp_path, '"trajectory.s1" = [0.8, 0.9, 1.0, 1.1, 1.2]\n'
                                  '"trajectory.theta_p3_deg" = [10.0, 15.0, 20.0, 25.0, 30.0, 35.0]\n')
-    script = ("import sys; from loadersim.sweep import load_sweep, run_sweep; "
+    script = ("import sys; from loadersim.experiments.sweep import load_sweep, run_sweep; "
               "run_sweep(load_sweep(sys.argv[1]), sys.argv[2], workers=2)")
     parent = subprocess.Popen([sys.executable, "-c", script, str(path), str(tmp_path / "o")])
     proc = psutil.Process(parent.pid)

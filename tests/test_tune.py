@@ -8,7 +8,7 @@ import pytest
 from loadersim.exceptions import ScenarioError
 from loadersim.paths import scenarios_dir
 from loadersim.scenario import load_scenario
-from loadersim.tune import load_tuning, tune
+from loadersim.experiments.tune import load_tuning, tune
 
 TUNE = f"""
 name = "tiny"

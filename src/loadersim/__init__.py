@@ -25,9 +25,9 @@ _API = {
     "as_frame": "loadersim.results",
     "load_run": "loadersim.results",
     "SavedRun": "loadersim.results",
-    "load_sweep": "loadersim.sweep",
-    "run_sweep": "loadersim.sweep",
-    "CellRecord": "loadersim.sweep",
+    "load_sweep": "loadersim.experiments.sweep",
+    "run_sweep": "loadersim.experiments.sweep",
+    "CellRecord": "loadersim.experiments.sweep",
     "LoaderSimError": "loadersim.exceptions",
 }
 __all__ = sorted(_API)

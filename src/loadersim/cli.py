@@ -127,7 +127,7 @@ def _replay(args: argparse.Namespace) -> int:
 
 def _tune(args: argparse.Namespace) -> int:
     from loadersim.outputs import default_folder
-    from loadersim.tune import default_start, load_tuning, report, tune
+    from loadersim.experiments.tune import default_start, load_tuning, report, tune
 
     tuning = load_tuning(args.tune)
     out = Path(args.out) if args.out else default_folder(tuning.name)
@@ -141,7 +141,7 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    from loadersim.montecarlo import load_montecarlo, run_montecarlo, write_outputs
+    from loadersim.experiments.montecarlo import load_montecarlo, run_montecarlo, write_outputs
     from loadersim.outputs import default_folder
 
     mc = load_montecarlo(args.montecarlo).with_samples(args.samples)
@@ -172,8 +172,8 @@ def _export_fmu(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from loadersim.outputs import default_folder
-    from loadersim.sweep import load_sweep, run_sweep
-    from loadersim.sweep_report import summary, write_cells_csv, write_sweep_figures
+    from loadersim.experiments.sweep import load_sweep, run_sweep
+    from loadersim.experiments.sweep_report import summary, write_cells_csv, write_sweep_figures
 
     if args.scheduler and args.executor != "dask":
         raise ScenarioError("--scheduler needs --executor dask")

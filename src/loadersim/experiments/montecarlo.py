@@ -50,7 +50,7 @@ from loadersim.files import dump_toml, write_atomic
 from loadersim.outputs import sha256, write_manifest
 from loadersim.paths import default_model_path, models_dir
 from loadersim.scenario import read_toml, scenario_from_table, set_dotted
-from loadersim.sweep import (
+from loadersim.experiments.sweep import (
     Cell,
     CellRecord,
     ResultStore,

@@ -44,7 +44,7 @@ from loadersim.exceptions import ScenarioError, brief
 from loadersim.files import write_atomic
 from loadersim.outputs import write_manifest
 from loadersim.scenario import set_dotted
-from loadersim.sweep import Base, CellRecord, Sweep, build_axes, load_base, read_study, run_sweep
+from loadersim.experiments.sweep import Base, CellRecord, Sweep, build_axes, load_base, read_study, run_sweep
 
 TUNE_KEYS = ("name", "description", "base", "controllers", "trials", "sampler", "seed", "objective",
              "incomplete_penalty", "lateness_weight", "parameters", "train", "test")
@@ -216,7 +216,7 @@ def _batch_sweep(tuning: Tuning, controller: str, overrides: list[dict[str, Any]
         bases.append(Base(f"trial-{i}", one.path, one.table))
     axes = tuning.train.axes
     if len(bases) > 1:
-        from loadersim.sweep import SCENARIO_AXIS, Axis
+        from loadersim.experiments.sweep import SCENARIO_AXIS, Axis
 
         axes = (Axis(SCENARIO_AXIS, tuple(b.name for b in bases)), *axes)
     return dataclasses.replace(tuning.train, controller=controller, bases=tuple(bases), axes=axes)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from loadersim.files import write_atomic
-from loadersim.sweep import SCENARIO_AXIS, CellRecord, Sweep
+from loadersim.experiments.sweep import SCENARIO_AXIS, CellRecord, Sweep
 
 FIXED_COLUMNS = ("max_e_d_mm", "max_e_theta_deg", "completed", "completion", "lateness_s",
                  "max_e_d_near_position", "max_e_theta_near_position", "rms_e_d_mm",
