@@ -134,6 +134,16 @@ def test_a_wrong_machine_fails_the_check_and_is_refused_by_run(tmp_path, capsys,
         assert "the model check was skipped" in err
 
 
+def test_a_late_or_noisy_plant_passes_the_model_check(tmp_path, capsys):
+    # The model check asks whether the model is wired right; a run's loop latency or sensor
+    # noise is not a wiring fault (before, one period of latency failed every drive: "commanded
+    # -20.0 mm, moved -14.99 mm").
+    code, _, err = _main(capsys, "run", "group1", "--set", "plant.latency_steps=1", "--set",
+                         "plant.measurement_noise=[0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]",
+                         "--controller", "pid", "--no-rerun", "--out", tmp_path / "o")
+    assert code == 0 and "model check" not in err
+
+
 def test_outputs_are_checked_before_any_run(tmp_path, capsys):
     a_file = tmp_path / "file"
     a_file.write_text("x")

@@ -21,6 +21,7 @@ from loadersim.exceptions import LoaderSimError, ModelError, OutputError, Scenar
 from loadersim.outputs import (RUN_FILES, check_recording_path, prepare_folder, scenario_manifest,
                                write_manifest)
 from loadersim.plant import Plant
+from loadersim.plant.drives import PlantSettings
 from loadersim.results import comparison as comparison_sentence
 from loadersim.results import format_table, status_word, write_run
 from loadersim.scenario import Scenario, load_scenario
@@ -117,8 +118,9 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     if check_model:
         from loadersim.model_check import drive_checks
 
-        # the model's consistency, checked on its kinematic drives whatever the run uses
-        faults = drive_checks(plant if plant.drives is None else
+        # the model's consistency, checked on its kinematic drives without the run's delays,
+        # noise or load (a late or noisy plant is not a miswired model)
+        faults = drive_checks(plant if plant.settings == PlantSettings() else
                               Plant(scenario.simulation.model, scenario.simulation.control_period))
         if faults:
             raise ModelError(f"{plant.model_path} fails the model check, so its results would mean "
