@@ -114,6 +114,7 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(delay=-0.05), "delay must be from 0 to 1.0 s"),
     (dict(delay=1.5), "delay must be from 0 to 1.0 s"),
     (dict(delay="0.05"), "delay must be from 0 to 1.0 s"),
+    (dict(delay=True), "delay must be from 0 to 1.0 s"),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):

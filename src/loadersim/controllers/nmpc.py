@@ -199,7 +199,8 @@ class NMPCSettings:
                                     "lag_weight too, or leave lag_band out")
             if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
                 raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
-        if not (isinstance(self.delay, (int, float)) and 0 <= self.delay <= MAX_DELAY):
+        if not (isinstance(self.delay, (int, float)) and not isinstance(self.delay, bool)
+                and 0 <= self.delay <= MAX_DELAY):
             raise SettingsError(f"NMPC delay must be from 0 to {MAX_DELAY} s (the time from a command to its "
                                 f"effect, [plant] latency_steps·T + dead_time), got {self.delay!r}")
         if not 0 < self.disturbance_gain <= 1:
