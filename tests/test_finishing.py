@@ -15,6 +15,8 @@ from loadersim.constraints import SystemConstraints
 from loadersim.controllers.nmpc import NMPCSettings
 from loadersim.controllers.nmpc_problem import path_expr
 from loadersim.metrics import COMPLETION_TOLERANCE
+from loadersim.plant import Plant
+from loadersim.plant.drives import PlantSettings
 from loadersim.results import comparison, format_table
 from loadersim.scenario import SimulationSettings, load_scenario
 from loadersim.simulation import build_trajectory, run_controller, run_length_limit
@@ -112,3 +114,14 @@ def test_paper_tracking_evaluates_the_tracking_points_of_eqs_25_26(plant):
                                    points[:, k], atol=1e-12)
     beyond = np.array(xi(trajectory.length + 1.0)).ravel()
     np.testing.assert_allclose(beyond, trajectory.at_arc(trajectory.length), atol=1e-12)
+
+
+def test_on_the_hydraulic_plant_the_default_nmpc_finishes_random_paths(plant):
+    # The defaults there predict the valves' lag and the measured tip offset (docs/nmpc.md); a
+    # plan that stops exactly where it aims could stop short. 12 seeded random scenarios of the
+    # 40 measured (all 40 complete, max e_d median 37.0 mm against 40.9 with the paper's
+    # kinematic prediction); the bound on max e_d is the 40's worst, 234.6 mm, plus 10 %.
+    hydraulic = Plant(settings=PlantSettings(drives="hydraulic"))
+    for scenario, _, _ in random_scenarios(plant, 12, seed=11):
+        m = run_controller(scenario.replace(plant=hydraulic.settings), "nmpc", hydraulic).metrics
+        assert m.completed and m.constraint_violation_count == 0 and m.max_e_d < 0.26, scenario.name
