@@ -58,7 +58,9 @@ def test_a_longer_horizon_costs_far_less_with_the_default_tail(default_by_np):
     "below) meets the target on the kinematic plant only (not with drive lag or hydraulics) and "
     "costs 2.5x in max e_theta, so it is an option, not the default. At Nc 2 a longer horizon "
     "is worse in every measure (max e_theta x2.3, rms e_d +18 % at Np 40); e_d flattens only where "
-    "theta takes the miss (docs/nmpc.md, 'A longer horizon in every measure'). "
+    "theta takes the miss (docs/nmpc.md, 'A longer horizon in every measure'); with the angle "
+    "following the lag (theta_lag_limit, tested below) the split meets it at the default's e_theta "
+    "within 0.16 deg, an option because hard paths run later. "
     "strict: if this starts to pass, say why."))
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     for n_p in (20, 40):
@@ -78,6 +80,23 @@ def test_with_the_contour_lag_split_a_longer_horizon_tracks_no_worse(plant):
         assert by_np[n_p] <= 1.1 * measured
     for n_p in (20, 40):
         assert by_np[n_p] <= 1.1 * by_np[10]
+
+
+def test_with_the_angle_following_the_lag_the_split_keeps_its_flat_horizon_and_the_orientation(plant):
+    # theta_lag_limit 0.04: θ compared where the lag puts the tip. Measured, Group 2, Nc 2, Np 10 /
+    # 20 / 40: max e_d 31.7 / 30.1 / 28.5 mm at max e_θ 0.70 / 0.83 / 1.29° (the split alone:
+    # 28.8 / 29.7 / 27.6 mm at 1.37 / 1.40 / 1.86°; the default 31.5 / 37.3 / 38.0 at 0.54 / 0.67 /
+    # 1.23°). Bounds: the 10 %, each measured value + 10 % (round-off across platforms),
+    # and e_θ below the split's.
+    scenario = load_scenario("group2")
+    runs = {n_p: run_controller(scenario.replace(controller_settings={"nmpc": NMPCSettings(
+        n_p=n_p, q_v_speed=0.5, theta_lag_limit=0.04, **SPLIT)}), "nmpc", plant).metrics for n_p in (10, 20, 40)}
+    for n_p, e_d, e_theta in ((10, 0.0317, 0.70), (20, 0.0301, 0.83), (40, 0.0285, 1.29)):
+        m = runs[n_p]
+        assert m.completed and m.constraint_violation_count == 0
+        assert m.max_e_d <= 1.1 * e_d and m.max_e_theta_deg <= 1.1 * e_theta
+        assert m.max_e_d <= 1.1 * runs[10].max_e_d
+    assert max(m.max_e_theta_deg for m in runs.values()) < 1.4  # the split alone: 1.86°
 
 
 def test_the_split_keeps_slow_paths_on_time_with_a_speed_relative_progress_weight(plant):

@@ -12,7 +12,7 @@ from loadersim.controllers import ControlContext, Reference
 from loadersim.controllers import codegen
 from loadersim.controllers.delay import CommandPipeline, advance
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
-from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_tangent_expr
+from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_slopes_expr, path_tangent_expr
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
 from loadersim.experiments.montecarlo import load_montecarlo, sample_cells
@@ -115,6 +115,8 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(delay=1.5), "delay must be from 0 to 1.0 s"),
     (dict(delay="0.05"), "delay must be from 0 to 1.0 s"),
     (dict(delay=True), "delay must be from 0 to 1.0 s"),
+    (dict(theta_lag_limit=0.04), "give a lag_weight too"),
+    (dict(lag_weight=0.03, theta_lag_limit=-0.01), "theta_lag_limit must be >= 0"),
 ])
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
@@ -206,6 +208,33 @@ def test_the_path_tangent_is_its_segments_and_zero_past_the_end(plant):
             assert np.array(tangent(start + 0.5 * length)).ravel() == pytest.approx(table[i, 2:4])
             assert np.hypot(*table[i, 2:4]) == pytest.approx(1.0)  # unit: arc length is x-y length
     assert np.array(tangent(trajectory.length + 0.3)).ravel().tolist() == [0.0, 0.0]  # the end: no lag
+    slopes = ca.Function("d", [s], [ca.vertcat(*path_slopes_expr(s, ca.DM(table)))])
+    for i, (start, length) in enumerate(table[:, :2]):
+        if length > 0:  # with dθ/ds [rad/m], which the angle's shift by the lag uses
+            assert np.array(slopes(start + 0.5 * length)).ravel() == pytest.approx(table[i, 2:5])
+
+
+def test_the_angle_following_the_lag_is_the_split_at_limit_zero(plant):
+    # theta_lag_limit moves θ's reference by the lag clipped to ±limit: at 0 nothing moves, so the
+    # cost is the split's exactly; at 4 cm it differs (random plans, the parameters of a step in
+    # the pile, 5 s in, where θ changes along the path).
+    scenario = load_scenario("group2")
+    reference = Reference(build_trajectory(scenario, plant), plant.kinematics)
+    split = dict(lag_weight=0.03, lag_band=0.05)
+    base = _controller(plant, scenario, **split)
+    meas, u = plant.reset(), np.zeros(3)
+    for _ in range(100):
+        u = base.compute(meas, reference, u).u
+        meas = plant.step(u)
+    p = base.last_params
+    costs = {limit: _controller(plant, scenario, theta_lag_limit=limit, **split).problem.cost for limit in (0.0, 0.04)}
+    rng = np.random.default_rng(7)
+    differs = 0
+    for _ in range(20):
+        z = np.abs(rng.normal(0.0, 0.2, base.problem.shape.n_z))
+        assert float(costs[0.0](z, p)) == pytest.approx(float(base.problem.cost(z, p)), rel=1e-12)
+        differs += abs(float(costs[0.04](z, p)) - float(base.problem.cost(z, p))) > 1e-9 * float(base.problem.cost(z, p))
+    assert differs > 10
 
 
 def test_the_drive_lag_model_needs_valves():

@@ -91,6 +91,14 @@ class NMPCSettings:
             costs the full weight, so the reference cannot run away from a tip that cannot
             follow. None: DEFAULT_LAG_BAND, ±5 cm (without a band the 90th percentile of max
             e_d over 100 random paths is 141 instead of 94 mm); an error without a lag_weight.
+        theta_lag_limit: with a lag_weight only, how far [m] the bucket angle's reference moves
+            with the lag: θ is compared at the path point where the lag puts the tip,
+            θ(s) + θ′(s)·clip(lag, ±limit), instead of at the waiting reference, so the split no
+            longer lets the orientation take the miss. None (default): at the reference. With
+            0.04 (and the split's λ 0.03, band 0.05, q_v 100, q_v_speed 0.5) Group 2's max e_d
+            at Nc 2 is 31.7 / 30.1 / 28.5 mm at Np 10 / 20 / 40 with max e_θ 0.70 / 0.83 /
+            1.29° (the split alone: 1.37 / 1.40 / 1.86°; docs/nmpc.md, "The split with the
+            angle following the lag").
         progress_max: contouring only, the largest progress speed as a multiple of v_r [-].
         progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
             the reference moves on at least this fast whatever the tip does, so the NMPC cannot
@@ -163,6 +171,7 @@ class NMPCSettings:
     drive_lag: str = "auto"
     tip_offset: str = "auto"
     delay: float = 0.0
+    theta_lag_limit: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
@@ -193,6 +202,13 @@ class NMPCSettings:
                                     f"tracking = {self.tracking!r} has none (leave lag_weight out)")
             if not (isinstance(self.lag_weight, (int, float)) and 0 < self.lag_weight < float("inf")):
                 raise SettingsError(f"NMPC lag_weight must be > 0 and finite, got {self.lag_weight!r}")
+        if self.theta_lag_limit is not None:
+            if self.lag_weight is None:
+                raise SettingsError("NMPC theta_lag_limit moves the bucket angle's reference by the lag of the "
+                                    "contour/lag split; give a lag_weight too, or leave theta_lag_limit out")
+            if not (isinstance(self.theta_lag_limit, (int, float)) and not isinstance(self.theta_lag_limit, bool)
+                    and 0 <= self.theta_lag_limit < float("inf")):
+                raise SettingsError(f"NMPC theta_lag_limit must be >= 0 and finite [m], got {self.theta_lag_limit!r}")
         if self.lag_band is not None:
             if self.lag_weight is None:
                 raise SettingsError("NMPC lag_band bounds the lag the lag_weight lets through; give a "
@@ -255,7 +271,8 @@ class NMPC(Controller):
                              knots=s.knots, lag_time=self._lag_time(s, context),
                              tip_offset=self._estimates_tip_offset(s, context))
         self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
-                                   *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed))
+                                   *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed),
+                                   None if s.theta_lag_limit is None else float(s.theta_lag_limit))
         self._bounds = context.constraints.arrays(context.period)
         self._pipeline = CommandPipeline(float(s.delay), context.period)
         self._pump = self._pump_rows(s, context)

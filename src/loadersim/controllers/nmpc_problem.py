@@ -40,7 +40,9 @@ contouring the position part of the first term may be split along the path's tan
 (model predictive contouring control, when a `lag_weight` λ is given): the contour error
 e − (t·e)·t across the path costs ‖·‖²_Q1, the lag error (t·e)·t along it λ·‖·‖²_Q1 and, where
 |t·e| exceeds the band b, the excess the full weight again; the orientation keeps its weight,
-and from the path's end on (s_k ≥ its length) the error is not split. A small λ lets the
+compared at the reference or, with a `theta_lag_limit` L, where the lag puts the tip:
+θ − θ(s_k) − θ′(s_k)·clip(t·e, ±L). From the path's end on (s_k ≥ its length) the error is not
+split. A small λ lets the
 reference wait where the tip cannot follow, instead of pulling the tip across the path towards
 a reference that runs ahead (corner cutting, and at a long horizon a plan bent by far points a
 held move cannot reach); the band keeps the reference from running away, the progress cost sets
@@ -174,14 +176,20 @@ def _blended(moves, row):
     return sum(terms[1:], terms[0])
 
 
+def path_slopes_expr(s, table) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(dx/ds, dy/ds [-], dθ/ds [rad/m]) of the path at arc length s [m] as CasADi expressions:
+    the slopes of the segment that holds s, zero from the path's end on."""
+    slopes = [0.0, 0.0, 0.0]
+    for i in reversed(range(SEGMENTS)):  # the first non-empty segment that ends after s
+        inside = ca.logic_and(s < table[i, 0] + table[i, 1], table[i, 1] > 0)
+        slopes = [ca.if_else(inside, table[i, 2 + j], slopes[j]) for j in range(3)]
+    return slopes[0], slopes[1], slopes[2]
+
+
 def path_tangent_expr(s, table) -> tuple[ca.SX, ca.SX]:
     """(dx/ds, dy/ds) of the path at arc length s [m] as CasADi expressions: the unit tangent of
     the segment that holds s, zero from the path's end on (the end point has no along)."""
-    tangent = [0.0, 0.0]
-    for i in reversed(range(SEGMENTS)):  # the first non-empty segment that ends after s
-        inside = ca.logic_and(s < table[i, 0] + table[i, 1], table[i, 1] > 0)
-        tangent = [ca.if_else(inside, table[i, 2 + j], tangent[j]) for j in range(2)]
-    return tangent[0], tangent[1]
+    return path_slopes_expr(s, table)[:2]
 
 
 def path_expr(s, xi0, table) -> ca.SX:
@@ -210,14 +218,21 @@ class NMPCProblem:
             only); None: the position error is not split (λ = 1 with equal x and y weights).
         lag_band: the lag [m] up to which λ applies; beyond it the excess costs the full
             weight again, so the reference cannot run away from a tip that cannot follow.
+        theta_lag_limit: with the split, the bucket angle is compared at the path point the
+            lag says the tip is at, θ(s_k) + θ′(s_k)·clip(lag, ±limit) [m]; None: at the
+            reference s_k.
     """
 
     def __init__(self, kinematics: Kinematics, shape: ProblemShape, q1, q2, q3: float,
                  gn_iterations: int, q_v: float = 0.0, lag_weight: float | None = None,
-                 lag_band: float = 0.0, q_v_speed: float | None = None):
+                 lag_band: float = 0.0, q_v_speed: float | None = None,
+                 theta_lag_limit: float | None = None):
         if lag_weight is not None and not shape.contouring:
             raise SettingsError("the lag weight splits the error along a contouring reference; "
                                 "the paper's tracking points have none")
+        if theta_lag_limit is not None and lag_weight is None:
+            raise SettingsError("the bucket angle follows the lag of the contour/lag split; without a lag "
+                                "weight there is none")
         self.shape = s = shape
         lim = kinematics.geometry.limits
         z = ca.SX.sym("z", s.n_z)
@@ -251,11 +266,14 @@ class NMPCProblem:
             if lag_weight is None:
                 residuals.append(w1 * error)  # Eq. 27, 1st term
             else:  # split along the tangent: contour (across) and lag (along), see the module doc
-                tx, ty = path_tangent_expr(arc, table)  # zero past the end: no split there
+                tx, ty, tth = path_slopes_expr(arc, table)  # zero past the end: no split there
                 along = tx * error[0] + ty * error[1]
                 beyond = along - ca.fmin(ca.fmax(along, -lag_band), lag_band)  # at the x weight (= y by default)
+                e_theta = error[2]
+                if theta_lag_limit is not None:  # θ where the lag puts the tip, to first order
+                    e_theta = e_theta - tth * ca.fmin(ca.fmax(along, -theta_lag_limit), theta_lag_limit)
                 residuals.append(ca.vertcat(w1[0] * (error[0] - along * tx), w1[1] * (error[1] - along * ty),
-                                            w1[2] * error[2], np.sqrt(lag_weight) * w1[0] * along * tx,
+                                            w1[2] * e_theta, np.sqrt(lag_weight) * w1[0] * along * tx,
                                             np.sqrt(lag_weight) * w1[1] * along * ty, w1[0] * beyond))
             strokes += [q[1] + eps, q[1] - eps, q[2] + eps, q[2] - eps]
             if s.contouring:
