@@ -43,9 +43,9 @@ e − (t·e)·t across the path costs ‖·‖²_Q1, the lag error (t·e)·t alo
 compared at the reference or, with a `theta_lag_limit` L, where the lag puts the tip:
 θ − θ(s_k) − θ′(s_k)·clip(t·e, ±L). From the path's end on (s_k ≥ its length) the error is not
 split. A small λ lets the reference wait where the tip cannot follow, instead of pulling the tip
-across the path towards a reference that runs ahead (corner cutting, and at a long horizon a plan bent by far points a
-held move cannot reach); the band keeps the reference from running away, the progress cost sets
-the pace. The fast path takes a fixed number of Gauss–Newton steps, each a dense QP solved
+across the path towards a reference that runs ahead (corner cutting, and at a long horizon a
+plan bent by far points a held move cannot reach); the band keeps the reference from running
+away, the progress cost sets the pace. The fast path takes a fixed number of Gauss–Newton steps, each a dense QP solved
 exactly by DAQP; all of it is one CasADi Function.
 """
 
