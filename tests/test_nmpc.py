@@ -12,7 +12,7 @@ from loadersim.controllers import ControlContext, Reference
 from loadersim.controllers import codegen
 from loadersim.controllers.delay import CommandPipeline, advance
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
-from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_slopes_expr, path_tangent_expr
+from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_slopes_expr
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
 from loadersim.experiments.montecarlo import load_montecarlo, sample_cells
@@ -202,7 +202,7 @@ def test_the_path_tangent_is_its_segments_and_zero_past_the_end(plant):
     trajectory = build_trajectory(load_scenario("group2"), plant)
     table = trajectory.segment_table()
     s = ca.SX.sym("s")
-    tangent = ca.Function("t", [s], [ca.vertcat(*path_tangent_expr(s, ca.DM(table)))])
+    tangent = ca.Function("t", [s], [ca.vertcat(*path_slopes_expr(s, ca.DM(table))[:2])])
     for i, (start, length) in enumerate(table[:, :2]):
         if length > 0:
             assert np.array(tangent(start + 0.5 * length)).ravel() == pytest.approx(table[i, 2:4])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 MESSAGE_VALUE_LIMIT = 80
 """Characters of a value an error message shows; longer values are cut (a 2-million-element
 list would otherwise make a 10 MB message)."""
@@ -13,6 +15,11 @@ def brief(value) -> str:
     if len(text) <= MESSAGE_VALUE_LIMIT:
         return text
     return f"{text[:MESSAGE_VALUE_LIMIT - 20]}… ({len(text)} characters)"
+
+
+def is_number(value) -> bool:
+    """Whether a setting's value is a finite int or float; a bool is not (True would pass as 1)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 class LoaderSimError(Exception):

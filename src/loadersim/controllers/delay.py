@@ -14,6 +14,7 @@ from collections import deque
 
 import numpy as np
 
+from loadersim.controllers.nmpc_problem import lag_factors, lag_step
 from loadersim.exceptions import SettingsError
 
 Segment = tuple[np.ndarray, float]
@@ -26,10 +27,10 @@ class CommandPipeline:
     def __init__(self, delay: float, period: float):
         if not (math.isfinite(delay) and delay >= 0 and period > 0):
             raise SettingsError(f"a command delay needs delay >= 0 [s] and period > 0 [s], got {delay}, {period}")
-        self.period = period
-        self.steps = int(math.floor(delay / period + 1e-9))  # n: whole periods
+        self.delay, self.period = delay, period
+        self.steps = int(math.floor(delay / period + 1e-9))  # n: whole periods (1e-9: round-off of D/T)
         rest = delay - self.steps * period
-        self.rest = 0.0 if rest < 1e-9 else rest  # r [s]
+        self.rest = 0.0 if rest < 1e-9 else rest  # r [s]; below 1 ns it is round-off
         self.reset()
 
     def reset(self) -> None:
@@ -60,21 +61,18 @@ def advance(q, rates, segments: list[Segment], lag_time=None, offset=None) -> tu
     """Drive coordinates q [m] and rates w [m/s] after the commands of `segments` acted.
 
     Without `lag_time` the drives move at the commanded rates (Eq. 22), w = the last command;
-    with it (τ per drive [s], 0 = none) the rates follow the commands through a first-order lag,
-    exact for a command held over its segment (the NMPC's drive-lag model). `offset` [m/s] is
-    added to every command (the NMPC's drive-rate disturbance). Zero-length segments change
-    nothing.
+    with it (τ per drive [s], 0 = none) the rates follow the commands through the first-order
+    lag of the NMPC's prediction (`nmpc_problem.lag_step`, Eq. 22 with the valves' lag), exact
+    for a command held over its segment. `offset` [m/s] is added to every command (the NMPC's
+    drive-rate disturbance). Zero-length segments change nothing.
     """
     q, w = np.asarray(q, float).copy(), np.asarray(rates, float).copy()
-    tau = None if lag_time is None else np.asarray(lag_time, float)
     for u, dt in segments:
         if dt <= 0:
             continue
         u = u if offset is None else u + offset
-        if tau is None:
+        if lag_time is None:
             q, w = q + dt * u, u.copy()
-            continue
-        a = np.exp(-dt / np.where(tau > 0, tau, 1.0)) * (tau > 0)
-        q = q + dt * u + (w - u) * tau * (1.0 - a)
-        w = u + a * (w - u)
+        else:
+            q, w = lag_step(q, w, u, lag_factors(lag_time, dt), dt)
     return q, w

@@ -15,8 +15,8 @@ import numpy as np
 from loadersim.controllers.base import Command, Controller
 from loadersim.controllers.delay import CommandPipeline, advance
 from loadersim.controllers.feedforward import path_inputs
-from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape
-from loadersim.exceptions import SettingsError, brief
+from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape, lag_step
+from loadersim.exceptions import SettingsError, brief, is_number
 
 DEFAULT_LAG_BAND = 0.05
 """[m] the lag a `lag_weight` lets through at its weight unless `lag_band` says otherwise:
@@ -191,7 +191,7 @@ class NMPCSettings:
         if not 0 < self.q_v < float("inf"):
             raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
         if self.q_v_speed is not None:
-            if not (isinstance(self.q_v_speed, (int, float)) and 0 < self.q_v_speed < float("inf")):
+            if not (is_number(self.q_v_speed) and self.q_v_speed > 0):
                 raise SettingsError(f"NMPC q_v_speed must be a path speed > 0 [m/s], got {self.q_v_speed!r}")
             if self.tracking != "contouring":
                 raise SettingsError("NMPC q_v_speed scales the progress cost, which needs tracking = "
@@ -200,23 +200,21 @@ class NMPCSettings:
             if self.tracking != "contouring":
                 raise SettingsError("NMPC lag_weight splits the error along the contouring reference; "
                                     f"tracking = {self.tracking!r} has none (leave lag_weight out)")
-            if not (isinstance(self.lag_weight, (int, float)) and 0 < self.lag_weight < float("inf")):
+            if not (is_number(self.lag_weight) and self.lag_weight > 0):
                 raise SettingsError(f"NMPC lag_weight must be > 0 and finite, got {self.lag_weight!r}")
         if self.theta_lag_limit is not None:
             if self.lag_weight is None:
                 raise SettingsError("NMPC theta_lag_limit moves the bucket angle's reference by the lag of the "
                                     "contour/lag split; give a lag_weight too, or leave theta_lag_limit out")
-            if not (isinstance(self.theta_lag_limit, (int, float)) and not isinstance(self.theta_lag_limit, bool)
-                    and 0 <= self.theta_lag_limit < float("inf")):
+            if not (is_number(self.theta_lag_limit) and self.theta_lag_limit >= 0):
                 raise SettingsError(f"NMPC theta_lag_limit must be >= 0 and finite [m], got {self.theta_lag_limit!r}")
         if self.lag_band is not None:
             if self.lag_weight is None:
                 raise SettingsError("NMPC lag_band bounds the lag the lag_weight lets through; give a "
                                     "lag_weight too, or leave lag_band out")
-            if not (isinstance(self.lag_band, (int, float)) and 0 <= self.lag_band < float("inf")):
+            if not (is_number(self.lag_band) and self.lag_band >= 0):
                 raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
-        if not (isinstance(self.delay, (int, float)) and not isinstance(self.delay, bool)
-                and 0 <= self.delay <= MAX_DELAY):
+        if not (is_number(self.delay) and 0 <= self.delay <= MAX_DELAY):
             raise SettingsError(f"NMPC delay must be from 0 to {MAX_DELAY} s (the time from a command to its "
                                 f"effect, [plant] latency_steps·T + dead_time), got {self.delay!r}")
         if not 0 < self.disturbance_gain <= 1:
@@ -248,11 +246,10 @@ def predicted_drive(q0, plan, blend, period: float, tail=None, lag=None) -> np.n
     steps = blend @ u + (0.0 if tail is None else np.asarray(tail))
     if lag is None:
         return (np.asarray(q0)[None, :] + period * np.cumsum(steps, axis=0)).T
-    w, (decay, gain) = np.asarray(lag[0], float), lag[1]
+    w, factors = np.asarray(lag[0], float), lag[1]
     q, out = np.asarray(q0, float), []
     for u_k in steps:
-        q = q + period * u_k + gain * (w - u_k)
-        w = u_k + decay * (w - u_k)
+        q, w = lag_step(q, w, u_k, factors, period)
         out.append(q)
     return np.array(out).T
 
@@ -460,7 +457,7 @@ class NMPC(Controller):
         self._rates = advance(measurement.q, self._rates, self._pipeline.last_period(), shape.lag_time)[1]
         q0, rates0 = advance(measurement.q, self._rates, self._pipeline.pending(), shape.lag_time, disturbance)
         tip = measurement.xi[:2]
-        if self._pipeline.steps or self._pipeline.rest:  # where the tip will be when the move acts
+        if self._pipeline.delay > 0:  # where the tip will be when the first move acts
             tip = self.context.kinematics.forward(q0, check=False)[:2] + (0.0 if offset is None else offset[:2])
         s0 = self._start_of_horizon(tip, trajectory)
         z0 = self._shifted(previous, v_ref)

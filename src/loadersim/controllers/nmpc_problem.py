@@ -119,11 +119,7 @@ class ProblemShape:
     def lag(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(a, τ(1 − a)) per drive [-, s] of the drive lag, a = e^(−T/τ) (0 and 0 where τ = 0);
         None without a lag."""
-        if self.lag_time is None:
-            return None
-        tau = np.asarray(self.lag_time, float)
-        a = np.exp(-self.period / np.where(tau > 0, tau, 1.0)) * (tau > 0)
-        return a, tau * (1.0 - a)
+        return None if self.lag_time is None else lag_factors(self.lag_time, self.period)
 
     @property
     def optional_blocks(self) -> tuple[str, ...]:
@@ -177,7 +173,8 @@ def _blended(moves, row):
 
 def path_slopes_expr(s, table) -> tuple[ca.SX, ca.SX, ca.SX]:
     """(dx/ds, dy/ds [-], dθ/ds [rad/m]) of the path at arc length s [m] as CasADi expressions:
-    the slopes of the segment that holds s, zero from the path's end on."""
+    the slopes of the segment that holds s (dx/ds, dy/ds its unit tangent), zero from the path's
+    end on (the end point has no along)."""
     slopes = [0.0, 0.0, 0.0]
     for i in reversed(range(SEGMENTS)):  # the first non-empty segment that ends after s
         inside = ca.logic_and(s < table[i, 0] + table[i, 1], table[i, 1] > 0)
@@ -185,10 +182,19 @@ def path_slopes_expr(s, table) -> tuple[ca.SX, ca.SX, ca.SX]:
     return slopes[0], slopes[1], slopes[2]
 
 
-def path_tangent_expr(s, table) -> tuple[ca.SX, ca.SX]:
-    """(dx/ds, dy/ds) of the path at arc length s [m] as CasADi expressions: the unit tangent of
-    the segment that holds s, zero from the path's end on (the end point has no along)."""
-    return path_slopes_expr(s, table)[:2]
+def lag_factors(lag_time, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(a, τ(1 − a)) per drive [-, s] of a first-order lag with time constants τ [s] over dt [s],
+    a = e^(−dt/τ); 0 and 0 where τ = 0 (no lag: the rate is the command)."""
+    tau = np.asarray(lag_time, float)
+    a = np.exp(-dt / np.where(tau > 0, tau, 1.0)) * (tau > 0)
+    return a, tau * (1.0 - a)
+
+
+def lag_step(q, w, u, factors, dt: float):
+    """Eq. 22 with the valves' lag: drives q [m] and rates w [m/s] after the command u [m/s] held
+    for dt [s], exact; `factors` = `lag_factors(τ, dt)`. NumPy arrays or CasADi expressions."""
+    a, gain = factors
+    return q + dt * u + gain * (w - u), u + a * (w - u)
 
 
 def path_expr(s, xi0, table) -> ca.SX:
@@ -247,7 +253,7 @@ class NMPCProblem:
         residuals, strokes, progress = [], [], []
         q, arc = par["q0"], par["s0"]
         if s.lag is not None:
-            decay, lag_gain = (ca.DM(f) for f in s.lag)
+            factors = tuple(ca.DM(f) for f in s.lag)
             w = par["rates"]
         blend = s.blend
         for k in range(s.n_p):  # Eq. 22, exact: q_{k+1} = q_k + T u_k, u_k the moves blended
@@ -255,8 +261,7 @@ class NMPCProblem:
             if s.lag is None:
                 q = q + s.period * u_k
             else:  # Eq. 22 with the valves' lag, exact for u_k held over the period (module doc)
-                q = q + s.period * u_k + lag_gain * (w - u_k)
-                w = u_k + decay * (w - u_k)
+                q, w = lag_step(q, w, u_k, factors, s.period)
             v_k = _blended(v, blend[k]) if s.contouring else par["v_ref"]  # Eqs. 25-26 if paper
             arc = arc + s.period * v_k
             target = path_expr(arc, par["xi0"], table)
@@ -264,7 +269,7 @@ class NMPCProblem:
             error = (tip + par["tip_offset"] if s.tip_offset else tip) - target
             if lag_weight is None:
                 residuals.append(w1 * error)  # Eq. 27, 1st term
-            else:  # split along the tangent: contour (across) and lag (along), see the module doc
+            else:  # Eq. 27's 1st term split along the tangent: contour (across), lag (along); module doc
                 tx, ty, tth = path_slopes_expr(arc, table)  # zero past the end: no split there
                 along = tx * error[0] + ty * error[1]
                 beyond = along - ca.fmin(ca.fmax(along, -lag_band), lag_band)  # at the x weight (= y by default)

@@ -36,7 +36,6 @@ import dataclasses
 import hashlib
 import io
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -45,7 +44,7 @@ import numpy as np
 
 from loadersim import __version__
 from loadersim import controllers as registry
-from loadersim.exceptions import ScenarioError, brief
+from loadersim.exceptions import ScenarioError, brief, is_number
 from loadersim.files import dump_toml, write_atomic
 from loadersim.outputs import sha256, write_manifest
 from loadersim.paths import default_model_path, models_dir
@@ -130,17 +129,13 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
         elif name == "pin_mm":
             if isinstance(spec, bool) or not isinstance(spec, (int, float)) or not 0 <= spec <= 50:
                 raise ScenarioError(f"{where}: give σ in [0, 50] mm, got {brief(spec)}")
-        elif not (_is_number(spec) or (isinstance(spec, list) and len(spec) == 2 and all(map(_is_number, spec))
+        elif not (is_number(spec) or (isinstance(spec, list) and len(spec) == 2 and all(map(is_number, spec))
                                        and spec[0] <= spec[1])):
             raise ScenarioError(f"{where}: give a σ (number) or [low, high], got {brief(spec)}")
     return MonteCarlo(name=table.get("name", path.stem), base=base.path, base_table=base.table,
                       nominal=scenario_from_table(base.table, base.path), controllers=tuple(names),
                       samples=samples, seed=seed, perturbations=dict(perturbations),
                       description=table.get("description", ""))
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def draw(mc: MonteCarlo, index: int) -> dict[str, Any]:
