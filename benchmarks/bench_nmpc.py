@@ -1,6 +1,8 @@
 """Benchmark: NMPC solve time per step (compiled, interpreted, tuned IPOPT; compiled with the
-contour/lag split at Np 10 and 40, and with the angle following the lag at Np 10) on the closed-loop Group 2 run, and a whole run's wall time against bare MuJoCo stepping of the same simulated time
-(the same commands replayed open loop, so MuJoCo's constraint solver does the same work).
+tip error whole at Np 10 and 40, and the default with 2 instead of 6 Gauss–Newton steps) on the
+closed-loop Group 2 run, and a whole run's wall time against bare MuJoCo stepping of the same
+simulated time (the same commands replayed open loop, so MuJoCo's constraint solver does the same
+work).
 
     python benchmarks/bench_nmpc.py [--repeats 3]
 
@@ -28,10 +30,10 @@ def main() -> None:
     scenario = load_scenario("group2")
     plant = Plant()
     solve, wall, last = {}, {}, {}
-    split = dict(lag_weight=0.03, lag_band=0.05, q_v=100.0)  # docs/nmpc.md, the contouring/lag split
+    whole = dict(tracking="contouring")  # the tip error whole, the default before the split
     variants = {"compiled": {}, "interpreted": dict(solver="interpreted"), "ipopt": dict(solver="ipopt"),
-                "split Np 10": split, "Np 40": dict(n_p=40), "split Np 40": dict(n_p=40, **split),
-                "split+θ Np 10": dict(theta_lag_limit=0.04, **split)}
+                "whole Np 10": whole, "Np 40": dict(n_p=40), "whole Np 40": dict(n_p=40, **whole),
+                "2 GN steps Np 10": dict(gn_iterations=2)}
     for solver, settings in variants.items():
         s = scenario.replace(controller_settings={"nmpc": NMPCSettings(**settings)})
         run_controller(s, "nmpc", plant)  # warm-up: builds and compiles

@@ -65,7 +65,9 @@ def test_slow_group2_completes_with_the_default_nmpc(plant, speed):
     base = load_scenario("group2")
     scenario = base.replace(trajectory=dataclasses.replace(base.trajectory, speed=speed))
     m = run_controller(scenario, "nmpc", plant).metrics
-    assert m.completed and m.longest_still_before_completion == 0.0
+    # measured at 0.05 m/s: still for 0.1 s (two periods; the whole-error contouring: never), on
+    # time (-0.05 s); a stall lasts seconds (the paper's tracking points: the rest of the run)
+    assert m.completed and m.longest_still_before_completion <= 0.25
     assert abs(m.lateness) < 0.05 * m.nominal_time_to_position_5  # on time within 5 %
 
 
@@ -119,9 +121,10 @@ def test_paper_tracking_evaluates_the_tracking_points_of_eqs_25_26(plant):
 def test_on_the_hydraulic_plant_the_default_nmpc_finishes_random_paths(plant):
     # The defaults there predict the valves' lag and the measured tip offset (docs/nmpc.md); a
     # plan that stops exactly where it aims could stop short. 12 seeded random scenarios of the
-    # 40 measured (all 40 complete, max e_d median 37.0 mm against 40.9 with the paper's
-    # kinematic prediction); the bound on max e_d is the 40's worst, 234.6 mm, plus 10 %.
+    # 40 measured (all 40 complete, max e_d median 36.2 mm, the whole-error contouring 37.0, the
+    # paper's kinematic prediction 40.9); the bound on max e_d is the 40's worst, 313.7 mm (the
+    # whole error's: 234.6), plus 10 %.
     hydraulic = Plant(settings=PlantSettings(drives="hydraulic"))
     for scenario, _, _ in random_scenarios(plant, 12, seed=11):
         m = run_controller(scenario.replace(plant=hydraulic.settings), "nmpc", hydraulic).metrics
-        assert m.completed and m.constraint_violation_count == 0 and m.max_e_d < 0.26, scenario.name
+        assert m.completed and m.constraint_violation_count == 0 and m.max_e_d < 0.345, scenario.name

@@ -106,16 +106,20 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(tracking="paper", lag_weight=0.1), "tracking = 'paper' has none"),
     (dict(lag_weight=0.0), "lag_weight must be > 0"),
     (dict(lag_weight=0.1, lag_band=-0.01), "lag_band must be >= 0"),
-    (dict(lag_band=0.1), "give a lag_weight too"),
+    (dict(tracking="contouring", lag_band=0.1), "belongs to the contour/lag split"),
+    (dict(tracking="contouring", lag_weight=0.03), "tracking = 'contouring' has none"),
+    (dict(q_v=0.0), "q_v must be > 0"),
+    (dict(q_v=True), "q_v must be > 0"),
+    (dict(gn_iterations=0), "gn_iterations must be an integer >= 1"),
     (dict(q_v_speed=0.0), "q_v_speed must be a path speed > 0"),
-    (dict(tracking="paper", q_v_speed=0.5), "needs tracking = \"contouring\""),
+    (dict(tracking="paper", q_v_speed=0.5), "tracking = \"paper\" has none"),
     (dict(drive_lag="auto-ish"), "choose one of"),
     (dict(tip_offset="measured"), "choose one of"),
     (dict(delay=-0.05), "delay must be from 0 to 1.0 s"),
     (dict(delay=1.5), "delay must be from 0 to 1.0 s"),
     (dict(delay="0.05"), "delay must be from 0 to 1.0 s"),
     (dict(delay=True), "delay must be from 0 to 1.0 s"),
-    (dict(theta_lag_limit=0.04), "give a lag_weight too"),
+    (dict(tracking="contouring", theta_lag_limit=0.04), "belongs to the contour/lag split"),
     (dict(lag_weight=0.03, theta_lag_limit=-0.01), "theta_lag_limit must be >= 0"),
 ])
 def test_bad_settings(kwargs, message):
@@ -187,9 +191,10 @@ def test_the_contour_lag_split_at_weight_one_is_the_unsplit_cost(plant):
     scenario = load_scenario("group2")
     trajectory = build_trajectory(scenario, plant)
     reference = Reference(trajectory, plant.kinematics)
-    split = _controller(plant, scenario, lag_weight=1.0, lag_band=1e3)
+    split = _controller(plant, scenario, lag_weight=1.0, lag_band=1e3, theta_lag_limit=0.0)
     st = split.settings
-    plain = NMPCProblem(plant.kinematics, split.problem.shape, st.q1, st.q2, st.q3, 1, st.q_v, lag_weight=None)
+    plain = NMPCProblem(plant.kinematics, split.problem.shape, st.q1, st.q2, st.q3, 1, st.q_v, lag_weight=None,
+                        q_v_speed=st.q_v_speed)
     split.compute(plant.reset(), reference, np.zeros(3))
     p = split.last_params
     rng = np.random.default_rng(5)
@@ -220,14 +225,14 @@ def test_the_angle_following_the_lag_is_the_split_at_limit_zero(plant):
     # the pile, 5 s in, where θ changes along the path).
     scenario = load_scenario("group2")
     reference = Reference(build_trajectory(scenario, plant), plant.kinematics)
-    split = dict(lag_weight=0.03, lag_band=0.05)
-    base = _controller(plant, scenario, **split)
+    base = _controller(plant, scenario, theta_lag_limit=0.0)  # the settings' 0: θ at the reference
     meas, u = plant.reset(), np.zeros(3)
     for _ in range(100):
         u = base.compute(meas, reference, u).u
         meas = plant.step(u)
-    p = base.last_params
-    costs = {limit: _controller(plant, scenario, theta_lag_limit=limit, **split).problem.cost for limit in (0.0, 0.04)}
+    p, st = base.last_params, base.settings
+    costs = {limit: NMPCProblem(plant.kinematics, base.problem.shape, st.q1, st.q2, st.q3, 1, st.q_v, st.lag_weight,
+                                st.lag_band, st.q_v_speed, theta_lag_limit=limit).cost for limit in (0.0, 0.04)}
     rng = np.random.default_rng(7)
     differs = 0
     for _ in range(20):
@@ -335,9 +340,9 @@ def test_the_command_pipeline_holds_what_has_not_acted_yet():
 @pytest.mark.parametrize("delay, close_to_the_undelayed", [(0.0, False), (0.05, True)])
 def test_a_known_command_delay_is_compensated(plant, delay, close_to_the_undelayed):
     # Group 2 with every command one period late (a bus cycle). Uncompensated, measured: max e_d
-    # 40.3 mm and Δu total variation 3.04 m/s against 31.5 mm and 1.69 without the delay. Told
+    # 41.1 mm and Δu total variation 2.89 m/s against 32.5 mm and 2.03 without the delay. Told
     # the delay, the NMPC plans from the drives its last command will have moved and runs as if
-    # there were none (measured: 31.5 mm, 1.69 m/s, only 0.05 s later); the bounds allow 1 mm and
+    # there were none (measured: 32.5 mm, 2.03 m/s, only 0.05 s later); the bounds allow 1 mm and
     # 5 % for solver round-off.
     plain = run_controller(load_scenario("group2"), "nmpc", plant).metrics
     scenario = load_scenario("group2", {"plant.latency_steps": 1, "controllers.nmpc.delay": delay})
@@ -347,7 +352,7 @@ def test_a_known_command_delay_is_compensated(plant, delay, close_to_the_undelay
     if close_to_the_undelayed:
         assert abs(m.max_e_d - plain.max_e_d) < 1e-3 and abs(tv - tv_plain) < 0.05 * tv_plain
     else:
-        assert m.max_e_d > plain.max_e_d + 5e-3 and tv > 1.5 * tv_plain  # what the setting is for
+        assert m.max_e_d > plain.max_e_d + 5e-3 and tv > 1.3 * tv_plain  # what the setting is for (x1.42)
 
 
 def test_the_valves_dead_time_is_compensated_through_the_drive_lag():

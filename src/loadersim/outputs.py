@@ -157,6 +157,13 @@ def write_manifest(folder: str | Path, **content) -> Path:
                                                            default=str))
 
 
+def _as_run(settings):
+    """A controller's settings as the controller runs them: with the defaults its mode fills in
+    (`resolved`, where the settings have one, as the NMPC's do), so a manifest says what ran."""
+    resolved = getattr(settings, "resolved", None)
+    return resolved() if callable(resolved) else settings
+
+
 def scenario_manifest(scenario, model_path: Path, controllers: Iterable[str]) -> dict:
     """The part of a run's manifest that says what was run: model, scenario, controllers."""
     names = list(controllers)
@@ -166,5 +173,5 @@ def scenario_manifest(scenario, model_path: Path, controllers: Iterable[str]) ->
                      "trajectory": scenario.trajectory, "constraints": scenario.constraints,
                      "simulation": scenario.simulation, "plant": scenario.plant, "soil": scenario.soil,
                      "paper": scenario.paper},
-        "controllers": {n: {"settings": scenario.settings_for(n)} for n in names},
+        "controllers": {n: {"settings": _as_run(scenario.settings_for(n))} for n in names},
     }

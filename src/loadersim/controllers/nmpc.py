@@ -7,6 +7,7 @@ where a C compiler exists (`codegen`), CasADi's interpreter otherwise, with the 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -18,9 +19,19 @@ from loadersim.controllers.feedforward import path_inputs
 from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape, lag_step
 from loadersim.exceptions import SettingsError, brief, is_number
 
-DEFAULT_LAG_BAND = 0.05
-"""[m] the lag a `lag_weight` lets through at its weight unless `lag_band` says otherwise:
-measured with λ 0.03 (0.03 m brings the horizon growth back, 0.1 m trades more e_θ)."""
+MODE_DEFAULTS = {
+    "contour_lag": {"q_v": 100.0, "q_v_speed": 0.5, "lag_weight": 0.03, "lag_band": 0.04,
+                    "theta_lag_limit": 0.04, "gn_iterations": 6},
+    "contouring": {"q_v": 1e3, "gn_iterations": 2},
+    "paper": {"q_v": 1e3, "gn_iterations": 2},
+}
+"""What the settings left at None take, per `tracking` mode (`NMPCSettings.resolved`). The
+split's values are the measured ones of docs/nmpc.md: λ 0.03 with a ±4 cm band and the bucket
+angle following the lag up to 4 cm keep Group 2's max e_d within 3 % from Np 10 to 40 at the
+unsplit cost's max e_θ; its cost bends at the path's corners, where two Gauss–Newton steps
+leave a plan unconverged (a 21 mm spike in Group 1 at Np 40), six converge (as IPOPT)."""
+SPLIT_SETTINGS = ("lag_weight", "lag_band", "theta_lag_limit")
+"""The contour/lag split's settings: tracking = "contour_lag" only."""
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
 PUMP_LIMITS = ("auto", "on", "off")
 DISTURBANCES = ("none", "estimate")
@@ -63,42 +74,44 @@ class NMPCSettings:
             accuracy (a full-rate step costs as much as a 3 mm miss held one step).
         q3: stroke-slack weight [1/m²]: 1e8, i.e. 1 mm past a stroke end costs as much as
             a 10 cm miss, so the slack is used only where the strokes force it.
-        gn_iterations: Gauss–Newton steps per control period (each one exact QP).
+        gn_iterations: Gauss–Newton steps per control period (each one exact QP). None
+            (default): 6 with "contour_lag", 2 otherwise (`MODE_DEFAULTS`).
         solver: "auto" (compiled C if a compiler is found, else interpreted), "compiled",
             "interpreted", or "ipopt" (the tight-tolerance reference, slow).
-        tracking: "contouring" (default): the path progress is a decision of the NMPC and
-            never moves back, so the tip cannot stall on the path; "paper": the tracking
-            points of Eqs. 25–26, anchored at the path point nearest to the tip (stalls where
-            the constraints forbid following the path, see docs/nmpc.md).
-        q_v: contouring only, weight of the progress-speed deficit (v − v_r)² per step
-            [s²/m²]: 1e3 ≈ 1/(3 cm/s)², so running 3 cm/s slow costs as much as a 1 cm miss.
-            Larger: less late, but corners cut harder; smaller: closer to the path, later
-            (docs/nmpc.md has the trade-off measured).
-        q_v_speed: contouring only, the path speed v_r [m/s] at which q_v holds as given; at
+        tracking: where the references lie. "contour_lag" (default): the path progress is a
+            decision of the NMPC and never moves back, so the tip cannot stall on the path, and
+            the tip's position error is split into the contour error across the path (what e_d
+            measures, at the full weight) and the lag along it (at `lag_weight`), so the
+            reference can wait where the tip cannot follow instead of pulling it across the
+            path; with it a longer horizon no longer tracks worse at Nc 2 (docs/nmpc.md, "The
+            horizons"). "contouring": the same progress with the tip error whole, the default
+            before the split (with `q_v` 1e3: Group 2's max e_d 31.5 / 37.3 / 38.0 mm at Np 10 /
+            20 / 40). "paper": the tracking points of Eqs. 25–26, anchored at the path point
+            nearest to the tip (stalls where the constraints forbid following the path, see
+            docs/nmpc.md).
+        q_v: contouring modes, weight of the progress-speed deficit (v − v_r)² per step
+            [s²/m²]. None (default): 100 with "contour_lag" (the split's lag already costs a
+            reference that runs ahead), 1e3 with "contouring" (≈ 1/(3 cm/s)², so running 3 cm/s
+            slow costs as much as a 1 cm miss). Larger: less late, but corners cut harder;
+            smaller: closer to the path, later (docs/nmpc.md has the trade-off measured).
+        q_v_speed: contouring modes, the path speed v_r [m/s] at which q_v holds as given; at
             the run's v_r the weight is q_v·(q_v_speed/v_r)², so running a given share of v_r
-            slow costs the same at every speed. None (default): q_v as given at every speed.
-            The split below needs it on slow paths (q_v 100 is too weak at 0.05 m/s: Group 2
-            then runs 5.7 s late, with q_v_speed 0.5 on time).
-        lag_weight: contouring only, λ: the weight of the tip's position error along the path
-            (lag) relative to its weight across it (the contour error, what e_d measures) [-].
-            None (default): no split, both weighted alike. A small λ lets the reference wait
-            where the tip cannot follow instead of pulling the tip across the path: with λ
-            0.03 and q_v 100 a longer horizon no longer tracks worse at Nc 2 on the kinematic
-            plant (not with drive lag) and max e_d drops in Groups 1–3, but e_θ grows
-            (docs/nmpc.md, "The contouring/lag split"). With the paper's tracking points it is
-            an error (they have no lag).
-        lag_band: with a lag_weight only, the lag [m] up to which λ applies; the excess beyond
+            slow costs the same at every speed. None (default): 0.5 with "contour_lag" (q_v 100
+            alone is too weak at 0.05 m/s: Group 2 then runs 5.7 s late), with "contouring" q_v
+            as given at every speed.
+        lag_weight: "contour_lag" only, λ: the weight of the lag relative to the contour
+            error's [-], > 0. None (default): 0.03. A small λ lets the reference wait; λ = 1
+            with a huge band is the whole error again.
+        lag_band: "contour_lag" only, the lag [m] up to which λ applies; the excess beyond
             costs the full weight, so the reference cannot run away from a tip that cannot
-            follow. None: DEFAULT_LAG_BAND, ±5 cm (without a band the 90th percentile of max
-            e_d over 100 random paths is 141 instead of 94 mm); an error without a lag_weight.
-        theta_lag_limit: with a lag_weight only, how far [m] the bucket angle's reference moves
+            follow. None (default): 0.04 (0.03 brings the horizon growth back, 0.1 trades e_θ;
+            without a band the 90th percentile of max e_d over 100 random paths is 141 mm, with
+            0.05 94 mm).
+        theta_lag_limit: "contour_lag" only, how far [m] the bucket angle's reference moves
             with the lag: θ is compared at the path point where the lag puts the tip,
-            θ(s) + θ′(s)·clip(lag, ±limit), instead of at the waiting reference, so the split no
-            longer lets the orientation take the miss. None (default): at the reference. With
-            0.04 (and the split's λ 0.03, band 0.05, q_v 100, q_v_speed 0.5) Group 2's max e_d
-            at Nc 2 is 31.7 / 30.1 / 28.5 mm at Np 10 / 20 / 40 with max e_θ 0.70 / 0.83 /
-            1.29° (the split alone: 1.37 / 1.40 / 1.86°; docs/nmpc.md, "The split with the
-            angle following the lag").
+            θ(s) + θ′(s)·clip(lag, ±limit), instead of at the waiting reference, so the split
+            does not let the orientation take the miss. None (default): 0.04; 0: at the
+            reference (the split alone: Group 2's max e_θ 1.37 instead of 0.55°).
         progress_max: contouring only, the largest progress speed as a multiple of v_r [-].
         progress_min: contouring only, the smallest progress speed as a multiple of v_r [-]:
             the reference moves on at least this fast whatever the tip does, so the NMPC cannot
@@ -154,11 +167,11 @@ class NMPCSettings:
     q1: tuple[float, float, float] = (1e4, 1e4, 1.0 / np.radians(0.5) ** 2)
     q2: tuple[float, float, float] = (160.0, 160.0, 160.0)
     q3: float = 1e8
-    gn_iterations: int = 2
+    gn_iterations: int | None = None
     solver: str = "auto"
-    tracking: str = "contouring"
+    tracking: str = "contour_lag"
     tail: str = "feedforward"
-    q_v: float = 1e3
+    q_v: float | None = None
     progress_max: float = 2.0
     progress_min: float = 0.5
     pump_limit: str = "auto"
@@ -183,37 +196,29 @@ class NMPCSettings:
             object.__setattr__(self, name, value)
         if not 0 < self.q3 < float("inf"):
             raise SettingsError(f"NMPC q3 must be > 0 and finite, got {self.q3}")
-        if not (isinstance(self.gn_iterations, int) and self.gn_iterations >= 1):
+        if self.gn_iterations is not None and not (isinstance(self.gn_iterations, int) and self.gn_iterations >= 1):
             raise SettingsError(f"NMPC gn_iterations must be an integer >= 1, got {self.gn_iterations}")
         for name, choices in CHOICES.items():
             if getattr(self, name) not in choices:
                 raise SettingsError(f"NMPC {name} {getattr(self, name)!r} unknown; choose one of {choices}")
-        if not 0 < self.q_v < float("inf"):
-            raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v}")
+        if self.q_v is not None and not (is_number(self.q_v) and 0 < self.q_v):
+            raise SettingsError(f"NMPC q_v must be > 0 and finite, got {self.q_v!r}")
         if self.q_v_speed is not None:
             if not (is_number(self.q_v_speed) and self.q_v_speed > 0):
                 raise SettingsError(f"NMPC q_v_speed must be a path speed > 0 [m/s], got {self.q_v_speed!r}")
-            if self.tracking != "contouring":
-                raise SettingsError("NMPC q_v_speed scales the progress cost, which needs tracking = "
-                                    f"\"contouring\"; tracking = {self.tracking!r} has none")
-        if self.lag_weight is not None:
-            if self.tracking != "contouring":
-                raise SettingsError("NMPC lag_weight splits the error along the contouring reference; "
-                                    f"tracking = {self.tracking!r} has none (leave lag_weight out)")
-            if not (is_number(self.lag_weight) and self.lag_weight > 0):
-                raise SettingsError(f"NMPC lag_weight must be > 0 and finite, got {self.lag_weight!r}")
-        if self.theta_lag_limit is not None:
-            if self.lag_weight is None:
-                raise SettingsError("NMPC theta_lag_limit moves the bucket angle's reference by the lag of the "
-                                    "contour/lag split; give a lag_weight too, or leave theta_lag_limit out")
-            if not (is_number(self.theta_lag_limit) and self.theta_lag_limit >= 0):
-                raise SettingsError(f"NMPC theta_lag_limit must be >= 0 and finite [m], got {self.theta_lag_limit!r}")
-        if self.lag_band is not None:
-            if self.lag_weight is None:
-                raise SettingsError("NMPC lag_band bounds the lag the lag_weight lets through; give a "
-                                    "lag_weight too, or leave lag_band out")
-            if not (is_number(self.lag_band) and self.lag_band >= 0):
-                raise SettingsError(f"NMPC lag_band must be >= 0 and finite [m], got {self.lag_band!r}")
+            if self.tracking == "paper":
+                raise SettingsError("NMPC q_v_speed scales the progress cost, which needs a contouring tracking "
+                                    "(\"contour_lag\" or \"contouring\"); tracking = \"paper\" has none")
+        for name in SPLIT_SETTINGS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if self.tracking != "contour_lag":
+                raise SettingsError(f"NMPC {name} belongs to the contour/lag split, tracking = \"contour_lag\" "
+                                    f"(the default); tracking = {self.tracking!r} has none (leave {name} out)")
+            if not (is_number(value) and (value > 0 if name == "lag_weight" else value >= 0)):
+                bound = "> 0 and finite [-]" if name == "lag_weight" else ">= 0 and finite [m]"
+                raise SettingsError(f"NMPC {name} must be {bound}, got {value!r}")
         if not (is_number(self.delay) and 0 <= self.delay <= MAX_DELAY):
             raise SettingsError(f"NMPC delay must be from 0 to {MAX_DELAY} s (the time from a command to its "
                                 f"effect, [plant] latency_steps·T + dead_time), got {self.delay!r}")
@@ -226,6 +231,13 @@ class NMPCSettings:
         if not 0 <= self.progress_min <= 1 <= self.progress_max < float("inf"):
             raise SettingsError("NMPC needs 0 <= progress_min <= 1 <= progress_max < inf (multiples "
                                 f"of v_r), got {self.progress_min} and {self.progress_max}")
+
+    def resolved(self) -> "NMPCSettings":
+        """These settings with every None that `MODE_DEFAULTS` fills for the tracking mode filled
+        in: what the controller runs with (run manifests record it)."""
+        defaults = {name: value for name, value in MODE_DEFAULTS[self.tracking].items()
+                    if getattr(self, name) is None}
+        return dataclasses.replace(self, **defaults) if defaults else self
 
     @property
     def knots(self) -> tuple[int, ...]:
@@ -263,13 +275,15 @@ class NMPC(Controller):
 
     def __init__(self, settings: NMPCSettings, context):
         super().__init__(settings, context)
-        s = settings
-        shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking == "contouring",
+        self.settings = s = settings.resolved()  # the mode's defaults filled in
+        shape = ProblemShape(s.n_p, s.n_c, context.period, contouring=s.tracking != "paper",
                              knots=s.knots, lag_time=self._lag_time(s, context),
                              tip_offset=self._estimates_tip_offset(s, context))
-        self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, s.q_v,
-                                   *self._split(s), None if s.q_v_speed is None else float(s.q_v_speed),
-                                   None if s.theta_lag_limit is None else float(s.theta_lag_limit))
+        split = s.tracking == "contour_lag"
+        self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, float(s.q_v),
+                                   float(s.lag_weight) if split else None, float(s.lag_band) if split else 0.0,
+                                   None if s.q_v_speed is None else float(s.q_v_speed),
+                                   float(s.theta_lag_limit) if split and s.theta_lag_limit > 0 else None)
         self._bounds = context.constraints.arrays(context.period)
         self._pipeline = CommandPipeline(float(s.delay), context.period)
         self._pump = self._pump_rows(s, context)
@@ -314,14 +328,6 @@ class NMPC(Controller):
         with hydraulic drives (a machine, whose pins may differ from its model); never on the
         kinematic plant under "auto", where the model is the machine by construction."""
         return settings.tip_offset == "estimate" or (settings.tip_offset == "auto" and context.hydraulics is not None)
-
-    @staticmethod
-    def _split(settings: NMPCSettings) -> tuple[float | None, float]:
-        """(λ, band [m]) of the contour/lag split; λ None: no split."""
-        if settings.lag_weight is None:
-            return None, 0.0
-        band = DEFAULT_LAG_BAND if settings.lag_band is None else float(settings.lag_band)
-        return float(settings.lag_weight), band
 
     @staticmethod
     def _pump_rows(settings: NMPCSettings, context) -> np.ndarray | None:

@@ -15,7 +15,7 @@ evaluated symbolically, so one compiled function serves every trajectory. Where 
 k-th reference lies, s_k, depends on the tracking mode:
 
 - ``paper`` (Eqs. 25–26): s_k = s_0 + k·T·v_r, s_0 the path point nearest to the tip;
-- ``contouring``: the path progress is decided with the inputs: s_{k+1} = s_k + T·v_k with
+- ``contouring`` and ``contour_lag`` (the split below): the path progress is decided with the inputs: s_{k+1} = s_k + T·v_k with
   v_min ≤ v_k ≤ v_max, the progress speeds v_0 … v_{Nc−1} free then held like the inputs, and a cost
   q_v·(v_k − v_r)² per step that asks for the nominal speed. s_0 is the controller's own
   progress state, so the reference never moves back (model predictive contouring control);
@@ -64,7 +64,9 @@ from loadersim.trajectory import SEGMENT_NAMES
 BIG = 1e6
 """Stand-in for an infinite bound in the QP, in the bound's unit ([m/s] for inputs, [m] for the
 strokes and ε): DAQP and the generated C dislike inf."""
-TRACKING_MODES = ("contouring", "paper")
+TRACKING_MODES = ("contour_lag", "contouring", "paper")
+"""`NMPCSettings.tracking`: the last two are the contouring reference with the tip error whole and
+the paper's tracking points; the first (the default) is contouring with the contour/lag split."""
 TAILS = ("feedforward", "held")
 SEGMENTS = len(SEGMENT_NAMES)  # the dig path's segments 0→1 … 4→5
 TABLE_COLUMNS = 5  # per segment in `Trajectory.segment_table`: a_i, ℓ_i, dx/ds, dy/ds, dθ/ds
