@@ -53,7 +53,7 @@ def test_a_longer_horizon_costs_far_less_with_the_feedforward_tail(plant):
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     # The target, met by the default (contour/lag split, the bucket angle following the
     # lag, six Gauss-Newton steps). Measured: 32.5 / 31.8 / 31.4 mm at Np 10 / 20 / 40; with the
-    # path speed changed by -4 ... +4 % the Np-20 and Np-40 ratios stay within 0.96-1.10 (the
+    # path speed changed by -4 ... +4 % the Np-20 and Np-40 ratios stay within 0.95-1.09 (the
     # whole-error contouring's: 1.02-1.32).
     for n_p in (20, 40):
         assert default_by_np[n_p] <= 1.1 * default_by_np[10]
