@@ -27,9 +27,9 @@ MODE_DEFAULTS = {
 }
 """What the settings left at None take, per `tracking` mode (`NMPCSettings.resolved`). The
 split's values are the measured ones of docs/nmpc.md: λ 0.03 with a ±4 cm band and the bucket
-angle following the lag up to 4 cm keep Group 2's max e_d within 3 % from Np 10 to 40 at the
-unsplit cost's max e_θ; its cost bends at the path's corners, where two Gauss–Newton steps
-leave a plan unconverged (a 21 mm spike in Group 1 at Np 40), six converge (as IPOPT)."""
+angle following the lag up to 4 cm keep Group 2's max e_d within 3 % from Np 10 to 40, max e_θ
+within 0.14° of the whole-error cost's; the split's cost bends at the path's corners, where two
+Gauss–Newton steps leave a plan unconverged (a 21 mm spike in Group 1 at Np 40), six converge."""
 SPLIT_SETTINGS = ("lag_weight", "lag_band", "theta_lag_limit")
 """The contour/lag split's settings: tracking = "contour_lag" only."""
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
@@ -97,7 +97,7 @@ class NMPCSettings:
         q_v_speed: contouring modes, the path speed v_r [m/s] at which q_v holds as given; at
             the run's v_r the weight is q_v·(q_v_speed/v_r)², so running a given share of v_r
             slow costs the same at every speed. None (default): 0.5 with "contour_lag" (q_v 100
-            alone is too weak at 0.05 m/s: Group 2 then runs 5.7 s late), with "contouring" q_v
+            alone is too weak at 0.05 m/s: Group 2 then runs 5.9 s late), with "contouring" q_v
             as given at every speed.
         lag_weight: "contour_lag" only, λ: the weight of the lag relative to the contour
             error's [-], > 0. None (default): 0.03. A small λ lets the reference wait; λ = 1
