@@ -45,6 +45,7 @@ def test_a_longer_horizon_costs_far_less_with_the_feedforward_tail(plant):
     # The tip error whole ("contouring", the default before the split): measured 31.5, 37.3,
     # 38.0 mm (x1.18, x1.21) against the paper's 27.4, 50.7, 88.8 (x3.2).
     by_np = {n_p: _max_e_d(plant, n_p=n_p, n_c=2, tracking="contouring") for n_p in (10, 20, 40)}
+    assert by_np[10] == pytest.approx(0.0315, abs=3e-3)  # its golden before the split, still selectable
     for n_p in (20, 40):
         assert by_np[n_p] <= 1.3 * by_np[10]
         assert by_np[n_p] < 0.5 * 0.0888

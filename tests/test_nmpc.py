@@ -14,10 +14,11 @@ from loadersim.controllers.delay import CommandPipeline, advance
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
 from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_slopes_expr
 from loadersim.exceptions import SettingsError
+from loadersim.outputs import plain, scenario_manifest
 from loadersim.scenario import load_scenario
 from loadersim.experiments.montecarlo import load_montecarlo, sample_cells
 from loadersim.plant import Plant
-from loadersim.paths import scenarios_dir
+from loadersim.paths import default_model_path, scenarios_dir
 from loadersim.scenario import scenario_from_table
 from loadersim.simulation import build_controller, build_plant, build_trajectory, run_controller
 
@@ -125,6 +126,20 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
 def test_bad_settings(kwargs, message):
     with pytest.raises(SettingsError, match=message):
         NMPCSettings(**kwargs)
+
+
+def test_each_tracking_mode_fills_its_own_defaults_and_the_manifest_records_them():
+    split = NMPCSettings().resolved()
+    assert (split.lag_weight, split.lag_band, split.theta_lag_limit, split.q_v, split.q_v_speed,
+            split.gn_iterations) == (0.03, 0.04, 0.04, 100.0, 0.5, 6)
+    whole = NMPCSettings(tracking="contouring").resolved()
+    assert (whole.lag_weight, whole.q_v, whole.q_v_speed, whole.gn_iterations) == (None, 1e3, None, 2)
+    assert NMPCSettings(tracking="paper").resolved().lag_weight is None
+    given = NMPCSettings(q_v=300.0, gn_iterations=3, theta_lag_limit=0.0).resolved()
+    assert (given.q_v, given.gn_iterations, given.theta_lag_limit, given.lag_weight) == (300.0, 3, 0.0, 0.03)
+    scenario = load_scenario("group2")
+    recorded = plain(scenario_manifest(scenario, default_model_path(), ["nmpc"]))
+    assert recorded["controllers"]["nmpc"]["settings"]["lag_weight"] == 0.03  # what ran, not None
 
 
 def test_the_published_prediction_is_where_the_tip_goes(plant):

@@ -15,9 +15,10 @@ evaluated symbolically, so one compiled function serves every trajectory. Where 
 k-th reference lies, s_k, depends on the tracking mode:
 
 - ``paper`` (Eqs. 25–26): s_k = s_0 + k·T·v_r, s_0 the path point nearest to the tip;
-- ``contouring`` and ``contour_lag`` (the split below): the path progress is decided with the inputs: s_{k+1} = s_k + T·v_k with
-  v_min ≤ v_k ≤ v_max, the progress speeds v_0 … v_{Nc−1} free then held like the inputs, and a cost
-  q_v·(v_k − v_r)² per step that asks for the nominal speed. s_0 is the controller's own
+- ``contouring`` and ``contour_lag`` (the split below): the path progress is decided with the
+  inputs: s_{k+1} = s_k + T·v_k with v_min ≤ v_k ≤ v_max, the progress speeds v_0 … v_{Nc−1}
+  free then held like the inputs, and a cost q_v·(v_k − v_r)² per step that asks for the
+  nominal speed. s_0 is the controller's own
   progress state, so the reference never moves back (model predictive contouring control);
   v_min > 0 keeps it moving whatever the tip does, so the controller cannot stall.
 
