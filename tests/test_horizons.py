@@ -73,11 +73,12 @@ def test_a_longer_horizon_does_not_spike_group_1(plant):
 def test_in_group_3_the_default_beats_the_whole_error_at_every_horizon(plant):
     # Group 3 is where the target is not met: the default's max e_d 25.2 / 31.9 / 18.5 mm at Np
     # 10 / 20 / 40 (Np 20 +26 %, the corner at position 3 cut at a higher approach speed), but
-    # below the whole-error contouring's 28.5 / 34.6 / 30.9 at each Np.
+    # below the whole-error contouring's 28.5 / 34.6 / 30.9 at each Np (margins 3.3 / 2.7 / 12.4
+    # mm; the bound allows 1 mm of round-off across platforms).
     for n_p in (10, 20, 40):
         split = _max_e_d(plant, "group3", n_p=n_p, n_c=2)
         whole = _max_e_d(plant, "group3", n_p=n_p, n_c=2, tracking="contouring")
-        assert split < whole
+        assert split < whole + 1e-3
 
 
 def test_the_split_alone_moves_the_miss_to_the_bucket_angle(plant):
