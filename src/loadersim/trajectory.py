@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim.constraints import DRIVES
-from loadersim.exceptions import SettingsError, UnreachableTrajectoryError, WorkspaceError, brief
+from loadersim.exceptions import SettingsError, UnreachableTrajectoryError, WorkspaceError, brief, is_number
 
 MIN_SPEED, MAX_SPEED = 1e-3, 10.0
 """[m/s] bounds of v_r: below, a 5 m path takes hours; above, no loader moves its bucket."""
@@ -51,7 +51,7 @@ class TrajectorySettings:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not is_number(value):
                 raise SettingsError(f"trajectory {f.name} must be a finite number, got {brief(value)}")
         for name in ("theta_p0_deg", "theta_p3_deg", "theta_p5_deg"):
             if not -90 < getattr(self, name) < 90:

@@ -127,7 +127,7 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
             if not (isinstance(spec, list) and len(spec) == 6):
                 raise ScenarioError(f"{where}: give 6 σ (x_P, y_P [m], θ_P [rad], s_v, l_l, l_t [m])")
         elif name == "pin_mm":
-            if isinstance(spec, bool) or not isinstance(spec, (int, float)) or not 0 <= spec <= 50:
+            if not (is_number(spec) and 0 <= spec <= 50):
                 raise ScenarioError(f"{where}: give σ in [0, 50] mm, got {brief(spec)}")
         elif not (is_number(spec) or (isinstance(spec, list) and len(spec) == 2 and all(map(is_number, spec))
                                        and spec[0] <= spec[1])):

@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 from loadersim import __version__, controllers
 from loadersim.constraints import SystemConstraints
-from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, brief
+from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, brief, is_number
 from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
 from loadersim.outputs import plain, sha256, write_manifest
@@ -129,7 +129,7 @@ MAX_CELLS = 100_000
 
 
 def _finite(value, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not is_number(value):
         raise ScenarioError(f"{where}: expected a finite number, got {brief(value)}")
     return float(value)
 

@@ -33,14 +33,13 @@ import copy
 import csv
 import dataclasses
 import io
-import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 from loadersim import controllers as registry
-from loadersim.exceptions import ScenarioError, brief
+from loadersim.exceptions import ScenarioError, brief, is_number
 from loadersim.files import write_atomic
 from loadersim.outputs import write_manifest
 from loadersim.scenario import set_dotted
@@ -107,7 +106,7 @@ def _parameter(controller: str, label: str, spec: Any, where: str) -> Parameter:
     if not isinstance(spec, dict) or not {"low", "high"} <= set(spec) <= {"low", "high", "log"}:
         raise ScenarioError(f"{where}: {label!r} needs {{ low = …, high = …, log = true|false }}, got {brief(spec)}")
     low, high, log = spec["low"], spec["high"], bool(spec.get("log", False))
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (low, high)) \
+    if not all(map(is_number, (low, high))) \
             or not low < high or (log and low <= 0):
         raise ScenarioError(f"{where}: {label!r} needs finite low < high (low > 0 on a log scale), got {brief(spec)}")
     return Parameter(name, float(low), float(high), log, index)
@@ -145,11 +144,10 @@ def load_tuning(path: str | Path) -> Tuning:
     if objective not in OBJECTIVES:
         raise ScenarioError(f"{path}: objective {objective!r} unknown; choose one of {list(OBJECTIVES)}")
     penalty = table.get("incomplete_penalty", 1.0)
-    if not isinstance(penalty, (int, float)) or isinstance(penalty, bool) or not 0 < penalty < math.inf:
+    if not (is_number(penalty) and penalty > 0):
         raise ScenarioError(f"{path}: incomplete_penalty must be a positive number [m], got {brief(penalty)}")
     lateness_weight = table.get("lateness_weight", 0.0)
-    if not isinstance(lateness_weight, (int, float)) or isinstance(lateness_weight, bool) \
-            or not 0 <= lateness_weight < math.inf:
+    if not (is_number(lateness_weight) and lateness_weight >= 0):
         raise ScenarioError(f"{path}: lateness_weight must be a number >= 0 [m/s], got {brief(lateness_weight)}")
     base = load_base(path, table["base"])
     grids = {part: Sweep(name=part, bases=(base,), controller=names[0],
