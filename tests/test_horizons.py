@@ -82,8 +82,8 @@ def test_in_group_3_the_default_beats_the_whole_error_at_every_horizon(plant):
 
 
 def test_the_split_alone_moves_the_miss_to_the_bucket_angle(plant):
-    # Without the angle following the lag (theta_lag_limit 0) and at the band 0.05 and two
-    # Gauss-Newton steps of session 5, measured: max e_d 28.8 / 29.7 / 27.6 mm at Np 10 / 20 /
+    # Without the angle following the lag (theta_lag_limit 0), at the band 0.05 and two
+    # Gauss-Newton steps, as the split was first measured: max e_d 28.8 / 29.7 / 27.6 mm at Np 10 / 20 /
     # 40 but max e_θ 1.37 / 1.40 / 1.86° against the default's 0.68 / 0.77 / 1.13°. Bounds: the
     # measured values + 10 % (round-off across platforms), and e_θ above the default's.
     scenario = load_scenario("group2")
