@@ -1,5 +1,5 @@
 """Benchmark: NMPC solve time per step (compiled, interpreted, tuned IPOPT; compiled with the
-tip error whole at Np 10 and 40, and the default with 2 instead of 6 Gauss–Newton steps) on the
+tip error whole at Np 10 and 40, and the default with 6 instead of 2 Gauss–Newton steps) on the
 closed-loop Group 2 run, and a whole run's wall time against bare MuJoCo stepping of the same
 simulated time (the same commands replayed open loop, so MuJoCo's constraint solver does the same
 work).
@@ -33,7 +33,7 @@ def main() -> None:
     whole = dict(tracking="contouring")  # the tip error whole, the default before the split
     variants = {"compiled": {}, "interpreted": dict(solver="interpreted"), "ipopt": dict(solver="ipopt"),
                 "whole Np 10": whole, "Np 40": dict(n_p=40), "whole Np 40": dict(n_p=40, **whole),
-                "2 GN steps Np 10": dict(gn_iterations=2)}
+                "6 GN steps Np 10": dict(gn_iterations=6)}
     for solver, settings in variants.items():
         s = scenario.replace(controller_settings={"nmpc": NMPCSettings(**settings)})
         run_controller(s, "nmpc", plant)  # warm-up: builds and compiles

@@ -122,9 +122,9 @@ def test_on_the_hydraulic_plant_the_default_nmpc_finishes_random_paths(plant):
     # The defaults there predict the valves' lag and the measured tip offset (docs/nmpc.md); a
     # plan that stops exactly where it aims could stop short. 12 seeded random scenarios of the
     # 40 measured (all 40 complete, max e_d median 36.2 mm, the whole-error contouring 37.0, the
-    # paper's kinematic prediction 40.9); the bound on max e_d is the 40's worst, 313.7 mm (the
-    # whole error's: 234.6), plus 10 %.
+    # paper's kinematic prediction 40.9); the bound on max e_d is the 40's worst, 276.7 mm (the
+    # whole error's: 234.3), plus 10 %.
     hydraulic = Plant(settings=PlantSettings(drives="hydraulic"))
     for scenario, _, _ in random_scenarios(plant, 12, seed=11):
         m = run_controller(scenario.replace(plant=hydraulic.settings), "nmpc", hydraulic).metrics
-        assert m.completed and m.constraint_violation_count == 0 and m.max_e_d < 0.345, scenario.name
+        assert m.completed and m.constraint_violation_count == 0 and m.max_e_d < 0.305, scenario.name

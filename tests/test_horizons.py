@@ -15,7 +15,7 @@ import dataclasses
 
 import pytest
 
-from loadersim.controllers.nmpc import NMPCSettings
+from loadersim.controllers.nmpc import NMPC, NMPCSettings
 from loadersim.controllers.nmpc_problem import ProblemShape
 from loadersim.exceptions import SettingsError
 from loadersim.scenario import load_scenario
@@ -53,27 +53,31 @@ def test_a_longer_horizon_costs_far_less_with_the_feedforward_tail(plant):
 
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     # The target, met by the default (contour/lag split, the bucket angle following the
-    # lag, six Gauss-Newton steps). Measured: 32.5 / 31.8 / 31.4 mm at Np 10 / 20 / 40; with the
-    # path speed changed by -4 ... +4 % the Np-20 and Np-40 ratios stay within 0.95-1.09 (the
-    # whole-error contouring's: 1.02-1.32).
+    # lag). Measured: 32.5 / 30.4 / 31.4 mm at Np 10 / 20 / 40; with the path speed changed by
+    # -4 ... +4 % the Np-20 and Np-40 ratios stay within 0.92-1.05 (the whole-error
+    # contouring's: 1.02-1.32).
     for n_p in (20, 40):
         assert default_by_np[n_p] <= 1.1 * default_by_np[10]
 
 
-def test_a_longer_horizon_does_not_spike_group_1(plant):
-    # The split's cost bends at the path's corners: with two Gauss-Newton steps the plan there
-    # was left unconverged and Group 1 (no constraints) spiked to 21.3 mm at Np 40 (Np 10: 5.1).
-    # With the default six steps: measured 5.1 / 4.0 / 3.9 mm, as IPOPT's; the bound is the 10 %.
+def test_a_longer_horizon_does_not_spike_group_1(plant, monkeypatch):
+    # The split's cost bends at the path's corners. Started from the previous plan shifted
+    # without its tail (the path's input changes at the corner), two Gauss-Newton steps left the
+    # plan there unconverged and Group 1 (no constraints) spiked to 21.3 mm at Np 40 (Np 10: 5.1).
+    # Started from the inputs the previous plan predicted (`NMPC._guess`): measured 5.1 / 4.1 /
+    # 4.1 mm, as with six steps (5.1 / 4.0 / 3.9); the bound is the 10 %.
     by_np = {n_p: _max_e_d(plant, "group1", n_p=n_p, n_c=2) for n_p in (10, 20, 40)}
     for n_p in (20, 40):
         assert by_np[n_p] <= 1.1 * by_np[10]
-    assert _max_e_d(plant, "group1", n_p=40, n_c=2, gn_iterations=2) > 3 * by_np[10]  # the cause
+    assert abs(_max_e_d(plant, "group1", n_p=40, n_c=2, gn_iterations=6) - by_np[40]) < 1e-3
+    monkeypatch.setattr(NMPC, "_guess", lambda self, shifted: shifted)  # the plain shift: the cause
+    assert _max_e_d(plant, "group1", n_p=40, n_c=2) > 3 * by_np[10]
 
 
 def test_in_group_3_the_default_beats_the_whole_error_at_every_horizon(plant):
-    # Group 3 is where the target is not met: the default's max e_d 25.2 / 31.9 / 18.5 mm at Np
-    # 10 / 20 / 40 (Np 20 +26 %, the corner at position 3 cut at a higher approach speed), but
-    # below the whole-error contouring's 28.5 / 34.6 / 30.9 at each Np (margins 3.3 / 2.7 / 12.4
+    # Group 3 is where the target is not met: the default's max e_d 25.7 / 31.9 / 22.5 mm at Np
+    # 10 / 20 / 40 (Np 20 +24 %, the corner at position 3 cut at a higher approach speed), but
+    # below the whole-error contouring's 28.5 / 34.6 / 31.0 at each Np (margins 2.8 / 2.7 / 8.5
     # mm; the bound allows 1 mm of round-off across platforms).
     for n_p in (10, 20, 40):
         split = _max_e_d(plant, "group3", n_p=n_p, n_c=2)
@@ -82,17 +86,17 @@ def test_in_group_3_the_default_beats_the_whole_error_at_every_horizon(plant):
 
 
 def test_the_split_alone_moves_the_miss_to_the_bucket_angle(plant):
-    # Without the angle following the lag (theta_lag_limit 0), at the band 0.05 and two
-    # Gauss-Newton steps, as the split was first measured: max e_d 28.8 / 29.7 / 27.6 mm at Np 10 / 20 /
-    # 40 but max e_θ 1.37 / 1.40 / 1.86° against the default's 0.68 / 0.77 / 1.13°. Bounds: the
-    # measured values + 10 % (round-off across platforms), and e_θ above the default's.
+    # Without the angle following the lag (theta_lag_limit 0) and at the band 0.05, as the split
+    # was first measured: max e_d 29.0 / 29.0 / 26.9 mm at Np 10 / 20 / 40 but max e_θ 1.37 / 1.40
+    # / 1.82° against the default's 0.59 / 0.78 / 1.13°. Bounds: the measured values + 10 %
+    # (round-off across platforms), and e_θ above the default's.
     scenario = load_scenario("group2")
-    alone = dict(n_c=2, lag_band=0.05, theta_lag_limit=0.0, gn_iterations=2)
+    alone = dict(n_c=2, lag_band=0.05, theta_lag_limit=0.0)
     runs = {n_p: run_controller(scenario.replace(controller_settings={"nmpc": NMPCSettings(n_p=n_p, **alone)}),
                                 "nmpc", plant).metrics for n_p in (10, 20, 40)}
     default = {n_p: run_controller(scenario.replace(controller_settings={"nmpc": NMPCSettings(n_p=n_p, n_c=2)}),
                                    "nmpc", plant).metrics for n_p in (10, 40)}
-    for n_p, measured in ((10, 0.0288), (20, 0.0297), (40, 0.0276)):
+    for n_p, measured in ((10, 0.0290), (20, 0.0290), (40, 0.0269)):
         assert runs[n_p].completed and runs[n_p].max_e_d <= 1.1 * measured
     for n_p in (10, 40):
         assert runs[n_p].max_e_theta_deg > 1.5 * default[n_p].max_e_theta_deg

@@ -112,6 +112,7 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
     (dict(q_v=0.0), "q_v must be > 0"),
     (dict(q_v=True), "q_v must be > 0"),
     (dict(gn_iterations=0), "gn_iterations must be an integer >= 1"),
+    (dict(gn_iterations=True), "gn_iterations must be an integer >= 1"),
     (dict(q_v_speed=0.0), "q_v_speed must be a path speed > 0"),
     (dict(tracking="paper", q_v_speed=0.5), "tracking = \"paper\" has none"),
     (dict(drive_lag="auto-ish"), "choose one of"),
@@ -130,13 +131,13 @@ def test_bad_settings(kwargs, message):
 
 def test_each_tracking_mode_fills_its_own_defaults_and_the_manifest_records_them():
     split = NMPCSettings().resolved()
-    assert (split.lag_weight, split.lag_band, split.theta_lag_limit, split.q_v, split.q_v_speed,
-            split.gn_iterations) == (0.03, 0.04, 0.04, 100.0, 0.5, 6)
+    assert (split.lag_weight, split.lag_band, split.theta_lag_limit, split.q_v, split.q_v_speed) == \
+        (0.03, 0.04, 0.04, 100.0, 0.5)
     whole = NMPCSettings(tracking="contouring").resolved()
-    assert (whole.lag_weight, whole.q_v, whole.q_v_speed, whole.gn_iterations) == (None, 1e3, None, 2)
+    assert (whole.lag_weight, whole.q_v, whole.q_v_speed) == (None, 1e3, None)
     assert NMPCSettings(tracking="paper").resolved().lag_weight is None
-    given = NMPCSettings(q_v=300.0, gn_iterations=3, theta_lag_limit=0.0).resolved()
-    assert (given.q_v, given.gn_iterations, given.theta_lag_limit, given.lag_weight) == (300.0, 3, 0.0, 0.03)
+    given = NMPCSettings(q_v=300.0, theta_lag_limit=0.0).resolved()
+    assert (given.q_v, given.theta_lag_limit, given.lag_weight) == (300.0, 0.0, 0.03)
     scenario = load_scenario("group2")
     recorded = plain(scenario_manifest(scenario, default_model_path(), ["nmpc"]))
     assert recorded["controllers"]["nmpc"]["settings"]["lag_weight"] == 0.03  # what ran, not None
@@ -355,7 +356,7 @@ def test_the_command_pipeline_holds_what_has_not_acted_yet():
 @pytest.mark.parametrize("delay, close_to_the_undelayed", [(0.0, False), (0.05, True)])
 def test_a_known_command_delay_is_compensated(plant, delay, close_to_the_undelayed):
     # Group 2 with every command one period late (a bus cycle). Uncompensated, measured: max e_d
-    # 41.1 mm and Δu total variation 2.89 m/s against 32.5 mm and 2.03 without the delay. Told
+    # 41.0 mm and Δu total variation 3.03 m/s against 32.5 mm and 2.03 without the delay. Told
     # the delay, the NMPC plans from the drives its last command will have moved and runs as if
     # there were none (measured: 32.5 mm, 2.03 m/s, only 0.05 s later); the bounds allow 1 mm and
     # 5 % for solver round-off.
@@ -367,7 +368,7 @@ def test_a_known_command_delay_is_compensated(plant, delay, close_to_the_undelay
     if close_to_the_undelayed:
         assert abs(m.max_e_d - plain.max_e_d) < 1e-3 and abs(tv - tv_plain) < 0.05 * tv_plain
     else:
-        assert m.max_e_d > plain.max_e_d + 5e-3 and tv > 1.3 * tv_plain  # what the setting is for (x1.42)
+        assert m.max_e_d > plain.max_e_d + 5e-3 and tv > 1.3 * tv_plain  # what the setting is for (x1.49)
 
 
 def test_the_valves_dead_time_is_compensated_through_the_drive_lag():

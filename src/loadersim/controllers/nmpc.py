@@ -21,15 +21,14 @@ from loadersim.exceptions import SettingsError, brief, is_number
 
 MODE_DEFAULTS = {
     "contour_lag": {"q_v": 100.0, "q_v_speed": 0.5, "lag_weight": 0.03, "lag_band": 0.04,
-                    "theta_lag_limit": 0.04, "gn_iterations": 6},
-    "contouring": {"q_v": 1e3, "gn_iterations": 2},
-    "paper": {"q_v": 1e3, "gn_iterations": 2},
+                    "theta_lag_limit": 0.04},
+    "contouring": {"q_v": 1e3},
+    "paper": {"q_v": 1e3},
 }
 """What the settings left at None take, per `tracking` mode (`NMPCSettings.resolved`). The
 split's values are the measured ones of docs/nmpc.md: λ 0.03 with a ±4 cm band and the bucket
 angle following the lag up to 4 cm keep Group 2's max e_d within 3 % from Np 10 to 40, max e_θ
-within 0.14° of the whole-error cost's; the split's cost bends at the path's corners, where two
-Gauss–Newton steps leave a plan unconverged (a 21 mm spike in Group 1 at Np 40), six converge."""
+within 0.05° of the whole-error cost's."""
 SPLIT_SETTINGS = ("lag_weight", "lag_band", "theta_lag_limit")
 """The contour/lag split's settings: tracking = "contour_lag" only."""
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
@@ -74,8 +73,8 @@ class NMPCSettings:
             accuracy (a full-rate step costs as much as a 3 mm miss held one step).
         q3: stroke-slack weight [1/m²]: 1e8, i.e. 1 mm past a stroke end costs as much as
             a 10 cm miss, so the slack is used only where the strokes force it.
-        gn_iterations: Gauss–Newton steps per control period (each one exact QP). None
-            (default): 6 with "contour_lag", 2 otherwise (`MODE_DEFAULTS`).
+        gn_iterations: Gauss–Newton steps per control period (each one exact QP), from the
+            previous plan shifted by a step (`_guess`): 2 converge (six give the same runs).
         solver: "auto" (compiled C if a compiler is found, else interpreted), "compiled",
             "interpreted", or "ipopt" (the tight-tolerance reference, slow).
         tracking: where the references lie. "contour_lag" (default): the path progress is a
@@ -167,7 +166,7 @@ class NMPCSettings:
     q1: tuple[float, float, float] = (1e4, 1e4, 1.0 / np.radians(0.5) ** 2)
     q2: tuple[float, float, float] = (160.0, 160.0, 160.0)
     q3: float = 1e8
-    gn_iterations: int | None = None
+    gn_iterations: int = 2
     solver: str = "auto"
     tracking: str = "contour_lag"
     tail: str = "feedforward"
@@ -196,7 +195,7 @@ class NMPCSettings:
             object.__setattr__(self, name, value)
         if not 0 < self.q3 < float("inf"):
             raise SettingsError(f"NMPC q3 must be > 0 and finite, got {self.q3}")
-        if self.gn_iterations is not None and not (isinstance(self.gn_iterations, int) and self.gn_iterations >= 1):
+        if isinstance(self.gn_iterations, bool) or not (isinstance(self.gn_iterations, int) and self.gn_iterations >= 1):
             raise SettingsError(f"NMPC gn_iterations must be an integer >= 1, got {self.gn_iterations}")
         for name, choices in CHOICES.items():
             if getattr(self, name) not in choices:
@@ -344,6 +343,7 @@ class NMPC(Controller):
         self._pipeline.reset()
         self._tip_offset: np.ndarray | None = None  # measured tip − Φk(q) [m, m, rad], filtered
         self._plan: np.ndarray | None = None  # z of the previous step
+        self._plan_tail: np.ndarray | None = None  # the tail (Np, 3) [m/s] the previous plan was made with
         self._disturbance = np.zeros(3)  # d [m/s], offset-free option
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # (q, u) of the previous step
         self._progress: float | None = None  # contouring: the path progress s_0 [m]
@@ -373,6 +373,21 @@ class NMPC(Controller):
         later = [min(k + 1, shape.n_p - 1) for k in shape.knots]  # each knot one step on
         v_next = (shape.blend @ v)[later] if shape.n_v else v
         return np.concatenate([(shape.blend @ u)[later].ravel(), v_next, self._plan[-1:]])
+
+    def _guess(self, shifted: np.ndarray) -> np.ndarray:
+        """Where the Gauss–Newton steps start: the shifted plan with each move set to the input
+        the previous plan really predicted one step after its knot, its tail included [m/s].
+        The plain shift drops the tail, so at a corner (where the path's inputs change) it
+        starts far from the answer: with the contour/lag cost two steps from it left the plan
+        unconverged there (a 21 mm spike in Group 1 at Np 40, docs/nmpc.md). Need not satisfy
+        the bounds (the first QP's answer does); the fallback stays the plain shift."""
+        if self._plan_tail is None:
+            return shifted
+        shape = self.problem.shape
+        later = [min(k + 1, shape.n_p - 1) for k in shape.knots]
+        guess = shifted.copy()
+        guess[:shape.n_u] += self._plan_tail[later].ravel()
+        return guess
 
     def _feasible(self, z: np.ndarray, previous: np.ndarray, v_ref: float) -> bool:
         """Whether a QP answer is finite and inside every hard bound (within round-off)."""
@@ -474,7 +489,7 @@ class NMPC(Controller):
         p = self.problem.params(q0, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
                                 *self._path[1:], self._bounds, tail, self._pump, disturbance, rates0, offset)
         start = time.perf_counter()
-        z, cost = self._solve(z0, p)
+        z, cost = self._solve(self._guess(z0), p)
         solve_time = time.perf_counter() - start
         status = "ok"
         if not (self._feasible(z, previous, v_ref) and np.isfinite(cost)):
@@ -488,7 +503,7 @@ class NMPC(Controller):
             cost = float(self.problem.cost(z, p))
         else:
             self._failed_in_a_row = 0
-        self._plan = z
+        self._plan, self._plan_tail = z, tail
         self.last_params = p
         predicted = self.context.kinematics.forward(
             predicted_drive(q0, z, shape.blend, T,
