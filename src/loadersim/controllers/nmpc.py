@@ -1,8 +1,9 @@
 """Nonlinear model predictive control (Eqs. 20–30) with a fast Gauss–Newton/DAQP solve.
 
 The problem is built once per controller (`NMPCProblem`); a step packs the parameters, warm
-starts from the previous plan shifted by one step, and calls one CasADi function — compiled C
-where a C compiler exists (`codegen`), CasADi's interpreter otherwise, with the same results.
+starts from the previous plan shifted by one step (its tail included, `NMPC._guess`), and calls
+one CasADi function — compiled C where a C compiler exists (`codegen`), CasADi's interpreter
+otherwise, with the same results.
 """
 
 from __future__ import annotations
