@@ -14,7 +14,7 @@ from loadersim.controllers.delay import CommandPipeline, advance
 from loadersim.controllers.nmpc import NMPC, NMPCSettings
 from loadersim.controllers.nmpc_problem import NMPCProblem, ProblemShape, path_slopes_expr
 from loadersim.exceptions import SettingsError
-from loadersim.outputs import plain, scenario_manifest
+from loadersim.outputs import plain as json_ready, scenario_manifest
 from loadersim.scenario import load_scenario
 from loadersim.experiments.montecarlo import load_montecarlo, sample_cells
 from loadersim.plant import Plant
@@ -139,7 +139,7 @@ def test_each_tracking_mode_fills_its_own_defaults_and_the_manifest_records_them
     given = NMPCSettings(q_v=300.0, theta_lag_limit=0.0).resolved()
     assert (given.q_v, given.theta_lag_limit, given.lag_weight) == (300.0, 0.0, 0.03)
     scenario = load_scenario("group2")
-    recorded = plain(scenario_manifest(scenario, default_model_path(), ["nmpc"]))
+    recorded = json_ready(scenario_manifest(scenario, default_model_path(), ["nmpc"]))
     assert recorded["controllers"]["nmpc"]["settings"]["lag_weight"] == 0.03  # what ran, not None
 
 
@@ -373,9 +373,10 @@ def test_a_known_command_delay_is_compensated(plant, delay, close_to_the_undelay
 
 def test_the_valves_dead_time_is_compensated_through_the_drive_lag():
     # Group 2 on the hydraulic plant with a 0.1 s valve dead time (two periods): uncompensated
-    # measured 50.6 mm max e_d, 42.6 mm short of / past position 5 at the end; told the delay (the
-    # pipeline runs through the drive-lag model) 29.9 mm and 4.8 mm, the dead-time-free run's
-    # 28.6 and 5.7. The bounds sit between, with 10 % above the measured values.
+    # measured 55.2 mm max e_d, 27.8 mm off the path at the end; told the delay (the pipeline
+    # runs through the drive-lag model) 26.4 mm and 2.6 mm, the dead-time-free run's 30.1 and
+    # 4.3. The bounds sit between, above the measured values (set at 29.9 and 4.8 mm, measured
+    # with the whole-error cost, + 10 %).
     scenario = load_scenario("group2", {"plant.drives": "hydraulic", "plant.dead_time": 0.1,
                                         "controllers.nmpc.delay": 0.1})
     r = run_controller(scenario, "nmpc", build_plant(scenario))

@@ -24,12 +24,13 @@ MODE_DEFAULTS = {
     "contour_lag": {"q_v": 100.0, "q_v_speed": 0.5, "lag_weight": 0.03, "lag_band": 0.04,
                     "theta_lag_limit": 0.04},
     "contouring": {"q_v": 1e3},
-    "paper": {"q_v": 1e3},
+    "paper": {"q_v": 1e3},  # unused there (no progress), filled so every mode's q_v is a number
 }
-"""What the settings left at None take, per `tracking` mode (`NMPCSettings.resolved`). The
-split's values are the measured ones of docs/nmpc.md: λ 0.03 with a ±4 cm band and the bucket
-angle following the lag up to 4 cm keep Group 2's max e_d within 3 % from Np 10 to 40, max e_θ
-within 0.05° of the whole-error cost's."""
+"""What the settings left at None take, per `tracking` mode (`NMPCSettings.resolved`): q_v
+[s²/m²], q_v_speed [m/s], lag_weight λ [-], lag_band [m], theta_lag_limit [m]. The split's
+values are the measured ones of docs/nmpc.md: λ 0.03 with a ±4 cm band and the bucket angle
+following the lag up to 4 cm keep Group 2's max e_d within 3 % from Np 10 to 40, max e_θ within
+0.05° of the whole-error cost's."""
 SPLIT_SETTINGS = ("lag_weight", "lag_band", "theta_lag_limit")
 """The contour/lag split's settings: tracking = "contour_lag" only."""
 SOLVERS = ("auto", "compiled", "interpreted", "ipopt")
@@ -371,7 +372,7 @@ class NMPC(Controller):
             return np.concatenate([np.tile(previous, shape.n_c), np.full(shape.n_v, v_ref), [0.0]])
         u = self._plan[:shape.n_u].reshape(shape.n_c, 3)
         v = self._plan[shape.n_u:shape.n_u + shape.n_v]
-        later = [min(k + 1, shape.n_p - 1) for k in shape.knots]  # each knot one step on
+        later = shape.next_knots
         v_next = (shape.blend @ v)[later] if shape.n_v else v
         return np.concatenate([(shape.blend @ u)[later].ravel(), v_next, self._plan[-1:]])
 
@@ -385,9 +386,8 @@ class NMPC(Controller):
         if self._plan_tail is None:
             return shifted
         shape = self.problem.shape
-        later = [min(k + 1, shape.n_p - 1) for k in shape.knots]
         guess = shifted.copy()
-        guess[:shape.n_u] += self._plan_tail[later].ravel()
+        guess[:shape.n_u] += self._plan_tail[shape.next_knots].ravel()
         return guess
 
     def _feasible(self, z: np.ndarray, previous: np.ndarray, v_ref: float) -> bool:
@@ -499,7 +499,7 @@ class NMPC(Controller):
             self._failed_in_a_row += 1
             if self._failed_in_a_row > MAX_FALLBACKS_IN_A_ROW:  # no plan for a while: slow down
                 u_brake = self.context.constraints.apply(np.zeros(3), previous, T)
-                z = np.concatenate([np.tile(u_brake, s.n_c), z0[self.problem.shape.n_u:]])
+                z = np.concatenate([np.tile(u_brake, s.n_c), z0[shape.n_u:]])
                 status = "braking"
             cost = float(self.problem.cost(z, p))
         else:

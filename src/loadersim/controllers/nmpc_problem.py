@@ -7,8 +7,9 @@ disturbance (a parameter; zero unless the offset-free option estimates it). With
 drive rates w are states too, exact for an input held over a period:
 w_{k+1} = u_k + (w_k − u_k)·a, q_{k+1} = q_k + T·u_k + (w_k − u_k)·τ(1 − a), a = e^(−T/τ), w_0 a
 parameter. Moves u_0 … u_{Nc−1} are free, at steps 0 … Nc−1 (the paper's) or spread over the
-horizon at `ProblemShape.knots` with straight lines between them; after the last one each step's input is that move plus a tail offset given
-as a parameter (zero: the paper's held input; see `NMPC._tail`).
+horizon at `ProblemShape.knots` with straight lines between them; after the last one each step's
+input is that move plus a tail offset given as a parameter (zero: the paper's held input; see
+`NMPC._tail`).
 
 Reference: the path ξ(s) of arc length s, passed as data (`Trajectory.segment_table`) and
 evaluated symbolically, so one compiled function serves every trajectory. Where on the path the
@@ -46,8 +47,8 @@ compared at the reference or, with a `theta_lag_limit` L, where the lag puts the
 split. A small λ lets the reference wait where the tip cannot follow, instead of pulling the tip
 across the path towards a reference that runs ahead (corner cutting, and at a long horizon a
 plan bent by far points a held move cannot reach); the band keeps the reference from running
-away, the progress cost sets the pace. The fast path takes a fixed number of Gauss–Newton steps, each a dense QP solved
-exactly by DAQP; all of it is one CasADi Function.
+away, the progress cost sets the pace. The fast path takes a fixed number of Gauss–Newton
+steps, each a dense QP solved exactly by DAQP; all of it is one CasADi Function.
 """
 
 from __future__ import annotations
@@ -123,6 +124,12 @@ class ProblemShape:
         """(a, τ(1 − a)) per drive [-, s] of the drive lag, a = e^(−T/τ) (0 and 0 where τ = 0);
         None without a lag."""
         return None if self.lag_time is None else lag_factors(self.lag_time, self.period)
+
+    @cached_property
+    def next_knots(self) -> list[int]:
+        """Each move's knot one step on (the last prediction step at most): where a plan made a
+        period ago says the moves of this one sit."""
+        return [min(k + 1, self.n_p - 1) for k in self.knots]
 
     @property
     def optional_blocks(self) -> tuple[str, ...]:
@@ -200,13 +207,18 @@ def lag_step(q, w, u, factors, dt: float):
     return q + dt * u + gain * (w - u), u + a * (w - u)
 
 
+def _clip(x, lo, hi):
+    """x limited to [lo, hi], as a CasADi expression."""
+    return ca.fmin(ca.fmax(x, lo), hi)
+
+
 def path_expr(s, xi0, table) -> ca.SX:
     """ξ(s), the path of Eq. 18 as a function of arc length s [m], from a path table (5, 5), as a
     CasADi expression: ξ_0 + Σ slope_i·clip(s − a_i, 0, ℓ_i)."""
     xi = xi0
     for i in range(SEGMENTS):
         a, length, slope = table[i, 0], table[i, 1], table[i, 2:5].T
-        xi = xi + slope * ca.fmin(ca.fmax(s - a, 0), length)
+        xi = xi + slope * _clip(s - a, 0, length)
     return xi
 
 
@@ -275,10 +287,10 @@ class NMPCProblem:
             else:  # Eq. 27's 1st term split along the tangent: contour (across), lag (along); module doc
                 tx, ty, tth = path_slopes_expr(arc, table)  # zero past the end: no split there
                 along = tx * error[0] + ty * error[1]
-                beyond = along - ca.fmin(ca.fmax(along, -lag_band), lag_band)  # at the x weight (= y by default)
+                beyond = along - _clip(along, -lag_band, lag_band)  # at the x weight (= y by default)
                 e_theta = error[2]
                 if theta_lag_limit is not None:  # θ where the lag puts the tip, to first order
-                    e_theta = e_theta - tth * ca.fmin(ca.fmax(along, -theta_lag_limit), theta_lag_limit)
+                    e_theta = e_theta - tth * _clip(along, -theta_lag_limit, theta_lag_limit)
                 residuals.append(ca.vertcat(w1[0] * (error[0] - along * tx), w1[1] * (error[1] - along * ty),
                                             w1[2] * e_theta, np.sqrt(lag_weight) * w1[0] * along * tx,
                                             np.sqrt(lag_weight) * w1[1] * along * ty, w1[0] * beyond))
