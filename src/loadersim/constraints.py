@@ -5,6 +5,7 @@ u_min ≤ u ≤ u_max and a_min·T ≤ Δu ≤ a_max·T, with Δu against the pr
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,16 +59,15 @@ class SystemConstraints:
         return bool(np.isfinite([*self.u_min, *self.u_max, *self.a_min, *self.a_max]).any())
 
     def arrays(self, period: float) -> tuple[np.ndarray, ...]:
-        """(u_min, u_max, Δu_min, Δu_max) as arrays [m/s] for a control period T [s]."""
-        return (np.array(self.u_min), np.array(self.u_max),
-                np.array(self.a_min) * period, np.array(self.a_max) * period)
+        """(u_min, u_max, Δu_min, Δu_max) as read-only arrays [m/s] for a control period T [s]."""
+        return _bound_arrays(self, period)
 
     def apply(self, u, u_prev, period: float) -> np.ndarray:
         """Saturates a command the paper's way: rate limit against u_prev, then magnitude."""
-        u_min, u_max, du_min, du_max = self.arrays(period)
+        u_min, u_max, du_min, du_max = _bound_arrays(self, period)
         u_prev = np.asarray(u_prev, dtype=float)
-        limited = np.clip(np.asarray(u, dtype=float), u_prev + du_min, u_prev + du_max)
-        return np.clip(limited, u_min, u_max)
+        limited = np.minimum(np.maximum(np.asarray(u, dtype=float), u_prev + du_min), u_prev + du_max)
+        return np.minimum(np.maximum(limited, u_min), u_max)  # np.clip's result, without its overhead
 
     def violations(self, u_series, period: float, u_initial=(0.0, 0.0, 0.0)) -> dict:
         """Counts of commands outside the box and of steps outside the rate box, per drive."""
@@ -79,3 +79,13 @@ class SystemConstraints:
         rate = (du < du_min - tol) | (du > du_max + tol)
         return {"input": {d: int(box[:, i].sum()) for i, d in enumerate(DRIVES)},
                 "rate": {d: int(rate[:, i].sum()) for i, d in enumerate(DRIVES)}}
+
+
+@functools.lru_cache(maxsize=64)
+def _bound_arrays(constraints: SystemConstraints, period: float) -> tuple[np.ndarray, ...]:
+    """`SystemConstraints.arrays`, made once per constraints and period (every step asks)."""
+    out = (np.array(constraints.u_min), np.array(constraints.u_max),
+           np.array(constraints.a_min) * period, np.array(constraints.a_max) * period)
+    for array in out:
+        array.setflags(write=False)
+    return out

@@ -30,13 +30,29 @@ class Ops:
     cos: Callable
     atan2: Callable
     asin: Callable
+    half_chord: Callable
+    """√h² of a circle intersection, continued past the assembly limit (h² < 0)."""
+    unit: Callable
+    """The sine of Eq. 6 before asin: limited to [−1, 1] or left as it is."""
 
 
-NUMPY = Ops(np.sqrt, np.sin, np.cos, np.arctan2, np.arcsin)
-CASADI = Ops(ca.sqrt, ca.sin, ca.cos, ca.atan2, ca.asin)
+SAFE_H2 = 1e-10  # [m²] floor of a triangle's squared height in the CasADi map (finite slope)
+# Past the assembly limit (h² < 0) the numeric map continues at the limit (h = 0, the boom's sine
+# clipped to ±1) instead of giving NaN; the CasADi map floors h² at SAFE_H2 so that a long
+# prediction running outside the workspace keeps a finite slope for its Gauss–Newton step.
+NUMPY = Ops(np.sqrt, np.sin, np.cos, np.arctan2, np.arcsin,
+            lambda h2: np.sqrt(h2 * (h2 > 0)), lambda x: np.clip(x, -1.0, 1.0))
+CASADI = Ops(ca.sqrt, ca.sin, ca.cos, ca.atan2, ca.asin,
+             lambda h2: ca.sqrt(ca.fmax(h2, SAFE_H2)), lambda x: x)
+CASADI_AS_NUMPY = Ops(ca.sqrt, ca.sin, ca.cos, ca.atan2, ca.asin,
+                      lambda h2: ca.sqrt(h2 * (h2 > 0)), lambda x: ca.fmin(ca.fmax(x, -1.0), 1.0))
+"""The numeric map's values as a CasADi expression (compiled replacements of NumPy calls)."""
+FLOATS = Ops(math.sqrt, math.sin, math.cos, math.atan2, math.asin,
+             lambda h2: math.sqrt(h2 * (h2 > 0)), lambda x: min(max(x, -1.0), 1.0))
+"""The numeric map on plain floats: one pose costs a tenth of NumPy's scalar operations (the
+controllers' per-step calls)."""
 
 Point = tuple[Any, Any]
-SAFE_H2 = 1e-10  # [m²] floor of a triangle's squared height in the CasADi map (finite slope)
 
 
 def _rotate(ops: Ops, angle, p: Point) -> Point:
@@ -106,9 +122,7 @@ def _intersect(ops: Ops, name: str, c1: Point, r1, c2: Point, r2, side: int, log
     a = (r1 * r1 - r2 * r2 + d2) / (2 * d)
     h2 = r1 * r1 - a * a
     log.append(_Triangle(name, d, r1, r2, h2))
-    # Past the assembly limit (h2 < 0) the map continues at the limit (h = 0) instead of giving
-    # NaN: a long prediction may run outside the workspace and its Gauss–Newton step must stay finite.
-    h = ops.sqrt(h2 * (h2 > 0)) if ops is NUMPY else ops.sqrt(ca.fmax(h2, SAFE_H2))
+    h = ops.half_chord(h2)  # continued past the assembly limit (see SAFE_H2)
     ex, ey = dx / d, dy / d
     return (c1[0] + a * ex - side * h * ey, c1[1] + a * ey + side * h * ex)
 
@@ -146,8 +160,7 @@ def task_to_points(geometry: Geometry, xi, ops: Ops = NUMPY, log: list | None = 
     O3 = _sub(P, _rotate(ops, th_abs, g.P))
     sin_th2 = (O3[1] - g.O2[1]) / g.l2
     log.append(_Reach("boom reach |y_O3 - l1| / l2", sin_th2))
-    clipped = np.clip(sin_th2, -1.0, 1.0) if ops is NUMPY else sin_th2
-    th2 = ops.asin(clipped)  # Eq. 6, θ2 ∈ (−π/2, π/2)
+    th2 = ops.asin(ops.unit(sin_th2))  # Eq. 6, θ2 ∈ (−π/2, π/2)
     s_v = O3[0] - g.O2[0] - g.l2 * ops.cos(th2)
     O2 = (g.O2[0] + s_v, g.O2[1])
     A0, B0 = (g.A0[0] + s_v, g.A0[1]), (g.B0[0] + s_v, g.B0[1])
@@ -221,23 +234,36 @@ class Kinematics:
 
     def drive_points(self, q, check: bool = True) -> dict:
         """All pins and angles of the linkage assembled at drive coordinates q."""
-        q = np.asarray(q, dtype=float)
-        log: list = []
-        with np.errstate(invalid="ignore"):
-            p = drive_to_points(self.geometry, q, NUMPY, log)
-        if check:  # the commanded strokes first: they are what a caller can change
-            self._check(p, log, strokes_first=True)
-        return p
+        return self._points(drive_to_points, q, check, strokes_first=True)
 
     def task_points(self, xi, check: bool = True) -> dict:
         """All pins and angles of the linkage with its tip at pose ξ."""
-        xi = np.asarray(xi, dtype=float)
+        return self._points(task_to_points, xi, check, strokes_first=False)
+
+    def _points(self, assemble, x, check: bool, strokes_first: bool) -> dict:
+        """`assemble` at x (3,) in plain floats, or (3, n) in NumPy; with `check` the commanded
+        strokes are checked first (drive space: what a caller can change), else the pose."""
+        x = np.asarray(x, dtype=float)
         log: list = []
+        if x.shape == (3,) and np.isfinite(x).all():  # one pose: floats (math has no inf or NaN)
+            p = assemble(self.geometry, x.tolist(), FLOATS, log)
+            if check and not self._inside(p, log):
+                self._check(p, log, strokes_first)  # raises, naming the limit
+            return p
         with np.errstate(invalid="ignore"):
-            p = task_to_points(self.geometry, xi, NUMPY, log)
-        if check:  # the pose first: the strokes follow from it
-            self._check(p, log, strokes_first=False)
+            p = assemble(self.geometry, x, NUMPY, log)
+        if check:
+            self._check(p, log, strokes_first)
         return p
+
+    def _inside(self, p: dict, log: list) -> bool:
+        """Whether one assembled pose (floats) breaks no limit: `_check`'s test, quickly."""
+        lim, tol = self.geometry.limits, 1e-9
+        for value, interval in ((p["l_l"], lim.lift), (p["l_t"], lim.tilt), (p["th3"], lim.bucket),
+                                (p["rocker"], lim.rocker)):
+            if not interval.lo - tol <= value <= interval.hi + tol:
+                return False
+        return all(e.h2 >= 0 if isinstance(e, _Triangle) else abs(e.ratio) <= 1.0 for e in log)
 
     def _check(self, p: dict, log: list, strokes_first: bool) -> None:
         """Raises WorkspaceError for the first limit the assembled linkage breaks."""

@@ -8,6 +8,7 @@ A = V/B: A = s1·L·sin ρ + s1²·tan ρ/2 with L = |2→3| and |3→4| = s1·t
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -100,15 +101,31 @@ class Trajectory:
         self._seg_start = self.positions[:-1][keep]  # segments of non-zero length only
         self._seg_dir = np.diff(self.positions, axis=0)[keep] / self.lengths[keep, None]
         self._seg_arc, self._seg_len = self.arc[:-1][keep], self.lengths[keep]
+        self._arc_list = self.arc.tolist()
+        self._knots = np.column_stack([self.positions, self.angles]).tolist()  # pose at positions 0-5
+        self._segments = [(tuple(a), tuple(d), float(s), float(n)) for a, d, s, n in
+                          zip(self._seg_start.tolist(), self._seg_dir.tolist(), self._seg_arc, self._seg_len)]
 
     # ---- along the path --------------------------------------------------------------------
     def at_arc(self, s) -> np.ndarray:
         """Pose (x [m], y [m], θ_P [rad]) at arc length s [m], clamped to [0, length]."""
+        if isinstance(s, (float, int)) and math.isfinite(s):  # one point: `np.interp` in floats
+            return np.array(self._at_one_arc(min(max(float(s), 0.0), self.length)))
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         x = np.interp(s, self.arc, self.positions[:, 0])
         y = np.interp(s, self.arc, self.positions[:, 1])
         th = np.interp(s, self.arc, self.angles)  # θ_P linear in arc length = in time
         return np.stack([x, y, th])
+
+    def _at_one_arc(self, s: float) -> list[float]:
+        """`at_arc` of one arc length within [0, length], as `np.interp` computes it: the last
+        knot at or below s, its value where s is on it, else along the slope to the next."""
+        arc = self._arc_list
+        j = bisect.bisect_right(arc, s) - 1
+        if j >= len(arc) - 1 or arc[j] == s:
+            return list(self._knots[min(j, len(arc) - 1)])
+        return [(b - a) / (arc[j + 1] - arc[j]) * (s - arc[j]) + a
+                for a, b in zip(self._knots[j], self._knots[j + 1])]
 
     def segment_table(self) -> np.ndarray:
         """The path as data, (5 segments, 5): per segment its start arc a_i [m], length ℓ_i [m] and slope
@@ -123,10 +140,23 @@ class Trajectory:
 
     def reference(self, t) -> np.ndarray:
         """The time-indexed reference ξr(t) (Eq. 18) [m, m, rad]; held at position 5 after t5."""
+        if isinstance(t, (float, int)):
+            return self.at_arc(float(t) * self.settings.speed)
         return self.at_arc(np.asarray(t, dtype=float) * self.settings.speed)
 
     def nearest_arc(self, point) -> float:
         """Arc length [m] of the point of the path nearest to a tip position (x, y) [m]."""
+        px, py = float(point[0]), float(point[1])
+        if math.isfinite(px) and math.isfinite(py):  # plain floats: run every control step
+            best, arc = math.inf, 0.0
+            for (sx, sy), (dx, dy), start, length in self._segments:
+                rx, ry = px - sx, py - sy
+                along = min(max(rx * dx + ry * dy, 0.0), length)
+                ox, oy = rx - along * dx, ry - along * dy
+                d2 = ox * ox + oy * oy
+                if d2 < best:  # the first nearest, as argmin
+                    best, arc = d2, start + along
+            return arc
         p = np.asarray(point, dtype=float)[:2]
         rel = p - self._seg_start  # (n, 2)
         along = np.clip(np.einsum("ij,ij->i", rel, self._seg_dir), 0.0, self._seg_len)

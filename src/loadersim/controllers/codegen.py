@@ -15,6 +15,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
+import weakref
 from pathlib import Path
 
 import casadi as ca
@@ -36,10 +37,10 @@ def compiler() -> str | None:
 
 
 def interpreted(fn: ca.Function):
-    """Calls `fn` (two vector inputs → one vector output) through CasADi."""
+    """Calls `fn` (vector inputs → one vector output) through CasADi."""
 
-    def call(z0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        return np.array(fn(z0, p)).ravel()
+    def call(*args: np.ndarray) -> np.ndarray:
+        return np.array(fn(*args)).ravel()
 
     return call
 
@@ -69,9 +70,12 @@ def _build(fn: ca.Function, cc: str) -> Path:
 
 
 class CompiledFunction:
-    """A generated CasADi function with two dense vector inputs and one output, via ctypes."""
+    """A generated CasADi function of dense vector inputs and one output, via ctypes. The inputs
+    are copied into buffers whose addresses the call was set up with once (a ctypes pointer
+    made per call costs more than a small compiled function)."""
 
-    def __init__(self, library: Path, name: str, n_out: int):
+    def __init__(self, library: Path, fn: ca.Function):
+        name = fn.name()
         self._lib = ctypes.CDLL(str(library))
         f = getattr(self._lib, name)
         work = getattr(self._lib, f"{name}_work")
@@ -85,8 +89,11 @@ class CompiledFunction:
         self._mem = checkout()
         self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
         self._w = np.zeros(max(n_w, 1), dtype=np.float64)
-        self._out = np.zeros(n_out, dtype=np.float64)
-        self._args = (ctypes.c_void_p * max(n_arg, 2))()
+        self._out = np.zeros(fn.size1_out(0), dtype=np.float64)
+        self._inputs = [np.zeros(fn.numel_in(i), dtype=np.float64) for i in range(fn.n_in())]
+        self._args = (ctypes.c_void_p * max(n_arg, len(self._inputs)))()
+        for i, buffer in enumerate(self._inputs):
+            self._args[i] = buffer.ctypes.data
         self._res = (ctypes.c_void_p * max(n_res, 1))()
         self._res[0] = self._out.ctypes.data
         self._f = f
@@ -94,13 +101,24 @@ class CompiledFunction:
         self._call_args = (self._args, self._res, ctypes.c_void_p(self._iw.ctypes.data),
                            ctypes.c_void_p(self._w.ctypes.data), ctypes.c_int(self._mem))
 
-    def __call__(self, z0: np.ndarray, p: np.ndarray) -> np.ndarray:
-        z0 = np.ascontiguousarray(z0, dtype=np.float64)
-        p = np.ascontiguousarray(p, dtype=np.float64)
-        self._args[0], self._args[1] = z0.ctypes.data, p.ctypes.data
+    def __call__(self, *args: np.ndarray) -> np.ndarray:
+        for buffer, value in zip(self._inputs, args):
+            buffer[:] = value
         if self._f(*self._call_args) != 0:
             self._out[:] = np.nan  # the caller treats a non-finite answer as a failed solve
         return self._out.copy()
+
+
+_LIBRARIES: "weakref.WeakKeyDictionary[ca.Function, Path]" = weakref.WeakKeyDictionary()
+"""The library built for each function this process has compiled: generating the source to
+find its cache key costs more than loading the library (0.04–0.1 s per function)."""
+
+
+def _library(fn: ca.Function, cc: str) -> Path:
+    library = _LIBRARIES.get(fn)
+    if library is None or not library.exists():
+        library = _LIBRARIES[fn] = _build(fn, cc)
+    return library
 
 
 def compiled(fn: ca.Function, required: bool = False):
@@ -111,7 +129,7 @@ def compiled(fn: ca.Function, required: bool = False):
             raise LoaderSimError("solver 'compiled' needs a C compiler (cc, gcc or clang); none found")
         return None
     try:
-        return CompiledFunction(_build(fn, cc), fn.name(), fn.size1_out(0))
+        return CompiledFunction(_library(fn, cc), fn)
     except (LoaderSimError, OSError, AttributeError) as exc:
         if required:
             raise

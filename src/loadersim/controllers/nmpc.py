@@ -9,6 +9,7 @@ otherwise, with the same results.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass
 
@@ -16,7 +17,6 @@ import numpy as np
 
 from loadersim.controllers.base import Command, Controller
 from loadersim.controllers.delay import CommandPipeline, advance
-from loadersim.controllers.feedforward import path_inputs
 from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape, lag_step
 from loadersim.exceptions import SettingsError, brief, is_number
 
@@ -248,6 +248,16 @@ class NMPCSettings:
         return tuple(round(i * self.move_span / (self.n_c - 1)) for i in range(self.n_c))
 
 
+@functools.lru_cache(maxsize=32)
+def problem_for(geometry, shape: ProblemShape, *weights_and_settings) -> NMPCProblem:
+    """The `NMPCProblem` of a machine's geometry and the settings after it (`NMPCProblem`'s
+    arguments), built once per process: its CasADi functions (and the libraries compiled from
+    them) are most of what building an NMPC costs, 0.2–0.5 s, which a sweep would pay per run."""
+    from loadersim.kinematics import Kinematics
+
+    return NMPCProblem(Kinematics(geometry), shape, *weights_and_settings)
+
+
 def predicted_drive(q0, plan, blend, period: float, tail=None, lag=None) -> np.ndarray:
     """Drive coordinates q_1 … q_Np that a plan z = (u_0 … u_{Nc−1}, …) predicts from q0
     (Eq. 22, the moves blended by `blend` (Np, Nc) plus `tail[k]` at step k, see
@@ -281,8 +291,9 @@ class NMPC(Controller):
                              knots=s.knots, lag_time=self._lag_time(s, context),
                              tip_offset=self._estimates_tip_offset(s, context))
         split = s.tracking == "contour_lag"
-        self.problem = NMPCProblem(context.kinematics, shape, s.q1, s.q2, s.q3, s.gn_iterations, float(s.q_v),
-                                   float(s.lag_weight) if split else None, float(s.lag_band) if split else 0.0,
+        self.problem = problem_for(context.kinematics.geometry, shape, s.q1, s.q2, s.q3, s.gn_iterations,
+                                   float(s.q_v), float(s.lag_weight) if split else None,
+                                   float(s.lag_band) if split else 0.0,
                                    None if s.q_v_speed is None else float(s.q_v_speed),
                                    float(s.theta_lag_limit) if split and s.theta_lag_limit > 0 else None)
         self._bounds = context.constraints.arrays(context.period)
@@ -295,12 +306,22 @@ class NMPC(Controller):
         else:
             from loadersim.controllers import codegen
 
-            fn = None
-            if s.solver in ("auto", "compiled"):
-                fn = codegen.compiled(self.problem.step, required=s.solver == "compiled")
-            self.backend = "compiled" if fn is not None else "interpreted"
-            self._step = fn or codegen.interpreted(self.problem.step)
+            self._step = self._compiled(self.problem.step, s.solver)
+            self.backend = "compiled" if isinstance(self._step, codegen.CompiledFunction) else "interpreted"
             self._solve = self._solve_fast
+        # what a step computes beside the solve, compiled alike (same numbers as the NumPy
+        # reference `feedforward.path_inputs` and the hard-bound check, to round-off)
+        self._check = self._compiled(self.problem.check, "auto" if s.solver == "ipopt" else s.solver)
+        self._tail_fn = None if s.tail == "held" else self._compiled(
+            self.problem.tail, "auto" if s.solver == "ipopt" else s.solver)
+
+    @staticmethod
+    def _compiled(fn, solver: str):
+        """`fn` as compiled C (solver "auto" or "compiled") or in CasADi's interpreter."""
+        from loadersim.controllers import codegen
+
+        compiled = codegen.compiled(fn, required=solver == "compiled") if solver != "interpreted" else None
+        return compiled or codegen.interpreted(fn)
 
     @staticmethod
     def _hydraulics_for(name: str, value: str, context, lacks: str):
@@ -349,7 +370,7 @@ class NMPC(Controller):
         self._disturbance = np.zeros(3)  # d [m/s], offset-free option
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # (q, u) of the previous step
         self._progress: float | None = None  # contouring: the path progress s_0 [m]
-        self._path: tuple | None = None  # (trajectory, ξ at position 0, segment table): per run
+        self._path: tuple | None = None  # (trajectory, its parameter vector's fixed blocks): per run
         self.fallbacks = 0
         self._failed_in_a_row = 0
         self.last_params: np.ndarray | None = None
@@ -370,11 +391,7 @@ class NMPC(Controller):
         shape = self.problem.shape
         if self._plan is None:
             return np.concatenate([np.tile(previous, shape.n_c), np.full(shape.n_v, v_ref), [0.0]])
-        u = self._plan[:shape.n_u].reshape(shape.n_c, 3)
-        v = self._plan[shape.n_u:shape.n_u + shape.n_v]
-        later = shape.next_knots
-        v_next = (shape.blend @ v)[later] if shape.n_v else v
-        return np.concatenate([(shape.blend @ u)[later].ravel(), v_next, self._plan[-1:]])
+        return shape.shift @ self._plan
 
     def _guess(self, shifted: np.ndarray) -> np.ndarray:
         """Where the Gauss–Newton steps start: the shifted plan with each move set to the input
@@ -390,54 +407,49 @@ class NMPC(Controller):
         guess[:shape.n_u] += self._plan_tail[shape.next_knots].ravel()
         return guess
 
-    def _feasible(self, z: np.ndarray, previous: np.ndarray, v_ref: float) -> bool:
-        """Whether a QP answer is finite and inside every hard bound (within round-off)."""
-        s = self.settings
-        u = z[:self.problem.shape.n_u].reshape(s.n_c, 3)
-        du = np.diff(np.vstack([previous, u]), axis=0) / np.asarray(self.problem.shape.gaps)[:, None]
-        u_min, u_max, du_min, du_max = self._bounds
-        lo, hi = self.problem.z_bounds(u_min, u_max, s.progress_min * v_ref, s.progress_max * v_ref)
-        worst = max((lo - z).max(), (z - hi).max(), (du_min - du).max(), (du - du_max).max())
-        if self._pump is not None:  # A_l|u_l| + A_t|u_t| <= Q_P, in units of Q_P
-            a = self._pump
-            flow = (np.where(u[:, 1] >= 0, a[0], a[1]) * np.abs(u[:, 1])
-                    + np.where(u[:, 2] >= 0, a[2], a[3]) * np.abs(u[:, 2]))
-            worst = max(worst, float(flow.max()) - 1.0)
-        return bool(np.isfinite(z).all() and worst <= FEASIBILITY_TOLERANCE)
+    def _checked(self, z: np.ndarray, p: np.ndarray) -> tuple[bool, np.ndarray]:
+        """(whether a plan z is finite and inside every hard bound within round-off, the tip
+        (x, y) [m] it predicts at steps 1 … Np, (Np, 2)) in one call (`NMPCProblem.check`)."""
+        out = self._check(z, p)
+        return bool(out[0] <= FEASIBILITY_TOLERANCE and np.isfinite(z).all()), out[1:].reshape(-1, 2)
 
-    def _tail(self, trajectory, s0: float, speeds: np.ndarray) -> np.ndarray | None:
+    def _tail(self, z0: np.ndarray, p: np.ndarray) -> np.ndarray | None:
         """How each predicted step's input differs from the blend of the moves at that step
-        (`ProblemShape.blend`), (Np, 3) [m/s]; None for held inputs.
+        (`ProblemShape.blend`), (Np, 3) [m/s]; None for held inputs or a path that cannot be
+        mapped to drive space.
 
         "feedforward": the inputs that follow the path as well as Eq. 19 allows along the
-        expected progress s0 + T·Σ speeds (`feedforward.path_inputs`), so a move held to the
+        progress z0 expects from s_0 in p (`feedforward.path_inputs`), so a move held to the
         end of the horizon still turns where the path turns instead of flying straight on,
         which made longer horizons track worse (docs/nmpc.md).
         """
-        if self.settings.tail == "held":
+        if self._tail_fn is None:
             return None
-        T = self.context.period
-        arcs = s0 + T * np.concatenate([[0.0], np.cumsum(speeds)])
-        inputs = path_inputs(self.context.kinematics, trajectory, arcs, T, self.settings.q1, self._bounds)
-        if inputs is None:
-            return None
-        shape = self.problem.shape
-        return inputs - shape.blend @ inputs[list(shape.knots)]
+        out = self._tail_fn(z0, p)
+        return out[:-1].reshape(-1, 3) if out[-1] > 0.5 else None
 
-    def _expected_speeds(self, z0: np.ndarray, v_ref: float) -> np.ndarray:
-        """Progress speed at each prediction step [m/s]: the warm start's in contouring, v_r
-        with the paper's tracking points."""
-        shape = self.problem.shape
-        if not shape.contouring:
-            return np.full(shape.n_p, v_ref)
-        return shape.blend @ z0[shape.n_u:shape.n_u + shape.n_v]
+    def _parameters(self, trajectory, q0, previous, s0: float, disturbance, rates, offset) -> np.ndarray:
+        """The parameter vector of this step (`NMPCProblem.params`), its tail zero: the blocks
+        fixed for a run (path, bounds, pump, speeds) packed once per trajectory, the rest written
+        into a copy."""
+        if self._path is None or self._path[0] is not trajectory:
+            v_ref, st = trajectory.settings.speed, self.settings
+            template = self.problem.params(np.zeros(3), np.zeros(3), 0.0, v_ref, st.progress_min * v_ref,
+                                           st.progress_max * v_ref, trajectory.at_arc(0.0),
+                                           trajectory.segment_table(), self._bounds, None, self._pump)
+            self._path = (trajectory, template)
+        p, at = self._path[1].copy(), self.problem.slices
+        p[at["q0"]], p[at["u_prev"]], p[at["s0"]] = q0, previous, s0
+        for name, value in (("disturbance", disturbance), ("rates", rates), ("tip_offset", offset)):
+            if value is not None and name in at:
+                p[at[name]] = value
+        return p
 
     def _start_of_horizon(self, tip, trajectory) -> float:
         """s_0 [m]: the nearest path point to the tip (x, y) [m] (Eqs. 25–26), or in contouring
         the controller's own progress, which only moves forward."""
-        nearest = trajectory.nearest_arc(tip)
         if self.settings.tracking == "paper" or self._progress is None:
-            return nearest
+            return trajectory.nearest_arc(tip)
         return self._progress
 
     def _offset(self, measurement) -> np.ndarray | None:
@@ -476,24 +488,27 @@ class NMPC(Controller):
         # acted (run from the commands sent), then the commands still in the pipeline (none
         # without a delay).
         self._pipeline.push(previous)
-        self._rates = advance(measurement.q, self._rates, self._pipeline.last_period(), shape.lag_time)[1]
-        q0, rates0 = advance(measurement.q, self._rates, self._pipeline.pending(), shape.lag_time, disturbance)
+        if shape.lag_time is None and self._pipeline.delay == 0:  # `advance` with nothing to advance
+            self._rates = rates0 = previous
+            q0 = np.array(measurement.q, dtype=float)
+        else:
+            self._rates = advance(measurement.q, self._rates, self._pipeline.last_period(), shape.lag_time)[1]
+            q0, rates0 = advance(measurement.q, self._rates, self._pipeline.pending(), shape.lag_time, disturbance)
         tip = measurement.xi[:2]
         if self._pipeline.delay > 0:  # where the tip will be when the first move acts
             tip = self.context.kinematics.forward(q0, check=False)[:2] + (0.0 if offset is None else offset[:2])
         s0 = self._start_of_horizon(tip, trajectory)
         z0 = self._shifted(previous, v_ref)
-        tail = self._tail(trajectory, s0, self._expected_speeds(z0, v_ref))
-        if self._path is None or self._path[0] is not trajectory:  # the path as data, once a run
-            self._path = (trajectory, trajectory.at_arc(0.0), trajectory.segment_table())
-        lag = shape.lag
-        p = self.problem.params(q0, previous, s0, v_ref, s.progress_min * v_ref, s.progress_max * v_ref,
-                                *self._path[1:], self._bounds, tail, self._pump, disturbance, rates0, offset)
+        p = self._parameters(trajectory, q0, previous, s0, disturbance, rates0, offset)
+        tail = self._tail(z0, p)
+        if tail is not None:
+            p[self.problem.slices["tail"]] = tail.ravel()
         start = time.perf_counter()
         z, cost = self._solve(self._guess(z0), p)
         solve_time = time.perf_counter() - start
         status = "ok"
-        if not (self._feasible(z, previous, v_ref) and np.isfinite(cost)):
+        feasible, predicted = self._checked(z, p)
+        if not (feasible and np.isfinite(cost)):
             z, status = z0, "fallback"  # the shifted plan satisfies every hard bound
             self.fallbacks += 1
             self._failed_in_a_row += 1
@@ -501,18 +516,12 @@ class NMPC(Controller):
                 u_brake = self.context.constraints.apply(np.zeros(3), previous, T)
                 z = np.concatenate([np.tile(u_brake, s.n_c), z0[shape.n_u:]])
                 status = "braking"
+            _, predicted = self._checked(z, p)
             cost = float(self.problem.cost(z, p))
         else:
             self._failed_in_a_row = 0
         self._plan, self._plan_tail = z, tail
         self.last_params = p
-        predicted = self.context.kinematics.forward(
-            predicted_drive(q0, z, shape.blend, T,
-                            (0.0 if tail is None else tail) + p[self.problem.slices["disturbance"]],
-                            None if lag is None else (rates0, lag)),
-            check=False)[:2].T  # (Np, 2) [m]
-        if self._tip_offset is not None:
-            predicted = predicted + self._tip_offset[:2]
         diagnostics = {"solve_time": solve_time, "status": status, "slack": float(z[-1]),
                        "cost": cost, "progress": s0, "plan": z.copy(), "predicted_tip": predicted}
         if shape.contouring:

@@ -131,6 +131,19 @@ class ProblemShape:
         period ago says the moves of this one sit."""
         return [min(k + 1, self.n_p - 1) for k in self.knots]
 
+    @cached_property
+    def shift(self) -> np.ndarray:
+        """(n_z, n_z): a plan one step on is `shift @ plan` — each move (and progress speed)
+        becomes the plan's blended input at its knot one step on (`next_knots`), ε kept."""
+        out = np.zeros((self.n_z, self.n_z))
+        for i, k in enumerate(self.next_knots):
+            for j in range(self.n_c):
+                out[3 * i:3 * i + 3, 3 * j:3 * j + 3] = self.blend[k, j] * np.eye(3)
+                if self.contouring:
+                    out[self.n_u + i, self.n_u + j] = self.blend[k, j]
+        out[-1, -1] = 1.0
+        return out
+
     @property
     def optional_blocks(self) -> tuple[str, ...]:
         """The 3-vector parameter blocks this problem adds to `parameter_blocks`' fixed ones."""
@@ -265,7 +278,7 @@ class NMPCProblem:
         v = [z[s.n_u + i] for i in range(s.n_v)]
         eps = z[-1]
         w1, w2 = np.sqrt(np.asarray(q1, float)), np.sqrt(np.asarray(q2, float))
-        residuals, strokes, progress = [], [], []
+        residuals, strokes, progress, tips = [], [], [], []
         q, arc = par["q0"], par["s0"]
         if s.lag is not None:
             factors = tuple(ca.DM(f) for f in s.lag)
@@ -281,7 +294,9 @@ class NMPCProblem:
             arc = arc + s.period * v_k
             target = path_expr(arc, par["xi0"], table)
             tip = kinematics.forward_expr(q)  # ξ_k = Φk(q_k), plus the measured offset if asked
-            error = (tip + par["tip_offset"] if s.tip_offset else tip) - target
+            tip = tip + par["tip_offset"] if s.tip_offset else tip
+            tips.append(tip)
+            error = tip - target
             if lag_weight is None:
                 residuals.append(w1 * error)  # Eq. 27, 1st term
             else:  # Eq. 27's 1st term split along the tangent: contour (across), lag (along); module doc
@@ -322,6 +337,52 @@ class NMPCProblem:
         self._bounds = (lba, uba, lbx, ubx)
         self._ipopt_bounds = ca.Function("ipopt_bounds", [p], [lba, uba, lbx, ubx])
         self.step = self._gauss_newton(gn_iterations)
+        self._kinematics, self._q1 = kinematics, q1
+        self.check = self._check_function(tips, s.n_u, len(flows))
+
+    def _check_function(self, tips: list, n_rates: int, n_pump: int) -> ca.Function:
+        """(z, p) → (worst excess of a hard bound [m/s or -], the predicted tip (x, y) [m] at
+        steps 1 … Np row-major): what a step needs of its answer, in one call.
+
+        The hard bounds are z's box, the rate rows and the pump rows of g (the stroke rows are
+        soft); the predicted tip is Φk of the predicted drives plus the tip offset where the
+        shape has one, as the cost sees it.
+        """
+        z, p, g = self._z, self._p, self._g
+        lba, uba, lbx, ubx = self._bounds
+        hard = list(range(n_rates)) + list(range(g.numel() - n_pump, g.numel()))
+        excess = ca.vertcat(lbx - z, z - ubx, lba[hard] - g[hard], g[hard] - uba[hard])
+        predicted = ca.vertcat(*[tip[:2] for tip in tips])
+        return ca.Function("nmpc_check", [z, p], [ca.vertcat(ca.mmax(excess), predicted)])
+
+    @cached_property
+    def tail(self) -> ca.Function:
+        """`NMPC._tail` as one function (z0, p) → (tail (Np × 3, row-major) [m/s], 1 if the path
+        could be mapped to drive space else 0): the inputs that follow the path as well as Eq. 19
+        allows (`feedforward.path_inputs`, with the tip-error weights q1) along the progress that
+        z0 expects from s_0, less the blend of those at the knots."""
+        from loadersim.controllers.feedforward import point_input_function, rate_limited
+
+        s, T = self.shape, self.shape.period
+        z, p = ca.MX.sym("z", s.n_z), ca.MX.sym("p", self._p.numel())
+        par = {name: p[sl] for name, sl in self.slices.items()}
+        if s.contouring:  # the warm start's progress speeds, blended like the moves
+            v = [z[s.n_u + i] for i in range(s.n_v)]
+            speeds = [_blended(v, s.blend[k]) for k in range(s.n_p)]
+        else:
+            speeds = [par["v_ref"]] * s.n_p
+        arcs, total = [par["s0"]], 0.0
+        for speed in speeds:  # s_0 + T·Σ v, summed in order as NumPy's cumsum
+            total = total + speed
+            arcs.append(par["s0"] + T * total)
+        point = point_input_function(self._kinematics, T, self._q1).map(s.n_p)
+        inputs, mapped = point(ca.horzcat(*arcs[:-1]), ca.horzcat(*arcs[1:]), par["xi0"], par["path"],
+                               par["u_min"], par["u_max"])
+        rows = rate_limited([inputs[:, k] for k in range(s.n_p)], par["du_min"], par["du_max"],
+                            par["u_min"], par["u_max"])
+        at_knots = [rows[k] for k in s.knots]
+        tail = [rows[k] - _blended(at_knots, s.blend[k]) for k in range(s.n_p)]
+        return ca.Function("nmpc_tail", [z, p], [ca.vertcat(*tail, ca.mmin(mapped))])
 
     def _gauss_newton(self, iterations: int) -> ca.Function:
         """One Function: `iterations` Gauss–Newton steps from z0, each QP solved by DAQP.

@@ -24,6 +24,7 @@ from loadersim.kinematics import Kinematics
 from loadersim.paths import default_model_path
 from loadersim.plant.drives import GRAVITY, HydraulicDrives, LagDrives, PlantSettings
 from loadersim.plant.hydraulic_machine import HydraulicMachine
+from loadersim.plant.native import native_period
 from loadersim.plant.soil import Digging, Pile, SoilSettings, tool_from_model
 
 STOP_TOLERANCE_M = 0.5e-3
@@ -45,10 +46,12 @@ class Plant:
         control_period: T, how long one command is held [s]; a multiple of the physics step.
         settings: drive level, dead time, payload and the perturbations of a Monte Carlo world
             (`PlantSettings`; default: the paper's kinematic drives, nothing perturbed).
+        native: step the lag and hydraulic drives (and the pile) in C where a compiler exists
+            (`plant.native`); False steps them in Python, the reference, with the same numbers.
     """
 
     def __init__(self, model_path: str | Path | None = None, control_period: float = 0.05,
-                 settings: PlantSettings | None = None):
+                 settings: PlantSettings | None = None, native: bool = True):
         self.model_path = Path(model_path) if model_path else default_model_path()
         if not self.model_path.is_file():
             raise ModelError(f"model file not found: {self.model_path}")
@@ -82,7 +85,7 @@ class Plant:
             eq = self._loop_to(self._site[pin])
             rod_is_obj1 = m.eq_obj2id[eq] == self._site[pin]  # the pin on the boom/rocker is obj2
             self._cylinders.append((eq, self._site[base], self._site[pin], 1.0 if rod_is_obj1 else -1.0))
-        self._loop_sites = (m.eq_obj1id[self._loops], m.eq_obj2id[self._loops])
+        self._loop_pairs = [(int(m.eq_obj1id[i]), int(m.eq_obj2id[i])) for i in self._loops]
         bucket_jid = name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)
         self._bucket_sign = -float(np.sign(m.jnt_axis[bucket_jid][1]))
         self._bucket_body = int(m.jnt_bodyid[bucket_jid])
@@ -99,6 +102,7 @@ class Plant:
         if self.settings.drives != "kinematic":
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
             self.drives = level(m, self.data, self._plant_machine(), self.settings)
+        self._native = native_period(self) if native and self.drives is not None else None  # C or Python: same numbers
         self._noise_sigma = np.array(self.settings.measurement_noise)
         self.true_measurement: Measurement | None = None  # the last measurement without noise
         self.reset()
@@ -269,17 +273,25 @@ class Plant:
                 self.drives.begin_period(u, self.payload, soil)
             else:
                 self.data.ctrl[:3] = u
-            for _ in range(self._nstep):
-                if self.digging is not None:
-                    self._dig()
-                if self.drives is not None:
-                    self.drives.physics_step()
-                else:
-                    self.data.qfrc_applied[:] = self._loads  # external + soil, from _dig
-                    mujoco.mj_step(self.model, self.data)
+            if self._native is not None:
+                self._native.run(self._nstep)
+            else:
+                self._python_period()
         mujoco.mj_forward(self.model, self.data)  # site positions at the end of the period
         self._check_warnings()
         return self.measure()
+
+    def _python_period(self) -> None:
+        """The period's physics steps with the soil and the drives in Python (the reference
+        of `plant.native`)."""
+        for _ in range(self._nstep):
+            if self.digging is not None:
+                self._dig()
+            if self.drives is not None:
+                self.drives.physics_step()
+            else:
+                self.data.qfrc_applied[:] = self._loads  # external + soil, from _dig
+                mujoco.mj_step(self.model, self.data)
 
     def replay(self, commands) -> None:
         """Holds each command of a (n, 3) series [m/s] for one period, from home, with no
@@ -319,9 +331,11 @@ class Plant:
             self._set_payload()
 
     def _q(self) -> np.ndarray:
-        return self.data.qpos[self._drive_qpos].copy()
+        return self.data.qpos[self._drive_qpos]  # fancy indexing: a copy
 
     def _check_warnings(self) -> None:
+        if not self.data.warning.number.any():  # one array read: the step's common case
+            return
         for kind in _WARNINGS:
             w = self.data.warning[kind]
             if w.number > 0:
@@ -334,13 +348,14 @@ class Plant:
 
     def measure(self) -> Measurement:
         """Reads the measurement of the current state (no stepping)."""
-        d, s, beta = self.data, self._site, self.geometry.pins.beta
-        tip, hinge = d.site_xpos[s["P"]][[0, 2]], d.site_xpos[s["O3"]][[0, 2]]
-        theta_P = math.atan2(tip[1] - hinge[1], tip[0] - hinge[0]) + beta
+        d, s = self.data, self._site
+        xpos = d.site_xpos.tolist()  # plain floats: a measurement is a few dozen scalar operations
+        (tip_x, _, tip_y), (hinge_x, _, hinge_y) = xpos[s["P"]], xpos[s["O3"]]
+        theta_P = math.atan2(tip_y - hinge_y, tip_x - hinge_x) + self.geometry.pins.beta
         q = self._q()
         true = Measurement(
-            t=float(d.time), xi=np.array([tip[0], tip[1], theta_P]), q=q,
-            loop_opening=self._loop_opening(), cylinder_force=self._axial_forces(),
+            t=float(d.time), xi=np.array([tip_x, tip_y, theta_P]), q=q,
+            loop_opening=self._loop_opening(xpos), cylinder_force=self._axial_forces(xpos),
             stops=self._stops(q), drive_signals=self._signals())
         self.true_measurement = true
         if not self._noise_sigma.any():
@@ -354,26 +369,40 @@ class Plant:
             out |= self.digging.signals()
         return out
 
-    def _loop_opening(self) -> float:
-        if not self._loops:
-            return 0.0
-        a, b = self._loop_sites
-        gaps = self.data.site_xpos[a] - self.data.site_xpos[b]  # (n_loops, 3)
-        return float(np.sqrt(np.max(np.einsum("ij,ij->i", gaps, gaps))))
+    def _loop_opening(self, xpos: list) -> float:
+        """Largest gap of a loop closure [m], from the sites' world positions (floats)."""
+        widest = 0.0
+        for a, b in self._loop_pairs:
+            (ax, ay, az), (bx, by, bz) = xpos[a], xpos[b]
+            widest = max(widest, (ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2)
+        return math.sqrt(widest)
 
-    def _axial_forces(self) -> np.ndarray:
+    def _axial_forces(self, xpos: list) -> np.ndarray:
         """Pushing force of the lift and tilt cylinders [N], from their loop-closure rows."""
         d = self.data
-        rows = np.flatnonzero(d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
-        ids = d.efc_id[rows]
-        out = np.full(2, np.nan)
+        out = [math.nan, math.nan]
+        rows = None
         for i, (eq, base, pin, sign) in enumerate(self._cylinders):
-            mine = rows[ids == eq]
-            if mine.size >= 3:
-                axis = d.site_xpos[pin] - d.site_xpos[base]
-                on_rod = sign * d.efc_force[mine[:3]]
-                out[i] = -(on_rod @ axis) / np.sqrt(axis @ axis)  # the load presses the rod in
-        return out
+            start = 3 * eq  # connect equalities come first in the constraint rows, 3 each, in order
+            if start + 3 <= d.nefc and d.efc_id[start:start + 3].tolist() == [eq] * 3 \
+                    and self._equality_rows(start):
+                mine = range(start, start + 3)
+            else:  # another layout (a disabled equality, another constraint type): look them up
+                if rows is None:
+                    rows = np.flatnonzero(d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+                found = rows[d.efc_id[rows] == eq]
+                if found.size < 3:
+                    continue
+                mine = found[:3]
+            fx, fy, fz = (sign * d.efc_force.item(r) for r in mine)
+            (bx, by, bz), (px, py, pz) = xpos[base], xpos[pin]
+            ax, ay, az = px - bx, py - by, pz - bz
+            out[i] = -(fx * ax + fy * ay + fz * az) / math.sqrt(ax * ax + ay * ay + az * az)  # the load presses the rod in
+        return np.array(out)
+
+    def _equality_rows(self, start: int) -> bool:
+        types = self.data.efc_type[start:start + 3].tolist()
+        return types == [int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)] * 3
 
     def _stops(self, q: np.ndarray) -> tuple[str, ...]:
         lim = self.geometry.limits

@@ -1,0 +1,292 @@
+"""The lag and hydraulic drives (and the pile) stepped in C: one call runs a control period.
+
+The Python drive and soil classes (`drives`, `hydraulics`, `soil`) stay the reference and own
+the state between periods: before a period `NativePeriod.run` packs what the physics steps
+change into a vector, `native_period.c` runs the period's physics steps with the same equations
+in the same order of floating-point operations (calling MuJoCo's mj_step1 / mj_step2 / mj_step
+/ mj_applyFT itself), and the vector is unpacked again. Python costs ≈ 40 µs per 1 ms physics
+step of the hydraulic plant digging (six times MuJoCo's own step); in C the period costs little
+more than MuJoCo's steps (benchmarks/bench_step.py). tests/test_native.py holds the two to the
+same runs.
+
+The C is compiled once per MuJoCo version with the machine's C compiler against the headers and
+library the `mujoco` wheel ships, and cached beside the NMPC's (`controllers.codegen`). Without
+a compiler, with `LOADERSIM_NATIVE=0`, or for what the kernel does not cover (a soil model on
+the kinematic drives), the plant steps in Python, with the same results.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from loadersim.exceptions import LoaderSimError
+from loadersim.plant.soil import FORWARD_SPEED_SCALE, balovnev_a
+
+CYL_STATE = ("x", "p_cap", "p_rod", "delivered", "supplied", "returned", "relieved", "made_up")
+"""Per cylinder, what a hydraulic step changes (`hydraulics.CylinderState`)."""
+CYL_CONST = ("area_cap", "area_rod", "c_v", "relief_cap", "relief_rod", "stroke_min", "stroke_max",
+             "spool_gain_extend", "spool_gain_retract", "rated_flow")
+STATE = (("held", 3), ("command", 3), ("ring_head", 1), ("traction_limit", 1), ("vehicle", 3),
+         ("traction_work", 1), ("relief", 1), ("pump_saturated", 1), ("traction_limited", 1), ("energy", 1),
+         ("q_pump", 1), ("cyl", 2 * len(CYL_STATE)), ("damping", 2), ("w", 2), ("servo", 6),
+         ("has_tip", 1), ("tip_x", 1), ("tip_y", 1), ("depth", 1), ("time_in_pile", 1), ("swept_area", 1),
+         ("dug", 1), ("soil_work", 1), ("force_x", 1), ("force_y", 1), ("dug_applied", 1))
+"""The state vector's blocks (name, size), in order; a servo block is (setpoint, force, at_bound)."""
+CONSTANTS = (("level", 1), ("h", 1), ("alpha", 1), ("delay_steps", 1), ("qpos", 3), ("dof", 3),
+             ("vehicle_kp", 1), ("vehicle_kv", 1), ("lag_kp", 1), ("lag_kv", 1), ("tank_pressure", 1),
+             ("laminar_pressure", 1), ("ls_margin", 1), ("hose_volume", 1), ("dead_length", 1),
+             ("per_volume", 1), ("hose", 1), ("leakage", 1), ("main_relief", 1), ("pump_flow", 1),
+             ("viscous_friction", 1), ("cushion_length", 1), ("cushion_damping", 1), ("cyl", 2 * len(CYL_CONST)),
+             ("soil_model", 1), ("tip_site", 1), ("bucket_body", 1), ("toe_x", 1), ("toe_y", 1),
+             ("pile_slope", 1), ("density", 1), ("width", 1), ("rated", 1), ("forward_speed_scale", 1),
+             ("payload", 1), ("max_force", 1), ("admissible", 1), ("cohesionless", 1), ("gamma", 1),
+             ("n_gamma_min", 1), ("n_betas", 1), ("sin_rake_delta", 1), ("cos_rake_delta", 1), ("c_cot", 1),
+             ("surcharge", 1), ("k_p", 1), ("blade_sin", 1), ("side_sin", 1), ("a_blade", 1), ("r_blade", 1),
+             ("edge_thickness", 1), ("a_edge", 1), ("r_edge", 1), ("a_side", 1), ("side_factor", 1),
+             ("vertical_ratio", 1))
+"""The constants vector's blocks (name, size), in order."""
+SOIL_CODES = {"none": 0, "fee": 1, "balovnev": 2}
+
+
+def _offsets(blocks) -> dict[str, int]:
+    out, at = {}, 0
+    for name, size in blocks:
+        out[name] = at
+        at += size
+    out["_size"] = at
+    return out
+
+
+S, K = _offsets(STATE), _offsets(CONSTANTS)
+
+
+def _header() -> str:
+    lines = [f"#define S_{n} {i}" for n, i in S.items() if n != "_size"]
+    lines += [f"#define K_{n} {i}" for n, i in K.items() if n != "_size"]
+    lines += [f"#define CYL_STATE {len(CYL_STATE)}", f"#define CYL_CONST {len(CYL_CONST)}"]
+    return "\n".join(lines) + "\n"
+
+
+def enabled() -> bool:
+    """Whether the plant may step in C (`LOADERSIM_NATIVE=0` turns it off)."""
+    return os.environ.get("LOADERSIM_NATIVE", "1") != "0"
+
+
+@lru_cache(maxsize=1)
+def _library():
+    """The compiled kernel, or None without a C compiler (built once per MuJoCo version)."""
+    from loadersim.controllers.codegen import cache_dir, compiler
+
+    cc = compiler()
+    if cc is None:
+        return None
+    package = Path(mujoco.__file__).parent
+    libs = sorted(package.glob("libmujoco.so*")) + sorted(package.glob("libmujoco*.dylib"))
+    if not libs or not (package / "include").is_dir():
+        return None
+    source = _header() + (Path(__file__).with_name("native_period.c")).read_text()
+    key = hashlib.sha256((source + mujoco.__version__).encode()).hexdigest()[:16]
+    lib = cache_dir() / f"native_period-{key}.so"
+    if not lib.exists():
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        src = lib.with_suffix(f".{os.getpid()}.c")
+        partial = lib.with_suffix(f".{os.getpid()}.tmp")
+        src.write_text(source)
+        # -ffp-contract=off: no fused multiply-adds, so every operation rounds as Python's does
+        cmd = [cc, "-O2", "-ffp-contract=off", "-shared", "-fPIC", str(src), "-o", str(partial),
+               f"-I{package / 'include'}", str(libs[0]), f"-Wl,-rpath,{package}", "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        src.unlink(missing_ok=True)
+        if proc.returncode != 0:
+            raise LoaderSimError(f"compiling the native plant step failed:\n{proc.stderr[-2000:]}")
+        partial.replace(lib)
+    f = ctypes.CDLL(str(lib)).loadersim_period
+    f.restype = ctypes.c_int
+    f.argtypes = [ctypes.c_void_p] * 9 + [ctypes.c_int]
+    return f
+
+
+class NativePeriod:
+    """Runs `Plant.step`'s physics loop in C for a plant with lag or hydraulic drives.
+
+    Args:
+        plant: the plant (its drives, digging and loads are read and written back each period).
+    """
+
+    def __init__(self, plant):
+        from loadersim.plant.drives import LAG_SERVO_KP, LAG_SERVO_KV, VEHICLE_SERVO_KP, VEHICLE_SERVO_KV
+
+        self.function = _library()
+        self.plant = plant
+        drives, m = plant.drives, plant.model
+        self.hydraulic = type(drives).__name__ == "HydraulicDrives"
+        self.state = np.zeros(S["_size"])
+        self.k = np.zeros(K["_size"])
+        self.ring = np.zeros(3 * max(drives.delay_steps, 1))
+        self.betas = np.zeros(1)
+        self.soil, self.loads = np.zeros(m.nv), np.zeros(m.nv)
+        c, k = drives.machine.circuit, self.k
+        k[K["level"]], k[K["h"]], k[K["alpha"]] = (2.0 if self.hydraulic else 1.0), drives.h, drives.alpha
+        k[K["delay_steps"]] = drives.delay_steps
+        k[K["qpos"]:K["qpos"] + 3], k[K["dof"]:K["dof"] + 3] = drives.index.qpos, drives.index.dof
+        k[K["vehicle_kp"]], k[K["vehicle_kv"]] = VEHICLE_SERVO_KP, VEHICLE_SERVO_KV
+        k[K["lag_kp"]], k[K["lag_kv"]] = LAG_SERVO_KP, LAG_SERVO_KV
+        for name in ("tank_pressure", "laminar_pressure", "ls_margin", "hose_volume", "dead_length", "leakage",
+                     "main_relief", "pump_flow", "viscous_friction", "cushion_length", "cushion_damping"):
+            k[K[name]] = getattr(c, name)
+        cylinders = (drives.machine.lift, drives.machine.tilt)
+        for i, cyl in enumerate(cylinders):
+            at = K["cyl"] + i * len(CYL_CONST)
+            values = dict(area_cap=cyl.area_cap, area_rod=cyl.area_rod, relief_cap=cyl.port_relief_cap,
+                          relief_rod=cyl.port_relief_rod, stroke_min=cyl.stroke_min, stroke_max=cyl.stroke_max)
+            if self.hydraulic:
+                state = drives.cylinders[i]
+                values |= dict(area_cap=state.area_cap, area_rod=state.area_rod, c_v=state.c_v,
+                               relief_cap=state.relief_cap, relief_rod=state.relief_rod,
+                               spool_gain_extend=state.spool_gain[0], spool_gain_retract=state.spool_gain[1],
+                               rated_flow=state.rated_flow)
+                k[K["per_volume"]], k[K["hose"]] = state._per_volume, state._hose
+            for j, name in enumerate(CYL_CONST):
+                k[at + j] = values.get(name, 0.0)
+        k[K["tip_site"]], k[K["bucket_body"]] = plant._site["P"], plant._bucket_body
+        k[K["payload"]] = plant.settings.payload
+        self._soil_constants(plant.digging)
+
+    def _soil_constants(self, digging) -> None:
+        """The pile and its resistance, as `soil.Digging` and `soil.Resistance` hold them."""
+        k = self.k
+        self._digging = digging
+        if digging is None:
+            k[K["soil_model"]] = 0.0
+            return
+        r, tool, pile = digging.resistance, digging.tool, digging.pile
+        k[K["soil_model"]] = SOIL_CODES[r.settings.model]
+        k[K["toe_x"]], k[K["toe_y"]], k[K["pile_slope"]] = pile.toe[0], pile.toe[1], pile.slope
+        k[K["density"]], k[K["width"]], k[K["rated"]] = r.material.density, tool.width, digging.rated
+        k[K["forward_speed_scale"]], k[K["max_force"]], k[K["gamma"]] = FORWARD_SPEED_SCALE, r.settings.max_force, r.gamma
+        k[K["vertical_ratio"]] = r.vertical_ratio
+        k[K["sin_rake_delta"]] = math.sin(tool.rake + r.delta)
+        k[K["cos_rake_delta"]] = math.cos(tool.rake + r.delta)
+        k[K["admissible"]] = float(r.admissible)
+        if r.settings.model == "fee" and r.admissible:
+            k[K["cohesionless"]] = float(r._cohesionless)
+            if r._cohesionless:
+                k[K["n_gamma_min"]] = r._n_gamma_min
+            self.betas = np.ascontiguousarray(np.concatenate([r._n_gamma, r._n_linear]), dtype=float)
+            k[K["n_betas"]] = len(r._n_gamma)
+        m, phi, delta = r.material, r.phi, r.delta
+        k[K["c_cot"]], k[K["surcharge"]] = m.cohesion / math.tan(phi), m.surcharge
+        k[K["k_p"]] = (1 - math.sin(phi)) / (1 + math.sin(phi))
+        k[K["blade_sin"]] = tool.blade_length * math.sin(tool.rake)
+        k[K["side_sin"]] = tool.side_length * math.sin(tool.rake)
+        k[K["a_blade"]] = balovnev_a(tool.rake, phi, delta)
+        k[K["r_blade"]] = 1 + math.tan(delta) / math.tan(tool.rake)
+        k[K["edge_thickness"]] = tool.edge_thickness
+        k[K["a_edge"]] = balovnev_a(tool.edge_angle, phi, delta)
+        k[K["r_edge"]] = 1 + math.tan(delta) / math.tan(tool.edge_angle)
+        k[K["a_side"]] = balovnev_a(math.pi / 2, phi, delta)
+        k[K["side_factor"]] = 2 * tool.side_thickness + 4 * tool.side_length * math.tan(delta)
+
+    def run(self, nstep: int) -> None:
+        """The period's `nstep` physics steps, from the drives' and the pile's state now."""
+        plant, drives, st = self.plant, self.plant.drives, self.state
+        if plant.digging is not self._digging:
+            self._soil_constants(plant.digging)
+        self._pack(plant, drives, st)
+        external = plant._external if plant.digging is not None else drives.external
+        self.loads[:] = drives.external
+        m, d = plant.model, plant.data
+        self.function(m._address, d._address, st.ctypes.data, self.k.ctypes.data, self.ring.ctypes.data,
+                      self.betas.ctypes.data, np.ascontiguousarray(external, dtype=float).ctypes.data,
+                      self.soil.ctypes.data, self.loads.ctypes.data, nstep)
+        self._unpack(plant, drives, st)
+
+    def _pack(self, plant, drives, st) -> None:
+        st[S["held"]:S["held"] + 3] = drives.held
+        st[S["command"]:S["command"] + 3] = drives.command
+        if drives.delay_steps:
+            self.ring[:] = np.asarray(drives.queue, dtype=float).ravel()
+            st[S["ring_head"]] = 0.0
+        st[S["traction_limit"]] = drives.traction.limit
+        v = drives.vehicle
+        st[S["vehicle"]:S["vehicle"] + 3] = v.setpoint, v.force, float(v.at_bound)
+        t = drives.tallies
+        st[S["traction_work"]], st[S["relief"]], st[S["pump_saturated"]] = t.traction_work, t.relief, t.pump_saturated
+        st[S["traction_limited"]], st[S["energy"]], st[S["q_pump"]] = t.traction_limited, t.energy, drives.q_pump
+        if self.hydraulic:
+            for i, cyl in enumerate(drives.cylinders):
+                at = S["cyl"] + i * len(CYL_STATE)
+                st[at:at + len(CYL_STATE)] = [getattr(cyl, n) for n in CYL_STATE]
+            st[S["damping"]:S["damping"] + 2] = drives.damping
+        else:
+            st[S["w"]:S["w"] + 2] = drives.w
+            for i, servo in enumerate(drives.servos):
+                st[S["servo"] + 3 * i:S["servo"] + 3 * i + 3] = servo.setpoint, servo.force, float(servo.at_bound)
+        g = plant.digging
+        if g is not None:
+            st[S["has_tip"]] = float(g._tip is not None)
+            st[S["tip_x"]], st[S["tip_y"]] = g._tip or (0.0, 0.0)
+            st[S["depth"]], st[S["time_in_pile"]], st[S["swept_area"]] = g.depth, g.time_in_pile, g.swept_area
+            st[S["dug"]], st[S["soil_work"]] = g.payload, g.work
+            st[S["force_x"]], st[S["force_y"]] = g.force
+            st[S["dug_applied"]] = plant._payload_applied
+
+    def _unpack(self, plant, drives, st) -> None:
+        drives.command = tuple(st[S["command"]:S["command"] + 3].tolist())
+        if drives.delay_steps:
+            ring = self.ring.reshape(-1, 3).tolist()
+            head = int(st[S["ring_head"]])
+            drives.queue.clear()
+            drives.queue.extend(tuple(u) for u in ring[head:] + ring[:head])
+        v = drives.vehicle
+        v.setpoint, v.force, at_bound = st[S["vehicle"]:S["vehicle"] + 3].tolist()
+        v.at_bound = at_bound != 0.0
+        t = drives.tallies
+        t.traction_work, t.relief, t.pump_saturated = st[[S["traction_work"], S["relief"], S["pump_saturated"]]].tolist()
+        t.traction_limited, t.energy, drives.q_pump = st[[S["traction_limited"], S["energy"], S["q_pump"]]].tolist()
+        if self.hydraulic:
+            for i, cyl in enumerate(drives.cylinders):
+                at = S["cyl"] + i * len(CYL_STATE)
+                for name, value in zip(CYL_STATE, st[at:at + len(CYL_STATE)].tolist()):
+                    setattr(cyl, name, value)
+            drives.damping = st[S["damping"]:S["damping"] + 2].tolist()
+        else:
+            drives.w = st[S["w"]:S["w"] + 2].tolist()
+            for i, servo in enumerate(drives.servos):
+                servo.setpoint, servo.force, at_bound = st[S["servo"] + 3 * i:S["servo"] + 3 * i + 3].tolist()
+                servo.at_bound = at_bound != 0.0
+        g = plant.digging
+        if g is not None:
+            if st[S["has_tip"]]:
+                g._tip = (float(st[S["tip_x"]]), float(st[S["tip_y"]]))
+            g.depth, g.time_in_pile, g.swept_area = st[[S["depth"], S["time_in_pile"], S["swept_area"]]].tolist()
+            g.payload, g.work = st[[S["dug"], S["soil_work"]]].tolist()
+            g.force = tuple(st[[S["force_x"], S["force_y"]]].tolist())
+            plant._payload_applied = float(st[S["dug_applied"]])
+            plant._soil_load[:] = self.soil
+            plant._loads[:] = self.loads
+            drives.external = plant._loads
+
+
+def native_period(plant) -> NativePeriod | None:
+    """The C kernel for this plant, or None where it steps in Python (kinematic drives, no
+    compiler, `LOADERSIM_NATIVE=0`)."""
+    if plant.drives is None or not enabled():
+        return None
+    try:
+        return NativePeriod(plant) if _library() is not None else None
+    except (LoaderSimError, OSError) as exc:
+        import warnings
+
+        warnings.warn(f"the native plant step is unavailable ({exc}); stepping in Python, same results, "
+                      "about 4x slower", RuntimeWarning, stacklevel=2)
+        return None

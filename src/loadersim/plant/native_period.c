@@ -1,0 +1,323 @@
+/* One control period of the lag or hydraulic drives (and the pile, with a soil model), every
+ * physics step in C: the same equations, in the same order of floating-point operations, as
+ * the Python reference (plant/drives.py, plant/hydraulics.py, plant/soil.py, Plant._dig), so
+ * the two give the same numbers (tests/test_native.py). `native.py` generates the S_ and K_
+ * indices of the state and constants vectors (prepended to this file) and packs and unpacks
+ * them; MuJoCo's own mj_step1 / mj_step2 / mj_step / mj_applyFT are called between. */
+
+#include <math.h>
+#include <string.h>
+#include <mujoco/mujoco.h>
+
+#define GRAVITY 9.81
+
+static double min2(double a, double b) { return b < a ? b : a; }  /* Python's min(a, b) */
+static double max2(double a, double b) { return b > a ? b : a; }  /* Python's max(a, b) */
+
+/* ForceServo.step: the force [N] over the next step for command u at s, s_dot. */
+static double servo_step(double *st, int at, double kp, double kv, double u, double s, double s_dot,
+                         double lo, double hi, double h) {
+  /* st[at]: setpoint, st[at + 1]: force, st[at + 2]: at_bound */
+  st[at] += u * h;
+  double damping = kv * (u - s_dot);
+  double f = kp * (st[at] - s) + damping;
+  int bound = f >= hi || f <= lo;
+  if (bound) {
+    f = f >= hi ? hi : lo;
+    st[at] = s + (f - damping) / kp;
+  }
+  st[at + 1] = f;
+  st[at + 2] = bound;
+  return f;
+}
+
+/* _Drives._next_command: the command acting now, after the dead time (a ring of delay_steps). */
+static void next_command(double *st, const double *k, double *ring, double u[3]) {
+  int n = (int)k[K_delay_steps];
+  if (n == 0) {
+    u[0] = st[S_held + 0]; u[1] = st[S_held + 1]; u[2] = st[S_held + 2];
+    return;
+  }
+  int head = (int)st[S_ring_head];
+  for (int i = 0; i < 3; i++) {
+    u[i] = ring[3 * head + i];
+    ring[3 * head + i] = st[S_held + i];
+  }
+  st[S_ring_head] = (head + 1) % n;
+}
+
+/* _Drives._push_vehicle: applied forces start from the loads, plus the traction-limited servo. */
+static void push_vehicle(const mjModel *m, mjData *d, double *st, const double *k, const double *loads,
+                         double u) {
+  int dof = (int)k[K_dof + 0];
+  double lim = st[S_traction_limit], h = k[K_h];
+  memcpy(d->qfrc_applied, loads, sizeof(double) * m->nv);
+  double speed = d->qvel[dof];
+  double f = servo_step(st, S_vehicle, k[K_vehicle_kp], k[K_vehicle_kv], u, d->qpos[(int)k[K_qpos + 0]], speed,
+                        -lim, lim, h);
+  d->qfrc_applied[dof] = loads[dof] + f;
+  st[S_traction_work] += f * speed * h;
+}
+
+/* _Drives._after_step: the tallies. */
+static void after_step(double *st, const double *k, int saturated, int relief, double pressure) {
+  double h = k[K_h];
+  if (saturated) st[S_pump_saturated] += h;
+  if (relief) st[S_relief] += h;
+  if (st[S_vehicle + 2] != 0.0) st[S_traction_limited] += h;
+  st[S_energy] += pressure * st[S_q_pump] * h;
+}
+
+/* hydraulics.orifice: sign(dp)·sqrt|dp| with a linear blend below `laminar`, and d/d(dp). */
+static void orifice(double dp, double laminar, double *r, double *dr) {
+  if (dp >= laminar) { *r = sqrt(dp); *dr = 0.5 / *r; return; }
+  if (dp <= -laminar) { *r = -sqrt(-dp); *dr = 0.5 / -*r; return; }
+  double g = 1.0 / sqrt(laminar);
+  *r = dp * g; *dr = g;
+}
+
+/* CylinderState.update: both chamber pressures one step on; returns whether a port relief opened. */
+static int cylinder_update(double *st, const double *k, int c, double s, double s_dot, double supply,
+                           double pump_pressure, double h) {
+  double *y = st + S_cyl + c * CYL_STATE;       /* x, p_cap, p_rod, delivered, supplied, returned, relieved, made_up */
+  const double *q = k + K_cyl + c * CYL_CONST;  /* area_cap, area_rod, c_v, relief_cap, relief_rod, stroke_min, stroke_max */
+  double tank = k[K_tank_pressure], lam = k[K_laminar_pressure], margin = k[K_ls_margin];
+  double hose_volume = k[K_hose_volume], dead = k[K_dead_length];
+  double area_cap = q[0], area_rod = q[1];
+  double v_a = hose_volume + area_cap * (s - q[5] + dead);
+  double v_b = hose_volume + area_rod * (q[6] - s + dead);
+  double per_volume = k[K_per_volume], hose = k[K_hose];
+  double c_a = (v_a * per_volume + hose) / h;
+  double c_b = (v_b * per_volume + hose) / h;
+  double x = y[0];
+  double q_a = 0.0, d_a = 0.0, q_b = 0.0, d_b = 0.0;
+  y[3] = 0.0;
+  if (x != 0.0) {
+    double opening = fabs(x) * q[2];
+    double feed_p = x > 0 ? y[1] : y[2];
+    double drain_p = x > 0 ? y[2] : y[1];
+    double head = min2(margin, pump_pressure - feed_p);
+    double q_in = 0.0, d_in = 0.0, r, dr;
+    if (head > 0) {
+      orifice(head, lam, &r, &dr);
+      q_in = supply * opening * r;
+      d_in = head < margin ? -supply * opening * dr : 0.0;
+    }
+    orifice(drain_p - tank, lam, &r, &dr);
+    double q_out = opening * r, d_out = opening * dr;
+    if (x > 0) { q_a = q_in; d_a = d_in; q_b = -q_out; d_b = -d_out; }
+    else { q_b = q_in; d_b = d_in; q_a = -q_out; d_a = -d_out; }
+  }
+  double leak = k[K_leakage];
+  double dp = y[1] - y[2];
+  double a11 = c_a - d_a + leak, a12 = -leak;
+  double a21 = -leak, a22 = c_b - d_b + leak;
+  double b1 = q_a - area_cap * s_dot - leak * dp;
+  double b2 = q_b + area_rod * s_dot + leak * dp;
+  double det = a11 * a22 - a12 * a21;
+  double delta_a = (b1 * a22 - a12 * b2) / det;
+  double delta_b = (a11 * b2 - a21 * b1) / det;
+  double flow_a = q_a + d_a * delta_a, flow_b = q_b + d_b * delta_b;
+  if (x > 0) { y[3] = flow_a; y[5] -= flow_b * h; }
+  else if (x < 0) { y[3] = flow_b; y[5] -= flow_a * h; }
+  y[4] += y[3] * h;
+  double p[2] = {y[1] + delta_a, y[2] + delta_b}, cap[2] = {c_a, c_b}, top[2] = {q[3], q[4]};
+  int relief = 0;
+  for (int side = 0; side < 2; side++) {
+    if (p[side] > top[side]) {
+      y[6] += cap[side] * (p[side] - top[side]) * h;
+      p[side] = top[side];
+      relief = 1;
+    } else if (p[side] < tank) {
+      y[7] += cap[side] * (tank - p[side]) * h;
+      p[side] = tank;
+    }
+  }
+  y[1] = p[0]; y[2] = p[1];
+  return relief;
+}
+
+/* HydraulicDrives._cushion: extra damping inside the end cushions, moving toward the end. */
+static double cushion(const double *k, int c, double s, double s_dot) {
+  double length = k[K_cushion_length];
+  if (length <= 0) return 0.0;
+  const double *q = k + K_cyl + c * CYL_CONST;
+  double to_end = s_dot > 0 ? q[6] - s : s - q[5];
+  if (to_end >= length) return 0.0;
+  return k[K_cushion_damping] * (1.0 - max2(to_end, 0.0) / length);
+}
+
+/* HydraulicDrives.physics_step. */
+static void hydraulic_step(const mjModel *m, mjData *d, double *st, const double *k, double *ring,
+                           const double *loads) {
+  double u[3], h = k[K_h], alpha = k[K_alpha];
+  next_command(st, k, ring, u);
+  memcpy(st + S_command, u, sizeof u);
+  push_vehicle(m, d, st, k, loads, u[0]);
+  mj_step1(m, d);
+  for (int i = 0; i < 2; i++) {
+    double *y = st + S_cyl + i * CYL_STATE;
+    const double *q = k + K_cyl + i * CYL_CONST;
+    double v = u[i + 1];
+    double target = v * (v >= 0 ? q[7] : q[8]);
+    target = target < -1.0 ? -1.0 : (target > 1.0 ? 1.0 : target);
+    y[0] += (target - y[0]) * alpha;
+  }
+  /* pump_state */
+  double demand = 0.0, load = 0.0, share = 1.0, pressure = k[K_tank_pressure];
+  int any = 0, saturated = 0;
+  for (int i = 0; i < 2; i++) {
+    const double *y = st + S_cyl + i * CYL_STATE;
+    if (y[0] != 0.0) {
+      demand += fabs(y[0]) * k[K_cyl + i * CYL_CONST + 9];
+      double p = y[0] < 0 ? y[2] : y[1];
+      load = (!any || p > load) ? p : load;
+      any = 1;
+    }
+  }
+  if (any) {
+    pressure = min2(load + k[K_ls_margin], k[K_main_relief]);
+    if (demand > k[K_pump_flow]) { share = k[K_pump_flow] / demand; saturated = 1; }
+  }
+  int relief = 0;
+  double q_pump = 0.0;
+  for (int i = 0; i < 2; i++) {
+    int dof = (int)k[K_dof + i + 1];
+    double s = d->qpos[(int)k[K_qpos + i + 1]], s_dot = d->qvel[dof];
+    relief = cylinder_update(st, k, i, s, s_dot, share, pressure, h) || relief;
+    const double *y = st + S_cyl + i * CYL_STATE;
+    const double *q = k + K_cyl + i * CYL_CONST;
+    q_pump += y[3];
+    d->qfrc_applied[dof] = d->qfrc_applied[dof] + (y[1] * q[0] - y[2] * q[1]);
+    double damping = k[K_viscous_friction] + cushion(k, i, s, s_dot);
+    if (damping != st[S_damping + i]) {
+      st[S_damping + i] = damping;
+      ((mjModel *)m)->dof_damping[dof] = damping;  /* as the reference writes the model */
+    }
+  }
+  mj_step2(m, d);
+  st[S_q_pump] = q_pump;
+  after_step(st, k, saturated, relief || pressure >= k[K_main_relief], pressure);
+}
+
+/* LagDrives.physics_step. */
+static void lag_step(const mjModel *m, mjData *d, double *st, const double *k, double *ring,
+                     const double *loads) {
+  double u[3], h = k[K_h];
+  next_command(st, k, ring, u);
+  memcpy(st + S_command, u, sizeof u);
+  double demand = 0.0;
+  for (int i = 0; i < 2; i++) {
+    const double *q = k + K_cyl + i * CYL_CONST;
+    st[S_w + i] += (u[i + 1] - st[S_w + i]) * k[K_alpha];
+    double w = st[S_w + i];
+    demand += fabs(w) * (w >= 0 ? q[0] : q[1]);
+  }
+  double pump = k[K_pump_flow], relief_main = k[K_main_relief];
+  double share = demand > 0 ? min2(1.0, pump / demand) : 1.0;
+  push_vehicle(m, d, st, k, loads, u[0]);
+  int relief = 0;
+  double load = 0.0;
+  for (int i = 0; i < 2; i++) {
+    const double *q = k + K_cyl + i * CYL_CONST;
+    double w = st[S_w + i] * share;
+    int dof = (int)k[K_dof + i + 1];
+    double hi = (w > 0 ? relief_main : q[3]) * q[0];
+    double lo = -((w < 0 ? relief_main : q[4]) * q[1]);
+    double f = servo_step(st, S_servo + 3 * i, k[K_lag_kp], k[K_lag_kv], w, d->qpos[(int)k[K_qpos + i + 1]],
+                          d->qvel[dof], lo, hi, h);
+    d->qfrc_applied[dof] += f;
+    relief = relief || st[S_servo + 3 * i + 2] != 0.0;
+    if (w != 0.0) load = max2(load, fabs(f) / (w >= 0 ? q[0] : q[1]));
+  }
+  mj_step(m, d);
+  st[S_q_pump] = min2(demand, pump);
+  after_step(st, k, demand > pump, relief, min2(load + k[K_ls_margin], relief_main));
+}
+
+/* Resistance.forces at depth d > 0: (F_h, F_v) [N]. */
+static void soil_forces(const double *k, const double *betas, double depth, double *f_h, double *f_v) {
+  int model = (int)k[K_soil_model];  /* 1 fee, 2 balovnev */
+  double cap = k[K_max_force];
+  if (model == 1) {
+    double f;
+    if (k[K_admissible] == 0.0) f = cap;
+    else if (k[K_cohesionless] != 0.0) {
+      f = min2(k[K_width] * k[K_gamma] * depth * depth * k[K_n_gamma_min], cap);
+    } else {
+      int n = (int)k[K_n_betas];
+      double best = INFINITY;
+      for (int i = 0; i < n; i++) {  /* betas: N_gamma, then the linear factors */
+        double v = k[K_width] * (k[K_gamma] * depth * depth * betas[i] + depth * betas[n + i]);
+        v = v > 0 ? v : INFINITY;
+        if (v < best) best = v;
+      }
+      f = min2(best, cap);
+    }
+    *f_h = f * k[K_sin_rake_delta];
+    *f_v = f * k[K_cos_rake_delta];
+    return;
+  }
+  double g = k[K_gamma], c_cot = k[K_c_cot], q = k[K_surcharge], k_p = k[K_k_p];
+  double buried_blade = max2(depth - k[K_blade_sin], 0.0), buried_side = max2(depth - k[K_side_sin], 0.0);
+  double blade = k[K_width] * depth * k[K_a_blade] * k[K_r_blade]
+                 * (depth * g / 2 + c_cot + q + buried_blade * g * k_p);
+  double edge = k[K_width] * k[K_edge_thickness] * k[K_a_edge] * k[K_r_edge]
+                * (k[K_edge_thickness] * g / 2 + c_cot + q + depth * g * k_p);
+  double sides = depth * k[K_a_side] * k[K_side_factor] * (depth * g / 2 + c_cot + q + buried_side * g * k_p);
+  double h = min2(blade + edge + sides, cap);
+  *f_h = h;
+  *f_v = h * k[K_vertical_ratio];
+}
+
+/* Digging.update and Plant._dig: the soil's joint forces for the coming step, into `loads`. */
+static void dig(const mjModel *m, mjData *d, double *st, const double *k, const double *betas,
+                const double *external, double *soil, double *loads) {
+  const double *tip = d->site_xpos + 3 * (int)k[K_tip_site];
+  double x = tip[0], y = tip[2], h = k[K_h];
+  double last_x = st[S_has_tip] != 0.0 ? st[S_tip_x] : x;
+  st[S_tip_x] = x; st[S_tip_y] = y; st[S_has_tip] = 1.0;
+  double dx = x - last_x;
+  double depth = 0.0, rel = x - k[K_toe_x];
+  if (rel >= 0) {
+    double top = k[K_toe_y] + rel * k[K_pile_slope];
+    depth = y >= top ? 0.0 : top - y;
+  }
+  st[S_depth] = depth;
+  double fx = 0.0, fy = 0.0;
+  if (depth > 0.0) {
+    st[S_time_in_pile] += h;
+    if (dx > 0) {
+      st[S_swept_area] += depth * dx;
+      st[S_dug] = min2(k[K_density] * k[K_width] * st[S_swept_area], k[K_rated]);
+    }
+    double f_h, f_v;
+    soil_forces(k, betas, depth, &f_h, &f_v);
+    double push = min2(max2(dx / h / k[K_forward_speed_scale], 0.0), 1.0);
+    fx = -f_h * push; fy = -f_v * push;
+    st[S_soil_work] += f_h * push * max2(dx, 0.0);
+  }
+  st[S_force_x] = fx; st[S_force_y] = fy;
+  memset(soil, 0, sizeof(double) * m->nv);
+  if (fx != 0.0 || fy != 0.0) {
+    double force[3] = {fx, 0.0, fy}, torque[3] = {0.0, 0.0, 0.0}, point[3] = {tip[0], tip[1], tip[2]};
+    mj_applyFT(m, d, force, torque, point, (int)k[K_bucket_body], soil);
+  }
+  for (int i = 0; i < m->nv; i++) loads[i] = external[i] + soil[i];
+  if (st[S_dug] != st[S_dug_applied]) {  /* Plant._set_payload */
+    d->xfrc_applied[6 * (int)k[K_bucket_body] + 2] = -(k[K_payload] + st[S_dug]) * GRAVITY;
+    st[S_dug_applied] = st[S_dug];
+  }
+}
+
+/* Plant.step's physics loop for `nstep` steps. buffers: external (nv), soil (nv), loads (nv). */
+int loadersim_period(const mjModel *m, mjData *d, double *st, const double *k, double *ring,
+                     const double *betas, const double *external, double *soil, double *loads, int nstep) {
+  int digging = k[K_soil_model] != 0.0, hydraulic = k[K_level] == 2.0;
+  for (int n = 0; n < nstep; n++) {
+    if (digging) dig(m, d, st, k, betas, external, soil, loads);
+    if (hydraulic) hydraulic_step(m, d, st, k, ring, loads);
+    else lag_step(m, d, st, k, ring, loads);
+  }
+  return 0;
+}

@@ -1,0 +1,53 @@
+"""The lag and hydraulic drives and the pile stepped in C (`plant.native`) give the runs the
+Python reference gives: the same operations in the same order (no fused multiply-adds), so the
+runs are measured bit-identical; 1e-12 relative is allowed for another compiler or libm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from loadersim.plant import Plant
+from loadersim.plant.native import native_period
+from loadersim.scenario import load_scenario
+from loadersim.simulation import run_controller
+
+CASES = {
+    "hydraulic, digging gravel (FEE, cohesionless)": ("dig_gravel", {}),
+    "hydraulic, digging dry sand (FEE with cohesion)": ("dig_gravel", {"soil.material": "dry_sand"}),
+    "lag, Balovnev, a payload": ("group2", {"plant.drives": "lag", "soil.model": "balovnev", "plant.payload": 1000.0}),
+    "hydraulic, a valve dead time": ("group2", {"plant.drives": "hydraulic", "plant.dead_time": 0.05}),
+    "lag, latency and noise": ("group2", {"plant.drives": "lag", "plant.latency_steps": 1,
+                                          "plant.measurement_noise": [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]}),
+}
+
+
+def _plant(scenario, native: bool) -> Plant:
+    return Plant(scenario.simulation.model, scenario.simulation.control_period, scenario.plant, native=native)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_native_period_gives_the_python_run(case):
+    name, overrides = CASES[case]
+    scenario = load_scenario(name, overrides=overrides)
+    fast = _plant(scenario, native=True)
+    if fast._native is None:
+        pytest.skip("no C compiler: the plant steps in Python")
+    runs = [run_controller(scenario, "pid", plant) for plant in (fast, _plant(scenario, native=False))]
+    a, b = runs
+    assert len(a.t) == len(b.t)
+    np.testing.assert_allclose(a.xi, b.xi, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.cylinder_force, b.cylinder_force, rtol=1e-12, atol=1e-6)
+    assert a.drive_signals.keys() == b.drive_signals.keys()
+    for key, series in b.drive_signals.items():
+        np.testing.assert_allclose(a.drive_signals[key], series, rtol=1e-12, atol=1e-9, err_msg=key)
+    assert a.metrics.max_e_d == pytest.approx(b.metrics.max_e_d, rel=1e-12)
+
+
+def test_the_kinematic_plant_has_no_native_period(plant):
+    assert native_period(plant) is None  # MuJoCo's own servos step a whole period in C already
+
+
+def test_a_native_plant_can_be_asked_to_step_in_python():
+    scenario = load_scenario("dig_gravel")
+    assert _plant(scenario, native=False)._native is None
