@@ -245,8 +245,9 @@ class Kinematics:
         strokes are checked first (drive space: what a caller can change), else the pose."""
         x = np.asarray(x, dtype=float)
         log: list = []
-        if x.shape == (3,) and np.isfinite(x).all():  # one pose: floats (math has no inf or NaN)
-            p = assemble(self.geometry, x.tolist(), FLOATS, log)
+        values = x.tolist() if x.shape == (3,) else None
+        if values is not None and all(map(math.isfinite, values)):  # one pose: floats (math has no inf or NaN)
+            p = assemble(self.geometry, values, FLOATS, log)
             if check and not self._inside(p, log):
                 self._check(p, log, strokes_first)  # raises, naming the limit
             return p

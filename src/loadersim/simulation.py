@@ -268,7 +268,7 @@ def _command(controller, name: str, meas, reference, previous) -> Command:
         u = np.asarray(cmd.u, dtype=float)
     except (TypeError, ValueError):
         u = None
-    if u is None or u.shape != (3,) or not np.all(np.isfinite(u)):
+    if u is None or u.shape != (3,) or not all(map(math.isfinite, u.tolist())):
         raise ControllerError(f"controller {name!r} returned u = {brief(cmd.u)} at t = {meas.t:.2f} s; "
                               "expected 3 finite values [m/s]: vehicle, lift, tilt")
     return Command(u, cmd.diagnostics)

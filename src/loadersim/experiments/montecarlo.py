@@ -53,11 +53,10 @@ from loadersim.experiments.sweep import (
     Cell,
     CellRecord,
     ResultStore,
-    Sweep,
     check_executor,
     load_base,
     read_study,
-    run_cells,
+    run_jobs,
 )
 
 MC_KEYS = ("name", "description", "base", "controllers", "samples", "seed", "perturbations")
@@ -236,30 +235,30 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
     write_manifest(out, kind="montecarlo", name=mc.name, description=mc.description, base=str(mc.base),
                    controllers=list(mc.controllers), samples=mc.samples, seed=mc.seed,
                    perturbations=mc.perturbations, executor=executor, scheduler=scheduler)
-    results = {}
+    stores = {controller: ResultStore(out / "samples" / controller) for controller in mc.controllers}
+    records: dict[str, dict[str, CellRecord]] = {controller: {} for controller in mc.controllers}
     for controller in mc.controllers:
-        store = ResultStore(out / "samples" / controller)
-        records: dict[str, CellRecord] = {}
+        done = records[controller]
         for c in cells:
             if c.skip:
-                records[c.key] = CellRecord.of(c, controller, "failed", error=c.skip)
+                done[c.key] = CellRecord.of(c, controller, "failed", error=c.skip)
                 continue
-            old = store.get(c.key)
+            old = stores[controller].get(c.key)
             if old is not None and old.ok:
-                records[c.key] = old
-        todo = [c for c in cells if c.key not in records]
-        say(f"{controller}: {len(cells)} samples, {len(cells) - len(todo)} already done, {len(todo)} to run")
+                done[c.key] = old
+        todo = sum(1 for c in cells if c.key not in done)
+        say(f"{controller}: {len(cells)} samples, {len(cells) - todo} already done, {todo} to run")
 
-        def on_done(record: CellRecord) -> None:
-            store.put(record)
-            records[record.key] = record
-            if record.status != "ok":
-                say(f"  {controller} sample {record.values['sample']}: {record.status}: {record.error}")
+    def on_done(record: CellRecord) -> None:
+        stores[record.controller].put(record)
+        records[record.controller][record.key] = record
+        if record.status != "ok":
+            say(f"  {record.controller} sample {record.values['sample']}: {record.status}: {record.error}")
 
-        runner = Sweep(name=mc.name, bases=(), controller=controller, axes=())
-        run_cells(todo, runner, workers, executor, scheduler, on_done)
-        results[controller] = [records[c.key] for c in cells]
-    return results
+    # every controller's samples in one pool, a sample's runs together (a worker keeps its plant)
+    run_jobs([(c, controller) for c in cells for controller in mc.controllers
+              if c.key not in records[controller]], workers, executor, scheduler, on_done)
+    return {controller: [records[controller][c.key] for c in cells] for controller in mc.controllers}
 
 
 SAMPLE_COLUMNS = ("completed", "max_e_d_mm", "lateness_s", "max_e_theta_deg", "constraint_violations",

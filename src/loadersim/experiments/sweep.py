@@ -417,15 +417,19 @@ def _pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent, initargs=(os.getpid(),))
 
 
-def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[CellRecord], None]) -> None:
+Job = tuple[Cell, str]
+"""A cell and the controller to run on it."""
+
+
+def _run_local(jobs: list[Job], workers: int, on_done: Callable[[CellRecord], None]) -> None:
     if workers <= 1:
-        for cell in todo:
-            on_done(run_cell(cell, sweep.controller))
+        for cell, controller in jobs:
+            on_done(run_cell(cell, controller))
         return
-    pending = list(todo)
+    pending = list(jobs)
     while pending:
         with _pool(workers) as pool:
-            futures = {pool.submit(run_cell, c, sweep.controller): c for c in pending}
+            futures = {pool.submit(run_cell, *job): job for job in pending}
             pending = []
             for fut in as_completed(futures):
                 try:
@@ -433,24 +437,24 @@ def _run_local(todo: list[Cell], sweep: Sweep, workers: int, on_done: Callable[[
                 except BrokenProcessPool:
                     pending.append(futures[fut])
         if pending:  # a worker died: run the unfinished cells alone, so the culprit is isolated
-            for cell in pending:
+            for job in pending:
                 with _pool(1) as solo:
                     try:
-                        on_done(solo.submit(run_cell, cell, sweep.controller).result())
+                        on_done(solo.submit(run_cell, *job).result())
                     except BrokenProcessPool as exc:
-                        on_done(_crashed(cell, sweep, exc))
+                        on_done(_crashed(job, exc))
             pending = []
 
 
-def _crashed(cell: Cell, sweep: Sweep, exc: BaseException) -> CellRecord:
-    return CellRecord.of(cell, sweep.controller, "failed", error=f"worker crashed: {type(exc).__name__}: {exc}")
+def _crashed(job: Job, exc: BaseException) -> CellRecord:
+    cell, controller = job
+    return CellRecord.of(cell, controller, "failed", error=f"worker crashed: {type(exc).__name__}: {exc}")
 
 
 DASK_CONNECT_TIMEOUT = 8.0  # [s]
 
 
-def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: int,
-              on_done: Callable[[CellRecord], None]) -> None:
+def _run_dask(jobs: list[Job], scheduler: str | None, workers: int, on_done: Callable[[CellRecord], None]) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed as dask_completed
     except ImportError as exc:
@@ -458,20 +462,19 @@ def _run_dask(todo: list[Cell], sweep: Sweep, scheduler: str | None, workers: in
     if scheduler is None:  # a private cluster on this machine, every port on loopback
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None) as cluster:
-            return _run_dask(todo, sweep, cluster.scheduler_address, workers, on_done)
+            return _run_dask(jobs, cluster.scheduler_address, workers, on_done)
     try:
         client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
         raise ScenarioError(f"cannot reach the Dask scheduler {scheduler!r} within "
                             f"{DASK_CONNECT_TIMEOUT:.0f} s: {exc}") from exc
     with client:
-        futures = {client.submit(run_cell, c, sweep.controller, pure=False): c
-                   for c in todo}
+        futures = {client.submit(run_cell, *job, pure=False): job for job in jobs}
         for fut in dask_completed(futures):
             try:
                 on_done(fut.result())
             except Exception as exc:  # the worker died or the cell could not be sent
-                on_done(_crashed(futures[fut], sweep, exc))
+                on_done(_crashed(futures[fut], exc))
 
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str = "local",
@@ -527,10 +530,17 @@ def run_cells(todo: list[Cell], sweep: Sweep, workers: int | None, executor: str
               on_done: Callable[[CellRecord], None]) -> None:
     """Runs cells with `sweep.controller` on local processes or Dask, `on_done` for each record
     (never more workers than cells; default: the cores)."""
-    if not todo:
+    run_jobs([(c, sweep.controller) for c in todo], workers, executor, scheduler, on_done)
+
+
+def run_jobs(jobs: list[Job], workers: int | None, executor: str, scheduler: str | None,
+             on_done: Callable[[CellRecord], None]) -> None:
+    """Runs (cell, controller) jobs on one pool of local processes or on Dask, `on_done` for
+    each record as it comes (never more workers than jobs; default: the cores)."""
+    if not jobs:
         return
-    n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+    n_workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     if executor == "dask":
-        _run_dask(todo, sweep, scheduler, n_workers, on_done)
+        _run_dask(jobs, scheduler, n_workers, on_done)
     else:
-        _run_local(todo, sweep, n_workers, on_done)
+        _run_local(jobs, n_workers, on_done)

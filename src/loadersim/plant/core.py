@@ -104,6 +104,7 @@ class Plant:
             self.drives = level(m, self.data, self._plant_machine(), self.settings)
         self._native = native_period(self) if native and self.drives is not None else None  # C or Python: same numbers
         self._noise_sigma = np.array(self.settings.measurement_noise)
+        self._noisy = bool(self._noise_sigma.any())
         self.true_measurement: Measurement | None = None  # the last measurement without noise
         self.reset()
 
@@ -258,7 +259,7 @@ class Plant:
             SimulationError: MuJoCo warned (diverged step, bad control, ...) during the period.
         """
         u = np.asarray(command, dtype=float)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
+        if u.shape != (3,) or not all(map(math.isfinite, u.tolist())):
             raise SimulationError(f"command must be 3 finite velocities [m/s], got {brief(command)}")
         if self._latency:  # the command acts latency_steps periods late
             self._latency.append(u)
@@ -334,7 +335,7 @@ class Plant:
         return self.data.qpos[self._drive_qpos]  # fancy indexing: a copy
 
     def _check_warnings(self) -> None:
-        if not self.data.warning.number.any():  # one array read: the step's common case
+        if not any(self.data.warning.number.tolist()):  # one read: the step's common case
             return
         for kind in _WARNINGS:
             w = self.data.warning[kind]
@@ -358,10 +359,11 @@ class Plant:
             loop_opening=self._loop_opening(xpos), cylinder_force=self._axial_forces(xpos),
             stops=self._stops(q), drive_signals=self._signals())
         self.true_measurement = true
-        if not self._noise_sigma.any():
+        if not self._noisy:
             return true
         noise = self._rng.normal(0.0, 1.0, 6) * self._noise_sigma
-        return dataclasses.replace(true, xi=true.xi + noise[:3], q=true.q + noise[3:])
+        return Measurement(true.t, true.xi + noise[:3], true.q + noise[3:], true.loop_opening,
+                           true.cylinder_force, true.stops, true.drive_signals)
 
     def _signals(self) -> dict[str, float]:
         out = self.drives.signals() if self.drives is not None else {}
