@@ -6,23 +6,21 @@ episodes), on the kinematic plant and on the hydraulic plant digging gravel.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
 import gymnasium
+from common import Row, parser, print_rows
 
 import loadersim.envs  # noqa: F401  (registers the environment)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=5)
-    args = parser.parse_args()
+def rows(episodes: int) -> list[Row]:
+    out = []
     for scenario in ("group2", "dig_gravel"):
         env = gymnasium.make("loadersim/LoaderDig-v0", scenario=scenario)
         rates = []
-        for episode in range(args.episodes):
+        for episode in range(episodes):
             env.reset(seed=episode)
             env.action_space.seed(episode)
             steps, start, done = 0, time.perf_counter(), False
@@ -31,8 +29,16 @@ def main() -> None:
                 steps += 1
                 done = terminated or truncated
             rates.append(steps / (time.perf_counter() - start))
-        print(f"{scenario:<12} {statistics.median(rates):8.0f} steps/s (median of {args.episodes} episodes; "
-              f"{env.unwrapped.period * 1e3:.0f} ms of simulated time a step)")
+        out.append((f"{scenario} ({env.unwrapped.period * 1e3:.0f} ms a step)", "env steps per second",
+                    statistics.median(rates), "1/s"))
+    return out
+
+
+def main(argv=None) -> None:
+    p = parser(__doc__)
+    p.add_argument("--episodes", type=int, default=5)
+    args = p.parse_args(argv)
+    print_rows(f"LoaderDig-v0, random policy, median of {args.episodes} episodes", rows(2 if args.quick else args.episodes))
 
 
 if __name__ == "__main__":

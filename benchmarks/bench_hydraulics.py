@@ -11,8 +11,9 @@ to a hydraulic run. Wall time is the whole closed loop
 
 from __future__ import annotations
 
-import argparse
 import statistics
+
+from common import Row, parser, print_rows
 
 from loadersim.scenario import load_scenario
 from loadersim.simulation import build_plant, run_controller
@@ -21,28 +22,32 @@ LEVELS = {"kinematic": {}, "lag": {}, "hydraulic": {},
           "hydraulic+soil": {"plant.drives": "hydraulic", "soil.model": "fee"}}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--controller", default="nmpc")
-    args = parser.parse_args()
+def rows(repeats: int, controller: str = "nmpc") -> list[Row]:
     wall, simulated = {}, {}
     for level in LEVELS:
         scenario = load_scenario("group2", LEVELS[level] or {"plant.drives": level})
         plant = build_plant(scenario)
-        run_controller(scenario, args.controller, plant)  # warm-up: builds and compiles
-        runs = [run_controller(scenario, args.controller, plant) for _ in range(args.repeats)]
+        run_controller(scenario, controller, plant)  # warm-up: builds and compiles
+        runs = [run_controller(scenario, controller, plant) for _ in range(repeats)]
         wall[level] = statistics.median(r.wall_time for r in runs)
         simulated[level] = runs[0].t[-1] + plant.control_period
-    print(f"Group 2, {args.controller}, median of {args.repeats} runs")
-    print(f"{'level':<15} {'simulated [s]':>14} {'wall [s]':>9} {'real-time factor':>17} {'vs kinematic':>13}")
+    out = []
     for level in LEVELS:
-        rtf = simulated[level] / wall[level]
-        print(f"{level:<15} {simulated[level]:>14.2f} {wall[level]:>9.3f} {rtf:>16.1f}x "
-              f"{wall[level] / wall['kinematic']:>12.2f}x")
+        out += [(f"{level}, {controller}", "real-time factor", simulated[level] / wall[level], "x"),
+                (f"{level}, {controller}", "wall / kinematic wall", wall[level] / wall["kinematic"], "x")]
     per_second = {k: wall[k] / simulated[k] for k in LEVELS}  # the soil run lasts longer (slip)
-    print(f"soil on the hydraulic level: {per_second['hydraulic+soil'] / per_second['hydraulic'] - 1:+.0%} "
-          "wall time per simulated second")
+    out.append((f"hydraulic+soil, {controller}", "soil's extra wall per simulated s",
+                100 * (per_second["hydraulic+soil"] / per_second["hydraulic"] - 1), "%"))
+    return out
+
+
+def main(argv=None) -> None:
+    p = parser(__doc__)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--controller", default="nmpc")
+    args = p.parse_args(argv)
+    print_rows(f"Group 2 on each drive level, median of {args.repeats} runs",
+               rows(2 if args.quick else args.repeats, args.controller))
 
 
 if __name__ == "__main__":

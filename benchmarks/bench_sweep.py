@@ -13,6 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from common import Row, parser, print_rows
+
 from loadersim.paths import scenarios_dir
 from loadersim.plant import Plant
 from loadersim.scenario import load_scenario
@@ -20,10 +22,10 @@ from loadersim.simulation import run_controller
 from loadersim.experiments.sweep import load_sweep, run_sweep
 
 
-def main() -> None:
+def rows(worker_counts=(1, 2)) -> list[Row]:
     sweep = load_sweep(scenarios_dir() / "sweep_table4.toml")
     walls = {}
-    for workers in (1, 2):
+    for workers in worker_counts:
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
             records = run_sweep(sweep, Path(tmp), workers=workers)
@@ -37,14 +39,18 @@ def main() -> None:
         start = time.perf_counter()
         run_controller(scenario, "nmpc", plant)
         singles.append(time.perf_counter() - start)
-    single = statistics.median(singles)
-    print(f"{sweep.name}: {sweep.size} cells")
-    print(f"1 worker : {walls[1]:6.2f} s wall")
-    print(f"2 workers: {walls[2]:6.2f} s wall  -> speed-up {walls[1] / walls[2]:.2f}x")
-    print(f"per cell (in a worker, median): {statistics.median(cell_walls):.3f} s; "
-          f"a single Group-2 run in this process (median of 5): {single:.3f} s "
-          f"({statistics.median(cell_walls) / single:.2f}x)")
-    print(f"1-worker sweep per cell, all overheads included: {walls[1] / sweep.size:.3f} s")
+    case = f"{sweep.name} ({sweep.size} cells)"
+    out = [(case, f"wall, {w} worker{'s' if w > 1 else ''}", wall, "s") for w, wall in walls.items()]
+    if 1 in walls and 2 in walls:
+        out.append((case, "speed-up with 2 workers", walls[1] / walls[2], "x"))
+    out += [(case, "per cell in a worker, median", statistics.median(cell_walls), "s"),
+            (case, "per cell / a single Group-2 run here", statistics.median(cell_walls) / statistics.median(singles), "x")]
+    return out
+
+
+def main(argv=None) -> None:
+    args = parser(__doc__).parse_args(argv)
+    print_rows("the Table-4 sweep", rows((2,) if args.quick else (1, 2)))
 
 
 if __name__ == "__main__":

@@ -7,6 +7,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from loadersim import controllers
 from loadersim.results import TIMESERIES_COLUMNS
 
@@ -16,6 +18,7 @@ def _cli(*args, cwd=None):
                           text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_run_writes_timeseries_and_metrics(tmp_path):
     proc = _cli("run", "group2", "--controller", "pid", "--out", str(tmp_path / "out"))
     assert proc.returncode == 0, proc.stderr
@@ -36,6 +39,7 @@ def test_run_writes_timeseries_and_metrics(tmp_path):
     assert m["lateness"] == m["time_to_position_5"] - metrics["position_times"][-1]
 
 
+@pytest.mark.slow
 def test_wrong_scenario_and_controller_names(tmp_path):
     bad = _cli("run", "group9", cwd=tmp_path)
     assert bad.returncode != 0 and "group1, group2, group2_hydraulic, group3" in bad.stderr
@@ -53,6 +57,7 @@ def test_unreachable_trajectory_fails_before_running(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_the_study_commands_end_to_end(tmp_path, capsys):
     from loadersim.cli import main
     from loadersim.paths import scenarios_dir

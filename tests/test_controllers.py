@@ -134,6 +134,7 @@ def test_conformance(name, plant, setting):
     np.testing.assert_array_equal(first, again)  # deterministic after reset()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("group", ["group1", "group2", "group3"])
 @pytest.mark.parametrize("name", controllers.available())
 def test_every_controller_finishes_the_bundled_groups(name, group, plant):

@@ -35,6 +35,7 @@ def random_runs(plant):
     return out
 
 
+@pytest.mark.slow
 def test_every_run_completes_or_says_how_far_it_got(random_runs):
     for scenario, _, runs in random_runs:
         for name, r in runs.items():
@@ -47,6 +48,7 @@ def test_every_run_completes_or_says_how_far_it_got(random_runs):
                 assert m.completion < 1.0 - COMPLETION_TOLERANCE / r.trajectory.length + 1e-9
 
 
+@pytest.mark.slow
 def test_the_default_nmpc_finishes_in_99_percent(random_runs):
     feasible = [runs["nmpc"] for _, ok, runs in random_runs if ok]
     assert len(feasible) >= 90  # the generator keeps most scenarios within twice the nominal time
@@ -54,12 +56,14 @@ def test_the_default_nmpc_finishes_in_99_percent(random_runs):
     assert done >= 0.99 * len(feasible), f"NMPC completed {done} of {len(feasible)}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_no_controller_holds_still_on_an_unfinished_path(random_runs, name):
     worst = max(runs[name].metrics.longest_still_before_completion for _, _, runs in random_runs)
     assert worst <= STILL_LIMIT
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("speed", [0.05, 0.1])
 def test_slow_group2_completes_with_the_default_nmpc(plant, speed):
     base = load_scenario("group2")
@@ -71,6 +75,7 @@ def test_slow_group2_completes_with_the_default_nmpc(plant, speed):
     assert abs(m.lateness) < 0.05 * m.nominal_time_to_position_5  # on time within 5 %
 
 
+@pytest.mark.slow
 def test_the_papers_tracking_points_stall_at_low_speed_and_are_reported(plant):
     # The cause the contouring default removes: with the 0-th tracking point at the nearest path
     # point (Eqs. 25-26) and u_min = 0, the NMPC stops on the in-pile rise 3→4 at v_r = 0.05 m/s.
@@ -118,6 +123,7 @@ def test_paper_tracking_evaluates_the_tracking_points_of_eqs_25_26(plant):
     np.testing.assert_allclose(beyond, trajectory.at_arc(trajectory.length), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_on_the_hydraulic_plant_the_default_nmpc_finishes_random_paths(plant):
     # The defaults there predict the valves' lag and the measured tip offset (docs/nmpc.md); a
     # plan that stops exactly where it aims could stop short. 12 seeded random scenarios of the

@@ -119,6 +119,7 @@ def _mutated_model(tmp_path, old: str, new: str):
     ('<general name="lift" joint="lift"', '<general name="lift" joint="tilt"',
      "actuator 'lift' drives joint 'tilt'; it must drive joint 'lift'"),
 ])
+@pytest.mark.slow
 def test_a_wrong_machine_fails_the_check_and_is_refused_by_run(tmp_path, capsys, old, new, names):
     model = _mutated_model(tmp_path, old, new)
     code, out, _ = _main(capsys, "model", "check", model)
@@ -134,6 +135,7 @@ def test_a_wrong_machine_fails_the_check_and_is_refused_by_run(tmp_path, capsys,
         assert "the model check was skipped" in err
 
 
+@pytest.mark.slow
 def test_a_late_or_noisy_plant_passes_the_model_check(tmp_path, capsys):
     # The model check asks whether the model is wired right; a run's loop latency or sensor
     # noise is not a wiring fault (before, one period of latency failed every drive: "commanded
@@ -160,6 +162,7 @@ def test_outputs_are_checked_before_any_run(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_a_reused_folder_is_refused_or_cleared_and_every_folder_has_a_manifest(tmp_path, capsys):
     out = tmp_path / "o"
     code, _, _ = _main(capsys, "run", "group2", "--controller", "pid,smc", "--out", out, "--no-rerun")
@@ -177,6 +180,7 @@ def test_a_reused_folder_is_refused_or_cleared_and_every_folder_has_a_manifest(t
     assert json.loads((out / "manifest.json").read_text())["runs"] == {"pid": "complete"}
 
 
+@pytest.mark.slow
 def test_the_default_folder_name_is_sanitised(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     scenario = tmp_path / "s.toml"
@@ -222,6 +226,7 @@ def plugins(monkeypatch):
     monkeypatch.setattr(controllers, "_REGISTERED", {})
 
 
+@pytest.mark.slow
 def test_a_failing_controller_is_reported_and_the_others_run(tmp_path, capsys, plugins):
     out = tmp_path / "o"
     code, stdout, err = _main(capsys, "run", "group2", "--controller", "raising,pid", "--controller", "wrongshape",
@@ -275,6 +280,7 @@ def test_sweep_base_is_validated_up_front_and_may_be_a_bundled_name(tmp_path, ca
 
 @pytest.mark.parametrize("content", [os.urandom(64), b"[]", b'{"status": "ok"}', b"\"a string\"",
                                      b"not json at all"])
+@pytest.mark.slow
 def test_any_unreadable_cell_is_run_again(tmp_path, content):
     sweep = load_sweep(_sweep_file(tmp_path, 'base = "group2"\ncontroller = "pid"\n[grid]\n"trajectory.s1" = [1.0]\n'))
     first = run_sweep(sweep, tmp_path / "o", workers=1)
@@ -298,6 +304,7 @@ def test_a_string_metric_in_a_cell_is_run_again(tmp_path):
     assert json.loads((tmp_path / "o" / "manifest.json").read_text())["kind"] == "sweep"
 
 
+@pytest.mark.slow
 def test_an_unreachable_dask_scheduler_fails_fast(tmp_path, capsys):
     pytest.importorskip("dask.distributed")
     path = _sweep_file(tmp_path, 'base = "group2"\n[grid]\n"trajectory.s1" = [1.0]\n')
@@ -335,6 +342,7 @@ def test_a_run_folder_loads_back(tmp_path, plant):
     assert list(frame.columns)[:3] == ["t", "x_P", "y_P"] and len(frame) == len(result.t)
 
 
+@pytest.mark.slow
 def test_verbose_shows_progress_of_each_run(capsys, tmp_path):
     code, _, err = _main(capsys, "run", "group2", "--controller", "pid", "-v", "--no-rerun", "--out", tmp_path / "o")
     assert code == 0 and "pid: t =   2.00 s, path" in err and "pid: t =   8.00 s" in err

@@ -41,6 +41,7 @@ def test_the_papers_formulation_is_selectable_and_reproduces_its_growth(plant):
     assert _max_e_d(plant, n_p=40, **paper) == pytest.approx(0.0888, abs=5e-3)  # 3.2x worse
 
 
+@pytest.mark.slow
 def test_a_longer_horizon_costs_far_less_with_the_feedforward_tail(plant):
     # The tip error whole ("contouring", the default before the split): measured 31.5, 37.3,
     # 38.0 mm (x1.18, x1.21) against the paper's 27.4, 50.7, 88.8 (x3.2).
@@ -51,6 +52,7 @@ def test_a_longer_horizon_costs_far_less_with_the_feedforward_tail(plant):
         assert by_np[n_p] < 0.5 * 0.0888
 
 
+@pytest.mark.slow
 def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
     # The target, met by the default (contour/lag split, the bucket angle following the
     # lag). Measured: 32.5 / 30.4 / 31.4 mm at Np 10 / 20 / 40; with the path speed changed by
@@ -60,6 +62,7 @@ def test_a_longer_horizon_is_no_worse_than_10_percent(default_by_np):
         assert default_by_np[n_p] <= 1.1 * default_by_np[10]
 
 
+@pytest.mark.slow
 def test_a_longer_horizon_does_not_spike_group_1(plant, monkeypatch):
     # The split's cost bends at the path's corners. Started from the previous plan shifted
     # without its tail (the path's input changes at the corner), two Gauss-Newton steps left the
@@ -74,6 +77,7 @@ def test_a_longer_horizon_does_not_spike_group_1(plant, monkeypatch):
     assert _max_e_d(plant, "group1", n_p=40, n_c=2) > 3 * by_np[10]
 
 
+@pytest.mark.slow
 def test_in_group_3_the_default_beats_the_whole_error_at_every_horizon(plant):
     # Group 3 is where the target is not met: the default's max e_d 25.7 / 31.9 / 22.5 mm at Np
     # 10 / 20 / 40 (Np 20 +24 %, the corner at position 3 cut at a higher approach speed), but
@@ -85,6 +89,7 @@ def test_in_group_3_the_default_beats_the_whole_error_at_every_horizon(plant):
         assert split < whole + 1e-3
 
 
+@pytest.mark.slow
 def test_the_split_alone_moves_the_miss_to_the_bucket_angle(plant):
     # Without the angle following the lag (theta_lag_limit 0) and at the band 0.05, as the split
     # was first measured: max e_d 29.0 / 29.0 / 26.9 mm at Np 10 / 20 / 40 but max e_θ 1.37 / 1.40
@@ -102,6 +107,7 @@ def test_the_split_alone_moves_the_miss_to_the_bucket_angle(plant):
         assert runs[n_p].max_e_theta_deg > 1.5 * default[n_p].max_e_theta_deg
 
 
+@pytest.mark.slow
 def test_the_split_keeps_slow_paths_on_time_with_a_speed_relative_progress_weight(plant):
     # q_v 100 is an absolute weight: unscaled (q_v_speed = v_r) at v_r 0.05 m/s the default runs
     # Group 2 5.9 s late (measured, 7 % of the 83 s nominal). Held at 0.5 m/s and scaled by
@@ -116,6 +122,7 @@ def test_the_split_keeps_slow_paths_on_time_with_a_speed_relative_progress_weigh
     assert run_controller(scaled_off, "nmpc", plant).metrics.lateness > 0.05 * m.nominal_time_to_position_5
 
 
+@pytest.mark.slow
 def test_moves_spread_over_the_horizon_keep_long_horizons_from_tracking_worse(plant):
     # Nc 5, the moves spread over the first half of the horizon: measured 30.9 (Np 20) and 33.0 mm
     # (Np 40) against 52.0 mm for Np 40 with consecutive moves; the bound adds 10 % to the measured

@@ -180,6 +180,7 @@ def test_lag_level_step_response_follows_the_analytic_lag():
     assert error[t >= 0.3].max() < 0.2e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("drives", ["kinematic", "lag", "hydraulic"])
 @pytest.mark.parametrize("group", ["group1", "group2", "group3"])
 def test_every_group_and_controller_runs_on_every_level(group, drives):
@@ -290,6 +291,7 @@ def test_offset_free_estimate_converges_to_a_constant_rate_error():
     assert ctrl._estimate(q) == pytest.approx(true_d, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_a_hydraulic_run_writes_its_signals_to_the_csv_metrics_and_recording(tmp_path):
     import json
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from loadersim.model_check import check_model
 from loadersim.paths import default_model_path
 
@@ -25,6 +27,7 @@ def test_soft_loop_closures_fail_the_check(tmp_path):
     assert any("loop opening" in f for f in report.failures)
 
 
+@pytest.mark.slow
 def test_cli_model_check(tmp_path):
     ok = subprocess.run([sys.executable, "-m", "loadersim.cli", "model", "check"],
                         capture_output=True, text=True)

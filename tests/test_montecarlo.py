@@ -33,6 +33,7 @@ def _comparable(results):
                 for r in recs] for c, recs in results.items()}
 
 
+@pytest.mark.slow
 def test_a_tiny_monte_carlo_is_reproducible_resumable_and_keeps_failures(tmp_path):
     path = tmp_path / "mc.toml"
     path.write_text(MC)
@@ -68,6 +69,7 @@ def test_bad_monte_carlo_files_are_refused(tmp_path):
         run_montecarlo(load_montecarlo(path), tmp_path / "x", samples=0)
 
 
+@pytest.mark.slow
 def test_a_study_without_pins_writes_into_a_new_folder_and_runs_on_dask(tmp_path):
     pytest.importorskip("dask.distributed")
     path = tmp_path / "mc.toml"

@@ -26,7 +26,8 @@ def _plant(scenario, native: bool) -> Plant:
     return Plant(scenario.simulation.model, scenario.simulation.control_period, scenario.plant, native=native)
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case", [c if i == 0 else pytest.param(c, marks=pytest.mark.slow)
+                                  for i, c in enumerate(CASES)])  # one case among the quick tests
 def test_the_native_period_gives_the_python_run(case):
     name, overrides = CASES[case]
     scenario = load_scenario(name, overrides=overrides)

@@ -30,6 +30,7 @@ def _controller(plant, scenario, **settings):
     return nmpc
 
 
+@pytest.mark.slow
 def test_fast_path_cost_matches_tight_ipopt_on_the_closed_loop(plant):
     scenario = load_scenario("group2")
     trajectory = build_trajectory(scenario, plant)

@@ -30,6 +30,7 @@ def _chunks(path):
     return list(RrdReader(str(path)).store().stream())
 
 
+@pytest.mark.slow
 def test_expected_entities_exist(recorded):
     path, _ = recorded
     entities = set(RrdReader(str(path)).store().schema().entity_paths())
@@ -81,6 +82,7 @@ def _png_size(path):
     return struct.unpack(">II", header[16:24])
 
 
+@pytest.mark.slow
 def test_figures_are_written_at_the_expected_size(paper_runs, tmp_path):
     scenario = load_scenario("group2")
     results = [paper_runs[("group2", c)] for c in scenario.controllers]
@@ -91,6 +93,7 @@ def test_figures_are_written_at_the_expected_size(paper_runs, tmp_path):
     assert sizes["tip_paths"] == (1100, 550) and sizes["inputs"] == (1100, 700)  # two columns
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt, magic", [("svg", b"<?xml"), ("pdf", b"%PDF")])
 def test_figure_options_give_files_of_the_asked_format(paper_runs, tmp_path, fmt, magic):
     from loadersim.figures import FigureOptions
@@ -103,6 +106,7 @@ def test_figure_options_give_files_of_the_asked_format(paper_runs, tmp_path, fmt
     assert _png_size(big[2]) == (int(FIGSIZE[0] * 200), int(FIGSIZE[1] * 200))
 
 
+@pytest.mark.slow
 def test_replay_fails_cleanly_on_missing_or_corrupt_files(tmp_path):
     missing = subprocess.run([sys.executable, "-m", "loadersim.cli", "replay", str(tmp_path / "x.rrd")],
                              capture_output=True, text=True)
@@ -123,6 +127,7 @@ def test_replay_without_a_display_says_how_to_open_the_file(recorded, monkeypatc
     assert f"rerun-sdk=={rr.__version__}" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_spawn_without_a_display_still_writes_the_recording(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     proc = subprocess.run([sys.executable, "-m", "loadersim.cli", "run", "group3", "--controller", "pid",

@@ -45,6 +45,7 @@ class Collect(HTMLParser):
             self.cells[-1] += data
 
 
+@pytest.mark.slow
 def test_a_run_report_embeds_every_figure_and_the_paper_numbers(tmp_path):
     run_scenario("group2", ["nmpc", "pid"], out=tmp_path / "run", recording=False)
     page = Collect()

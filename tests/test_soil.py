@@ -171,6 +171,7 @@ def test_soil_settings_are_checked():
         load_scenario("group2", {"soil.model": "fee", "soil.delta_deg": 45.0})
 
 
+@pytest.mark.slow
 def test_a_digging_sweep_reports_payload_energy_and_where_it_slipped(tmp_path):
     from conftest import run_small_sweep
 

@@ -41,7 +41,8 @@ def _replayed(name, overrides):
     return scenario, plant, nmpc, run, calls
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", [v if i == 0 else pytest.param(v, marks=pytest.mark.slow)
+                                     for i, v in enumerate(VARIANTS)])  # the default among the quick tests
 def test_the_compiled_tail_is_the_numpy_feedforward(variant):
     scenario, plant, nmpc, run, calls = _replayed(*VARIANTS[variant])
     shape, at, T = nmpc.problem.shape, nmpc.problem.slices, plant.control_period

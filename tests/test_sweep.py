@@ -33,6 +33,7 @@ def _comparable(records):
                                   if k not in ("solve_time_ms", "wall_time_s")}) for r in records]
 
 
+@pytest.mark.slow
 def test_local_and_dask_give_identical_results_and_a_rerun_skips(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     sweep = load_sweep(_sweep_file(tmp_path, SMALL))
@@ -71,6 +72,7 @@ def test_a_failing_cell_is_recorded_and_the_others_complete(tmp_path):
     assert not (tmp_path / "out" / "heatmap.png").exists()
 
 
+@pytest.mark.slow
 def test_a_two_axis_grid_writes_its_figures(tmp_path):
     sweep = load_sweep(_sweep_file(tmp_path, SMALL, controller="pid"))
     records = run_sweep(sweep, tmp_path / "out", workers=1)
@@ -79,6 +81,7 @@ def test_a_two_axis_grid_writes_its_figures(tmp_path):
     assert all((tmp_path / "out" / n).stat().st_size > 10_000 for n in names)
 
 
+@pytest.mark.slow
 def test_several_bases_and_skipped_cells(tmp_path):
     path = tmp_path / "hz.toml"
     path.write_text('base = ["group2", "group3"]\ncontroller = "nmpc"\nskip_invalid = true\n[grid]\n'
@@ -96,6 +99,7 @@ def test_several_bases_and_skipped_cells(tmp_path):
     assert [p.name for p in write_sweep_figures(sweep, records, tmp_path / "out")] == ["lines.png"]
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes(tmp_path):
     sweep = load_sweep(_sweep_file(tmp_path, SMALL))
     first = run_sweep(sweep, tmp_path / "out", workers=1)
@@ -132,6 +136,7 @@ def test_the_table4_sweep_file_has_44_cells():
     assert sweep.axes[0].values == (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4)
 
 
+@pytest.mark.slow
 def test_cli_sweep(tmp_path):
     path = _sweep_file(tmp_path, '"trajectory.s1" = [1.0]\n"trajectory.theta_p3_deg" = [20.0, 30.0]\n')
     proc = subprocess.run([sys.executable, "-m", "loadersim.cli", "sweep", str(path), "--out",
@@ -143,6 +148,7 @@ def test_cli_sweep(tmp_path):
     assert len(records) == 2
 
 
+@pytest.mark.slow
 def test_pool_workers_exit_when_the_sweep_is_killed(tmp_path):
     psutil = pytest.importorskip("psutil")
     path = _sweep_file(tmp_path, '"trajectory.s1" = [0.8, 0.9, 1.0, 1.1, 1.2]\n'

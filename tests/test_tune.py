@@ -25,6 +25,7 @@ kp = {{ low = 0.3, high = 30.0, log = true }}
 """
 
 
+@pytest.mark.slow
 def test_a_tiny_study_beats_a_bad_start_and_resumes(tmp_path):
     path = tmp_path / "tiny.toml"
     path.write_text(TUNE)
@@ -60,6 +61,7 @@ def test_bad_tune_files_are_refused(tmp_path):
             load_tuning(path)
 
 
+@pytest.mark.slow
 def test_trials_run_in_parallel_batches_through_the_executor(tmp_path):
     path = tmp_path / "tiny.toml"
     path.write_text(TUNE)
