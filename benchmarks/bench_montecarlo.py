@@ -46,8 +46,8 @@ def _bare_per_simulated_second(base: str) -> float:
 def rows(samples: int, worker_counts=(1, 2)) -> list[Row]:
     out = []
     for plant, (base, extra) in PLANTS.items():
-        bare = _bare_per_simulated_second(base)
         for workers in worker_counts:
+            before = _bare_per_simulated_second(base)
             with tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp) / "mc.toml"
                 path.write_text(f'name = "bench"\nbase = "{scenarios_dir() / base}"\ncontrollers = ["nmpc", "pid", "smc"]\n'
@@ -58,6 +58,7 @@ def rows(samples: int, worker_counts=(1, 2)) -> list[Row]:
                 start = time.perf_counter()
                 results = run_montecarlo(mc, Path(tmp) / "out", workers=workers)
                 wall = time.perf_counter() - start
+            bare = (before + _bare_per_simulated_second(base)) / 2  # measured around the study: the machine drifts
             records = [r for recs in results.values() for r in recs if r.ok]
             settle = load_scenario(str(scenarios_dir() / base)).simulation.settle_time
             # each run's simulated time: to position 5 plus the settle time, or its timeout

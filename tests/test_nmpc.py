@@ -85,7 +85,8 @@ def test_a_failed_qp_applies_the_shifted_plan_and_is_counted(plant):
 
     def flaky(self, z0, p):
         calls["n"] += 1
-        return (np.full_like(z0, np.nan), np.nan) if calls["n"] % 7 == 0 else original(self, z0, p)
+        failed = (np.full_like(z0, np.nan), np.full(2 + 2 * self.problem.shape.n_p, np.nan))  # plan, answer
+        return failed if calls["n"] % 7 == 0 else original(self, z0, p)
 
     nmpc_module.NMPC._solve_fast = flaky
     try:
@@ -190,7 +191,8 @@ def test_an_nmpc_that_keeps_failing_brakes_instead_of_driving_on(plant, monkeypa
 
     def failing_after_a_while(self, z0, p):
         calls["n"] += 1
-        return (np.full_like(z0, np.nan), np.nan) if calls["n"] > 40 else original(self, z0, p)
+        failed = (np.full_like(z0, np.nan), np.full(2 + 2 * self.problem.shape.n_p, np.nan))  # plan, answer
+        return failed if calls["n"] > 40 else original(self, z0, p)
 
     monkeypatch.setattr(nmpc_module.NMPC, "_solve_fast", failing_after_a_while)
     scenario = load_scenario("group2")

@@ -1,6 +1,6 @@
 """The pieces that make a control step fast compute what the per-step code they replace did:
-the NMPC's compiled tail (`NMPCProblem.tail`) and answer check (`NMPCProblem.check`) against
-their NumPy references, the shift matrix against the blend, and the plain-float kinematics,
+the NMPC's compiled tail (`NMPCProblem.tail`) and the answer's cost, bound check and predicted
+tip (`NMPCProblem.answer`) against their NumPy references, the shift matrix against the blend, and the plain-float kinematics,
 path lookups and measurement against NumPy, each to 1e-12 (measured: 4e-14 and less)."""
 
 from __future__ import annotations
@@ -59,14 +59,15 @@ def test_the_compiled_tail_is_the_numpy_feedforward(variant):
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-def test_the_compiled_check_is_the_bounds_and_the_numpy_prediction(variant):
+def test_the_compiled_answer_is_the_cost_the_bounds_and_the_numpy_prediction(variant):
     scenario, plant, nmpc, run, calls = _replayed(*VARIANTS[variant])
     shape, at, T = nmpc.problem.shape, nmpc.problem.slices, plant.control_period
     kin = nmpc.context.kinematics
     z_lo, z_hi = (np.array(b).ravel() for b in nmpc.problem._ipopt_bounds(calls[0][1])[2:])
     for k, (z0, p) in list(enumerate(calls))[::5]:
         z = run.diagnostics["plan"][k]
-        feasible, predicted = nmpc._checked(z, p)
+        feasible, cost, predicted = nmpc._read(z, nmpc._answer(z, p))
+        assert cost == pytest.approx(float(nmpc.problem.cost(z, p)), rel=1e-12)
         u = z[:shape.n_u].reshape(shape.n_c, 3)
         du = np.diff(np.vstack([p[at["u_prev"]], u]), axis=0) / np.asarray(shape.gaps)[:, None]
         lo, hi = nmpc.problem.z_bounds(p[at["u_min"]], p[at["u_max"]], p[at["v_min"]][0], p[at["v_max"]][0])

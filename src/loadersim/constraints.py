@@ -64,10 +64,12 @@ class SystemConstraints:
 
     def apply(self, u, u_prev, period: float) -> np.ndarray:
         """Saturates a command the paper's way: rate limit against u_prev, then magnitude."""
-        u_min, u_max, du_min, du_max = _bound_arrays(self, period)
-        u_prev = np.asarray(u_prev, dtype=float)
-        limited = np.minimum(np.maximum(np.asarray(u, dtype=float), u_prev + du_min), u_prev + du_max)
-        return np.minimum(np.maximum(limited, u_min), u_max)  # np.clip's result, without its overhead
+        u_min, u_max, du_min, du_max = _bound_lists(self, period)
+        out = []
+        for x, prev, lo, hi, dlo, dhi in zip(np.asarray(u, dtype=float).tolist(),
+                                            np.asarray(u_prev, dtype=float).tolist(), u_min, u_max, du_min, du_max):
+            out.append(min(max(min(max(x, prev + dlo), prev + dhi), lo), hi))  # three floats: no NumPy
+        return np.array(out)
 
     def violations(self, u_series, period: float, u_initial=(0.0, 0.0, 0.0)) -> dict:
         """Counts of commands outside the box and of steps outside the rate box, per drive."""
@@ -89,3 +91,9 @@ def _bound_arrays(constraints: SystemConstraints, period: float) -> tuple[np.nda
     for array in out:
         array.setflags(write=False)
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _bound_lists(constraints: SystemConstraints, period: float) -> tuple[tuple[float, ...], ...]:
+    """`_bound_arrays` as tuples of floats (what `apply` computes with)."""
+    return tuple(tuple(array.tolist()) for array in _bound_arrays(constraints, period))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 from dataclasses import dataclass
 
@@ -311,7 +312,7 @@ class NMPC(Controller):
             self._solve = self._solve_fast
         # what a step computes beside the solve, compiled alike (same numbers as the NumPy
         # reference `feedforward.path_inputs` and the hard-bound check, to round-off)
-        self._check = self._compiled(self.problem.check, "auto" if s.solver == "ipopt" else s.solver)
+        self._answer = self._compiled(self.problem.answer, "auto" if s.solver == "ipopt" else s.solver)
         self._tail_fn = None if s.tail == "held" else self._compiled(
             self.problem.tail, "auto" if s.solver == "ipopt" else s.solver)
 
@@ -375,13 +376,15 @@ class NMPC(Controller):
         self._failed_in_a_row = 0
         self.last_params: np.ndarray | None = None
 
-    def _solve_fast(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+    def _solve_fast(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out = self._step(z0, p)
-        return out[:-1], float(out[-1])
+        n_z = self.problem.shape.n_z
+        return out[:n_z], out[n_z:]
 
-    def _solve_ipopt(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+    def _solve_ipopt(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         sol = self._ipopt(x0=z0, p=p, **self.problem.ipopt_bounds(p))
-        return np.array(sol["x"]).ravel(), float(sol["f"])
+        z = np.array(sol["x"]).ravel()
+        return z, self._answer(z, p)
 
     def _shifted(self, previous: np.ndarray, v_ref: float = 0.0) -> np.ndarray:
         """The previous plan one step on: each move becomes the previous plan's input one step
@@ -407,11 +410,14 @@ class NMPC(Controller):
         guess[:shape.n_u] += self._plan_tail[shape.next_knots].ravel()
         return guess
 
-    def _checked(self, z: np.ndarray, p: np.ndarray) -> tuple[bool, np.ndarray]:
-        """(whether a plan z is finite and inside every hard bound within round-off, the tip
-        (x, y) [m] it predicts at steps 1 … Np, (Np, 2)) in one call (`NMPCProblem.check`)."""
-        out = self._check(z, p)
-        return bool(out[0] <= FEASIBILITY_TOLERANCE and np.isfinite(z).all()), out[1:].reshape(-1, 2)
+    @staticmethod
+    def _read(z: np.ndarray, answer: np.ndarray) -> tuple[bool, float, np.ndarray]:
+        """(whether a plan z is finite, inside every hard bound within round-off and of finite
+        cost; its Eq. 27 cost; the tip (x, y) [m] it predicts at steps 1 … Np, (Np, 2)) from its
+        `NMPCProblem.answer`."""
+        cost = float(answer[0])
+        ok = answer[1] <= FEASIBILITY_TOLERANCE and math.isfinite(cost) and math.isfinite(z.sum())  # NaN/inf spread
+        return bool(ok), cost, answer[2:].reshape(-1, 2)
 
     def _tail(self, z0: np.ndarray, p: np.ndarray) -> np.ndarray | None:
         """How each predicted step's input differs from the blend of the moves at that step
@@ -504,11 +510,11 @@ class NMPC(Controller):
         if tail is not None:
             p[self.problem.slices["tail"]] = tail.ravel()
         start = time.perf_counter()
-        z, cost = self._solve(self._guess(z0), p)
+        z, answer = self._solve(self._guess(z0), p)
         solve_time = time.perf_counter() - start
         status = "ok"
-        feasible, predicted = self._checked(z, p)
-        if not (feasible and np.isfinite(cost)):
+        feasible, cost, predicted = self._read(z, answer)
+        if not feasible:
             z, status = z0, "fallback"  # the shifted plan satisfies every hard bound
             self.fallbacks += 1
             self._failed_in_a_row += 1
@@ -516,8 +522,7 @@ class NMPC(Controller):
                 u_brake = self.context.constraints.apply(np.zeros(3), previous, T)
                 z = np.concatenate([np.tile(u_brake, s.n_c), z0[shape.n_u:]])
                 status = "braking"
-            _, predicted = self._checked(z, p)
-            cost = float(self.problem.cost(z, p))
+            _, cost, predicted = self._read(z, self._answer(z, p))
         else:
             self._failed_in_a_row = 0
         self._plan, self._plan_tail = z, tail

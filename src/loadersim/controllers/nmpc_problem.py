@@ -336,13 +336,14 @@ class NMPCProblem:
         self._z, self._p, self._r, self._g = z, p, r, g
         self._bounds = (lba, uba, lbx, ubx)
         self._ipopt_bounds = ca.Function("ipopt_bounds", [p], [lba, uba, lbx, ubx])
-        self.step = self._gauss_newton(gn_iterations)
         self._kinematics, self._q1 = kinematics, q1
-        self.check = self._check_function(tips, s.n_u, len(flows))
+        self.answer = self._answer_function(tips, s.n_u, len(flows))
+        self.step = self._gauss_newton(gn_iterations)
 
-    def _check_function(self, tips: list, n_rates: int, n_pump: int) -> ca.Function:
-        """(z, p) → (worst excess of a hard bound [m/s or -], the predicted tip (x, y) [m] at
-        steps 1 … Np row-major): what a step needs of its answer, in one call.
+    def _answer_function(self, tips: list, n_rates: int, n_pump: int) -> ca.Function:
+        """(z, p) → (Eq. 27's cost, the worst excess of a hard bound [m/s or -], the predicted
+        tip (x, y) [m] at steps 1 … Np row-major): what a step needs to know of a plan, in one
+        evaluation (the tips are the cost's own intermediate values).
 
         The hard bounds are z's box, the rate rows and the pump rows of g (the stroke rows are
         soft); the predicted tip is Φk of the predicted drives plus the tip offset where the
@@ -353,7 +354,7 @@ class NMPCProblem:
         hard = list(range(n_rates)) + list(range(g.numel() - n_pump, g.numel()))
         excess = ca.vertcat(lbx - z, z - ubx, lba[hard] - g[hard], g[hard] - uba[hard])
         predicted = ca.vertcat(*[tip[:2] for tip in tips])
-        return ca.Function("nmpc_check", [z, p], [ca.vertcat(ca.mmax(excess), predicted)])
+        return ca.Function("nmpc_answer", [z, p], [ca.vertcat(ca.sumsqr(self._r), ca.mmax(excess), predicted)])
 
     @cached_property
     def tail(self) -> ca.Function:
@@ -408,8 +409,9 @@ class NMPCProblem:
             grad = ca.mtimes(Jk.T, rk - ca.mtimes(Jk, zk))  # QP in z itself, not the step
             sol = qp(h=ca.densify(H), g=grad, a=Ak, lba=lbak, uba=ubak, lbx=lbxk, ubx=ubxk)
             zk = sol["x"]
-        # The cost at the answer rides along: one call gives the plan and its Eq. 27 value.
-        return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.cost(zk, pk))])
+        # What the answer is rides along (`answer`: its Eq. 27 cost, bound excess and predicted
+        # tip): one call gives the plan and all a step needs to accept and publish it.
+        return ca.Function("nmpc_step", [z0, pk], [ca.vertcat(zk, self.answer(zk, pk))])
 
     def params(self, q0, u_prev, s0: float, v_ref: float, v_min: float, v_max: float, xi0, table,
                bounds: tuple, tail=None, pump=None, disturbance=None, rates=None,
