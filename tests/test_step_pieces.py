@@ -120,7 +120,9 @@ def test_one_pose_outside_the_workspace_fails_as_the_vectorised_one(kin, q):
 def test_path_lookups_in_floats_are_numpys(plant):
     trajectory = build_trajectory(load_scenario("group2"), plant)
     rng = np.random.default_rng(3)
-    for point in rng.uniform([-1.0, -1.0], [6.0, 4.0], size=(200, 2)):
+    points = rng.uniform([-1.0, -1.0], [6.0, 4.0], size=(200, 2))
+    np.testing.assert_array_equal(trajectory.nearest_arcs(points), [trajectory.nearest_arc(p) for p in points])
+    for point in points:
         rel = point - trajectory._seg_start
         along = np.clip(np.einsum("ij,ij->i", rel, trajectory._seg_dir), 0.0, trajectory._seg_len)
         off = rel - along[:, None] * trajectory._seg_dir

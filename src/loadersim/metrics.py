@@ -109,7 +109,7 @@ class RunMetrics:
 
 def path_errors(trajectory: Trajectory, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(e_d [m], e_θ [rad], nearest arc length [m]) for tip poses xi of shape (n, 3)."""
-    arc = np.array([trajectory.nearest_arc(p) for p in xi])
+    arc = trajectory.nearest_arcs(xi) if len(xi) else np.zeros(0)
     ref = trajectory.at_arc(arc).T  # (n, 3)
     e_d = np.hypot(xi[:, 0] - ref[:, 0], xi[:, 1] - ref[:, 1])
     return e_d, xi[:, 2] - ref[:, 2], arc

@@ -164,6 +164,15 @@ class Trajectory:
         i = int(np.argmin(np.einsum("ij,ij->i", off, off)))
         return float(self._seg_arc[i] + along[i])
 
+    def nearest_arcs(self, points) -> np.ndarray:
+        """`nearest_arc` of each tip position of points (n, ≥2) [m], vectorised: (n,) [m]."""
+        p = np.asarray(points, dtype=float)[:, :2]
+        rel = p[:, None, :] - self._seg_start[None, :, :]  # (n, segments, 2)
+        along = np.clip(rel[..., 0] * self._seg_dir[:, 0] + rel[..., 1] * self._seg_dir[:, 1], 0.0, self._seg_len)
+        ox, oy = rel[..., 0] - along * self._seg_dir[:, 0], rel[..., 1] - along * self._seg_dir[:, 1]
+        i = np.argmin(ox * ox + oy * oy, axis=1)  # the first nearest, as nearest_arc
+        return self._seg_arc[i] + along[np.arange(len(p)), i]
+
     def tracking_points(self, point, count: int, period: float) -> np.ndarray:
         """Tracking points of Eqs. 25–26, shape (3, count + 1) [m, m, rad].
 
@@ -193,6 +202,11 @@ class Trajectory:
     def check_reachable(self, kinematics, spacing: float = 0.005) -> None:
         """Raises UnreachableTrajectoryError naming the segment, limit and excess, if any
         point of the path lies outside the workspace (strokes, stops, assembly) via Φk⁻¹."""
+        try:  # every sample at once; on a failure, segment by segment to name where
+            kinematics.inverse(np.hstack([poses for _, poses in self.samples(spacing)]))
+            return
+        except WorkspaceError:
+            pass
         for i, poses in self.samples(spacing):
             try:
                 kinematics.inverse(poses)

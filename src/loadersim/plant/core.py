@@ -34,6 +34,8 @@ STOP_TOLERANCE_RAD = math.radians(0.05)
 
 _WARNINGS = [k for k in mujoco.mjtWarning.__members__.values() if k != mujoco.mjtWarning.mjNWARNING]
 
+_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+
 STOP_NAMES = ("lift_min", "lift_max", "tilt_min", "tilt_max", "bucket_dump", "bucket_rollback")
 """What `Measurement.stops` may hold."""
 
@@ -71,7 +73,7 @@ class Plant:
         self._nstep = int(round(steps))
         m = self.model
         name2id = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
-        self._drive_qpos = [m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ACTUATOR_NAMES]
+        self._drive_qpos = np.array([m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ACTUATOR_NAMES])
         self._bucket_qpos = m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)]
         self._site = {n: name2id(mujoco.mjtObj.mjOBJ_SITE, n) for n in ("O3", "P", "A0", "A1", "B0", "B1")}
         self._home = name2id(mujoco.mjtObj.mjOBJ_KEY, "home")
@@ -85,6 +87,7 @@ class Plant:
             eq = self._loop_to(self._site[pin])
             rod_is_obj1 = m.eq_obj2id[eq] == self._site[pin]  # the pin on the boom/rocker is obj2
             self._cylinders.append((eq, self._site[base], self._site[pin], 1.0 if rod_is_obj1 else -1.0))
+        self._equality_rows = 3 * (max(eq for eq, *_ in self._cylinders) + 1)  # rows up to the cylinders'
         self._loop_pairs = [(int(m.eq_obj1id[i]), int(m.eq_obj2id[i])) for i in self._loops]
         bucket_jid = name2id(mujoco.mjtObj.mjOBJ_JOINT, BUCKET_JOINT)
         self._bucket_sign = -float(np.sign(m.jnt_axis[bucket_jid][1]))
@@ -332,7 +335,7 @@ class Plant:
             self._set_payload()
 
     def _q(self) -> np.ndarray:
-        return self.data.qpos[self._drive_qpos]  # fancy indexing: a copy
+        return self.data.qpos.take(self._drive_qpos)  # a copy
 
     def _check_warnings(self) -> None:
         if not any(self.data.warning.number.tolist()):  # one read: the step's common case
@@ -382,29 +385,25 @@ class Plant:
     def _axial_forces(self, xpos: list) -> np.ndarray:
         """Pushing force of the lift and tilt cylinders [N], from their loop-closure rows."""
         d = self.data
+        n = min(self._equality_rows, d.nefc)  # connect equalities come first in the rows, 3 each, in order
+        ids, types, forces = d.efc_id[:n].tolist(), d.efc_type[:n].tolist(), d.efc_force[:n].tolist()
         out = [math.nan, math.nan]
         rows = None
         for i, (eq, base, pin, sign) in enumerate(self._cylinders):
-            start = 3 * eq  # connect equalities come first in the constraint rows, 3 each, in order
-            if start + 3 <= d.nefc and d.efc_id[start:start + 3].tolist() == [eq] * 3 \
-                    and self._equality_rows(start):
-                mine = range(start, start + 3)
+            start = 3 * eq
+            if ids[start:start + 3] == [eq] * 3 and types[start:start + 3] == [_EQUALITY] * 3:
+                fx, fy, fz = (sign * f for f in forces[start:start + 3])
             else:  # another layout (a disabled equality, another constraint type): look them up
                 if rows is None:
-                    rows = np.flatnonzero(d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+                    rows = np.flatnonzero(d.efc_type == _EQUALITY)
                 found = rows[d.efc_id[rows] == eq]
                 if found.size < 3:
                     continue
-                mine = found[:3]
-            fx, fy, fz = (sign * d.efc_force.item(r) for r in mine)
+                fx, fy, fz = (sign * d.efc_force.item(r) for r in found[:3])
             (bx, by, bz), (px, py, pz) = xpos[base], xpos[pin]
             ax, ay, az = px - bx, py - by, pz - bz
             out[i] = -(fx * ax + fy * ay + fz * az) / math.sqrt(ax * ax + ay * ay + az * az)  # the load presses the rod in
         return np.array(out)
-
-    def _equality_rows(self, start: int) -> bool:
-        types = self.data.efc_type[start:start + 3].tolist()
-        return types == [int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)] * 3
 
     def _stops(self, q: np.ndarray) -> tuple[str, ...]:
         lim = self.geometry.limits
