@@ -74,3 +74,52 @@ def test_a_hydraulic_fmu_has_pressures_and_refuses_a_partial_step(tmp_path):
         slave.doStep(currentCommunicationPoint=0.1, communicationStepSize=0.03)
     slave.terminate()
     slave.freeInstance()
+
+
+HOST = '''
+import math, sys
+import fmpy
+from fmpy.fmi2 import FMU2Slave
+path = sys.argv[1]
+d = fmpy.read_model_description(path)
+vr = [v.valueReference for v in d.modelVariables if v.name in ("u_vehicle", "u_lift", "u_tilt")]
+slave = FMU2Slave(guid=d.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=d.coSimulation.modelIdentifier,
+                  instanceName="probe")
+slave.instantiate(loggingOn=True)
+slave.setupExperiment(startTime=0.0); slave.enterInitializationMode(); slave.exitInitializationMode()
+t = 0.0
+for u, h in [([0.1, 0.05, 0.0], 0.05), ([math.nan, 0, 0], 0.05), ([math.nan, 0, 0], 0.05), ([math.inf, 0, 0], 0.05),
+             ([1e300, 0, 0], 0.05), ([0.1, 0.05, 0.0], 0.03), ([0.1, 0.05, 0.0], 0.05)]:
+    slave.setReal(vr, u)
+    try:
+        slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        t += h
+        print("ok", flush=True)
+    except Exception as exc:
+        print("refused", type(exc).__name__, flush=True)
+slave.terminate(); slave.freeInstance()
+print("host alive")
+'''
+
+
+def test_bad_inputs_and_steps_are_refused_with_a_reason_and_the_host_lives_on(tmp_path):
+    import subprocess
+    import sys
+
+    path = export_fmu("group2", tmp_path / "loader.fmu")
+    (tmp_path / "host.py").write_text(HOST)
+    done = subprocess.run([sys.executable, str(tmp_path / "host.py"), str(path)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]  # no crash of the host (was signal 11)
+    lines = [line for line in done.stdout.splitlines() if line in ("ok", "host alive") or line.startswith("refused")]
+    assert lines == ["ok"] + ["refused FMICallException"] * 5 + ["ok", "host alive"]  # still usable after each
+    assert done.stdout.count("refused: a finite velocity within") == 4
+    assert "must be a whole number of control periods (0.05 s)" in done.stdout
+
+
+def test_every_variable_has_its_unit_and_description(tmp_path):
+    from loadersim.fmu import UNITS
+
+    description = fmpy.read_model_description(str(export_fmu("group2", tmp_path / "loader.fmu")))
+    for variable in description.modelVariables:
+        assert variable.unit == UNITS[variable.name] and f"[{UNITS[variable.name]}]" in variable.description

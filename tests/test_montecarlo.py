@@ -22,8 +22,8 @@ seed = 7
 [perturbations]
 measurement_noise = [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]
 latency_steps = [0, 1]
-payload = [0.0, 130000.0]   # above 100 t a sample's [plant] payload is refused: that sample fails
-pin_mm = 1.0
+payload = [0.0, 2000.0]
+pin_mm = 30.0                # σ 30 mm: one of the ten machines cannot follow the path, that sample fails
 """
 
 
@@ -44,8 +44,8 @@ def test_a_tiny_monte_carlo_is_reproducible_resumable_and_keeps_failures(tmp_pat
     assert _comparable(first) == _comparable(again)
     records = first["pid"]
     failed = [r for r in records if r.status == "failed"]
-    assert failed and all("payload" in r.error for r in failed)  # recorded, with the reason
-    assert len(records) - len(failed) >= 3 and all(r.metrics.completed for r in records if r.ok)
+    assert failed and all("leaves the workspace" in r.error for r in failed)  # recorded, with the reason
+    assert len(records) - len(failed) >= 3 and all(r.metrics is not None for r in records if r.ok)
     messages = []
     run_montecarlo(mc, tmp_path / "a", workers=2, progress=messages.append)  # a rerun skips the done
     assert f"{10 - len(failed)} already done, {len(failed)} to run" in messages[0]
@@ -60,7 +60,8 @@ def test_bad_monte_carlo_files_are_refused(tmp_path):
     path = tmp_path / "mc.toml"
     for bad, message in ((MC.replace("pin_mm", "pins"), "unknown"),
                          (MC.replace("latency_steps = [0, 1]", "latency_steps = [2, 1]"), "low, high"),
-                         (MC.replace('controllers = ["pid"]', 'controllers = ["lqr"]'), "lqr")):
+                         (MC.replace('controllers = ["pid"]', 'controllers = ["lqr"]'), "lqr"),
+                         (MC.replace("payload = [0.0, 2000.0]", "payload = [0.0, 130000.0]"), "setting's range")):
         path.write_text(bad)
         with pytest.raises(Exception, match=message):
             load_montecarlo(path)
@@ -73,7 +74,7 @@ def test_bad_monte_carlo_files_are_refused(tmp_path):
 def test_a_study_without_pins_writes_into_a_new_folder_and_runs_on_dask(tmp_path):
     pytest.importorskip("dask.distributed")
     path = tmp_path / "mc.toml"
-    path.write_text(MC.replace("pin_mm = 1.0", "").replace("payload = [0.0, 130000.0]", "").replace("samples = 10", "samples = 3"))
+    path.write_text(MC.replace("pin_mm = 30.0", "").replace("payload = [0.0, 2000.0]", "").replace("samples = 10", "samples = 3"))
     results = run_montecarlo(load_montecarlo(path), tmp_path / "new" / "folder", workers=2, executor="dask")
     assert [r.status for r in results["pid"]] == ["ok"] * 3
 

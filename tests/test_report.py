@@ -69,3 +69,41 @@ def test_a_sweep_report_holds_its_cells_and_a_bad_folder_is_refused(tmp_path):
     assert page.tables >= 1 and "max_e_d_mm" in page.cells and len(page.images) == 3
     with pytest.raises(OutputError, match="not a loadersim output folder"):
         write_report(Path(tmp_path / "nothing"))
+
+
+def _folder(tmp_path) -> Path:
+    """A minimal output folder: a manifest and a hostile SVG figure."""
+    folder = tmp_path / "study"
+    folder.mkdir()
+    (folder / "manifest.json").write_text('{"kind": "sweep", "name": "probe"}')
+    (folder / "lines.svg").write_text('<?xml version="1.0"?><svg xmlns="http://www.w3.org/2000/svg" '
+                                      'onload="alert(1)"><script>alert(2)</script></svg>')
+    return folder
+
+
+def test_an_svg_is_embedded_as_an_image_so_its_scripts_never_run(tmp_path):
+    text = write_report(_folder(tmp_path)).read_text()
+    page = Collect()
+    page.feed(text)
+    assert page.images == ["data:image/svg+xml;base64," + base64.b64encode(
+        (tmp_path / "study" / "lines.svg").read_bytes()).decode()]
+    assert "alert" not in text and "onload" not in text
+
+
+@pytest.mark.parametrize("out, message", [
+    ("manifest.json", "must name an .html file"), ("lines.svg", "must name an .html file"),
+    ("sub", "is a folder"), ("missing/report.html", "does not exist"), ("page.html", "is not a loadersim report")])
+def test_a_report_never_overwrites_data_or_writes_where_it_cannot(tmp_path, out, message):
+    folder = _folder(tmp_path)
+    (folder / "sub").mkdir()
+    (folder / "page.html").write_text("<html>someone's page</html>")
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    with pytest.raises(OutputError, match=message):
+        write_report(folder, folder / out)
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
+
+
+def test_a_report_is_written_again_in_place(tmp_path):
+    folder = _folder(tmp_path)
+    first = write_report(folder).read_text()
+    assert write_report(folder, folder / "report.html").read_text() == first

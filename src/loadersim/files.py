@@ -7,11 +7,11 @@ import os
 from pathlib import Path
 
 
-def write_atomic(path: str | Path, text: str) -> Path:
-    """Writes `text` to a temporary file beside `path`, then renames it over `path`."""
+def write_atomic(path: str | Path, text: str | bytes) -> Path:
+    """Writes `text` (or bytes) to a temporary file beside `path`, then renames it over `path`."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
+    tmp.write_bytes(text) if isinstance(text, bytes) else tmp.write_text(text)
     tmp.replace(path)
     return path
 

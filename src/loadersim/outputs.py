@@ -149,6 +149,34 @@ def plain(value: Any) -> Any:
     return value
 
 
+def claim_folder(folder: str | Path, kind: str) -> Path:
+    """The folder a `kind` of study ("sweep", "tune", "montecarlo") writes into, created if
+    missing; a study resumes in a folder of its own kind.
+
+    Raises:
+        OutputError: it is a file, or it holds what another command made (its manifest's kind),
+            which a study would otherwise overwrite.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"--out {folder} is a file; a {kind} writes into a folder")
+    manifest = folder / MANIFEST
+    if manifest.exists():
+        try:
+            made = json.loads(manifest.read_text(encoding="utf-8")).get("kind")
+        except (OSError, ValueError, AttributeError):
+            made = None
+        if made != kind:
+            raise OutputError(f"--out {folder} holds {'a ' + made if isinstance(made, str) else 'something'} "
+                              f"(its {MANIFEST}), not a {kind}: a {kind} writes into a new folder or resumes "
+                              "one of its own; choose another --out")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create --out {folder}: {exc.strerror or exc}") from exc
+    return folder
+
+
 def write_manifest(folder: str | Path, **content) -> Path:
     """Writes `<folder>/manifest.json`: versions, command line, time, and `content`."""
     payload = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "command_line": list(sys.argv),

@@ -50,19 +50,17 @@ def _fmt(value, spec: str) -> str:
 
 
 def _figures(folder: Path) -> str:
-    """Every figure of the folder, embedded: PNG as base64, SVG inline."""
+    """Every figure of the folder, embedded as an image (base64 data URI): an SVG shown as an
+    image runs none of its scripts or handlers, which inlined markup would."""
     parts = []
     from loadersim.outputs import FIGURE_STEMS
 
     order = {stem: i for i, stem in enumerate(FIGURE_STEMS)}  # a run's figures in their reading order
     for path in sorted((p for p in folder.iterdir() if p.suffix in FIGURE_SUFFIXES),
                        key=lambda p: (order.get(p.stem, len(order)), p.name)):
-        if path.suffix == ".png":
-            data = base64.b64encode(path.read_bytes()).decode()
-            body = f'<img alt="{html.escape(path.name)}" src="data:image/png;base64,{data}">'
-        else:
-            text = path.read_text(encoding="utf-8")
-            body = text[text.index("<svg"):] if "<svg" in text else ""
+        mime = "image/png" if path.suffix == ".png" else "image/svg+xml"
+        data = base64.b64encode(path.read_bytes()).decode()
+        body = f'<img alt="{html.escape(path.name)}" src="data:{mime};base64,{data}">'
         parts.append(f'<figure data-file="{html.escape(path.name)}">{body}'
                      f"<figcaption>{html.escape(path.name)}</figcaption></figure>")
     return "<h2>Figures</h2>" + "".join(parts) if parts else ""
@@ -187,7 +185,34 @@ def render(folder: str | Path) -> str:
             f"<style>{STYLE}</style></head><body>{''.join(parts)}<script>{SORT_SCRIPT}</script></body></html>")
 
 
+REPORT_SUFFIXES = (".html", ".htm")
+
+
 def write_report(folder: str | Path, out: str | Path | None = None) -> Path:
-    """Writes `out` (default `<folder>/report.html`) and returns its path."""
+    """Writes `out` (default `<folder>/report.html`) and returns its path.
+
+    Raises:
+        OutputError: `out` is not an .html file in an existing folder, or is an existing file that
+            is not a report (a manifest, a time series: a report never overwrites data).
+    """
+    text = render(folder)  # the folder first: it must be a loadersim folder
     path = Path(out) if out else Path(folder) / "report.html"
-    return write_atomic(path, render(folder))
+    if path.is_dir():
+        raise OutputError(f"--out {path} is a folder; name the report file, e.g. {path / 'report.html'}")
+    if path.suffix.lower() not in REPORT_SUFFIXES:
+        raise OutputError(f"--out {path} must name an .html file (the report is HTML; it never "
+                          "replaces a data file)")
+    if not path.parent.is_dir():
+        raise OutputError(f"--out {path}: its folder {path.parent} does not exist")
+    if path.is_file() and not _is_report(path):
+        raise OutputError(f"--out {path} exists and is not a loadersim report; choose another name")
+    return write_atomic(path, text)
+
+
+def _is_report(path: Path) -> bool:
+    """Whether a file is an HTML report this module wrote (it may be written again)."""
+    try:
+        text = path.read_bytes().decode("utf-8", "replace")
+    except OSError:
+        return False
+    return text.startswith("<!DOCTYPE html>") and "<h1>loadersim " in text

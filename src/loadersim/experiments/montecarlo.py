@@ -8,7 +8,8 @@ Format::
     controllers = ["nmpc", "pid", "smc"]
     samples = 50
     seed = 1
-    [perturbations]            # a number: σ of a zero-mean normal; [low, high]: uniform
+    [perturbations]            # a number: σ of a normal about the base's value, truncated to the
+                               # setting's range; [low, high]: uniform, within that range
     measurement_noise = [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]  # σ x_P, y_P [m], θ_P [rad], s_v, l_l, l_t [m]
     latency_steps = [0, 1]     # integers: uniform over low..high [control periods]
     pump_flow_scale = [0.9, 1.1]
@@ -46,7 +47,7 @@ from loadersim import __version__
 from loadersim import controllers as registry
 from loadersim.exceptions import ScenarioError, brief, is_number
 from loadersim.files import dump_toml, write_atomic
-from loadersim.outputs import sha256, write_manifest
+from loadersim.outputs import claim_folder, sha256, write_manifest
 from loadersim.paths import default_model_path, models_dir
 from loadersim.scenario import read_toml, scenario_from_table, set_dotted
 from loadersim.experiments.sweep import (
@@ -72,6 +73,16 @@ PERTURBATIONS = {  # name -> (the scenario key it sets, integer?)
 }
 """Drawn perturbations; besides these, `measurement_noise` (fixed σ, a fresh noise seed per
 sample) and `pin_mm` (a perturbed model per sample)."""
+DOMAINS = {
+    "latency_steps": (0, 100), "pump_flow_scale": (0.1, 10.0), "spool_time_scale": (0.1, 10.0),
+    "bulk_modulus_scale": (0.1, 10.0), "payload": (0.0, 1e5), "soil_density": (100.0, 5000.0),
+    "soil_phi_deg": (0.0, 80.0), "soil_delta_deg": (0.0, 80.0),
+}
+"""Each perturbation's valid range, the setting's own (`PlantSettings`, `Material`; the soil
+angles exclusive of their ends): a [low, high] range must lie in it, and a σ draws a normal
+truncated to it (redrawn until inside), so no sample is invalid by construction."""
+OPEN_ENDED = ("soil_phi_deg", "soil_delta_deg")
+MAX_REDRAWS = 1000
 PINNED = {"frame": ("A0", "B0"), "boom": ("A1", "O4"), "rocker": ("B1",), "bucket": ("O6",)}
 """The pins `pin_mm` moves (both coordinates); O3, O5 and P stay on their bodies' axes."""
 
@@ -131,6 +142,13 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
         elif not (is_number(spec) or (isinstance(spec, list) and len(spec) == 2 and all(map(is_number, spec))
                                        and spec[0] <= spec[1])):
             raise ScenarioError(f"{where}: give a σ (number) or [low, high], got {brief(spec)}")
+        elif is_number(spec) and spec < 0:
+            raise ScenarioError(f"{where}: σ must be >= 0, got {spec}")
+        elif isinstance(spec, list) and not all(_inside(name, v) for v in spec):
+            lo, hi = DOMAINS[name]
+            raise ScenarioError(f"{where}: [low, high] must lie within the setting's range "
+                                f"{'(' if name in OPEN_ENDED else '['}{lo}, {hi}{')' if name in OPEN_ENDED else ']'}, "
+                                f"got {spec}")
     return MonteCarlo(name=table.get("name", path.stem), base=base.path, base_table=base.table,
                       nominal=scenario_from_table(base.table, base.path), controllers=tuple(names),
                       samples=samples, seed=seed, perturbations=dict(perturbations),
@@ -148,16 +166,27 @@ def draw(mc: MonteCarlo, index: int) -> dict[str, Any]:
         if isinstance(spec, list):
             lo, hi = spec
             value = int(rng.integers(int(lo), int(hi) + 1)) if integer else float(rng.uniform(lo, hi))
-        else:
+        else:  # a normal about the nominal value, truncated to the setting's range
             nominal = _nominal(mc, key)
-            value = nominal + float(rng.normal(0.0, spec))
-            value = int(round(value)) if integer else value
+            for _ in range(MAX_REDRAWS):
+                value = nominal + float(rng.normal(0.0, spec))
+                value = int(round(value)) if integer else value
+                if _inside(name, value):
+                    break
+            else:
+                value = int(round(nominal)) if integer else nominal
         base[name] = value
     if "measurement_noise" in mc.perturbations:
         base["noise_seed"] = int(rng.integers(0, 2 ** 31))
     if mc.perturbations.get("pin_mm"):
         base["pin_seed"] = int(rng.integers(0, 2 ** 31))
     return base
+
+
+def _inside(name: str, value: float) -> bool:
+    """Whether a perturbation's value lies in its setting's range (`DOMAINS`)."""
+    lo, hi = DOMAINS[name]
+    return lo < value < hi if name in OPEN_ENDED else lo <= value <= hi
 
 
 def _nominal(mc: MonteCarlo, key: str) -> float:
@@ -228,8 +257,7 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
     """Runs every sample × controller not already stored; returns the records per controller."""
     check_executor(executor, workers)
     mc = mc.with_samples(samples)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_folder(out, "montecarlo")
     say = progress or (lambda message: None)
     cells = sample_cells(mc, out)
     write_manifest(out, kind="montecarlo", name=mc.name, description=mc.description, base=str(mc.base),
@@ -243,7 +271,7 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
             if c.skip:
                 done[c.key] = CellRecord.of(c, controller, "failed", error=c.skip)
                 continue
-            old = stores[controller].get(c.key)
+            old = stores[controller].get(c.key, controller)
             if old is not None and old.ok:
                 done[c.key] = old
         todo = sum(1 for c in cells if c.key not in done)

@@ -38,7 +38,7 @@ from loadersim.constraints import SystemConstraints
 from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, brief, is_number
 from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
-from loadersim.outputs import plain, sha256, write_manifest
+from loadersim.outputs import claim_folder, plain, sha256, write_manifest
 from loadersim.paths import default_model_path
 from loadersim.plant.drives import PlantSettings
 from loadersim.plant.soil import SoilSettings
@@ -379,9 +379,10 @@ class ResultStore:
         self.folder = Path(folder) / "cells"
         self.folder.mkdir(parents=True, exist_ok=True)
 
-    def get(self, key: str) -> CellRecord | None:
-        """The stored record of a cell, or None if there is none or it is unreadable (torn,
-        edited by hand, of another shape): such a cell is run again."""
+    def get(self, key: str, controller: str | None = None) -> CellRecord | None:
+        """The stored record of a cell (of `controller`'s run, when given), or None if there is
+        none, it is unreadable (torn, edited by hand, of another shape) or it is another cell's
+        or controller's (moved or copied between stores): such a cell is run again."""
         path = self.folder / f"{key}.json"
         if not path.is_file():
             return None
@@ -389,7 +390,7 @@ class ResultStore:
             record = CellRecord.from_dict(json.loads(path.read_text(encoding="utf-8")))
         except (ValueError, TypeError, UnicodeDecodeError, OSError):
             return None
-        return record if record.key == key else None
+        return record if record.key == key and controller in (None, record.controller) else None
 
     def put(self, record: CellRecord) -> None:
         write_atomic(self.folder / f"{record.key}.json", json.dumps(plain(record.as_dict()), indent=1))
@@ -482,6 +483,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     """Runs every cell not already in the store; returns all records in grid order."""
     check_executor(executor, workers)  # before anything is written
     all_cells = cells(sweep)
+    out = claim_folder(out, "sweep")
     store = ResultStore(out)
     write_manifest(out, kind="sweep", name=sweep.name, description=sweep.description,
                    bases={b.name: str(b.path) for b in sweep.bases}, controller=sweep.controller,
@@ -493,7 +495,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
         if c.skip:
             records[c.key] = CellRecord.of(c, sweep.controller, "skipped", error=c.skip)
             continue
-        old = store.get(c.key)
+        old = store.get(c.key, sweep.controller)
         if old is not None and old.ok:
             records[c.key] = old
     todo = [c for c in all_cells if c.key not in records]

@@ -33,17 +33,19 @@ import copy
 import csv
 import dataclasses
 import io
+import pickle
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 from loadersim import controllers as registry
-from loadersim.exceptions import ScenarioError, brief, is_number
+from loadersim.exceptions import OutputError, ScenarioError, brief, is_number
 from loadersim.files import write_atomic
-from loadersim.outputs import write_manifest
+from loadersim.outputs import claim_folder, write_manifest
 from loadersim.scenario import set_dotted
 from loadersim.experiments.sweep import Base, CellRecord, Sweep, build_axes, load_base, read_study, run_sweep
+from loadersim.experiments.sweep import cells as sweep_cells
 
 TUNE_KEYS = ("name", "description", "base", "controllers", "trials", "sampler", "seed", "objective",
              "incomplete_penalty", "lateness_weight", "parameters", "train", "test")
@@ -199,10 +201,23 @@ def evaluate(tuning: Tuning, grid: Sweep, controller: str, overrides: dict[str, 
     return score(records, tuning), records
 
 
-def _sampler(tuning: Tuning, optuna):
+def _sampler(tuning: Tuning, optuna, saved: Path):
+    """The study's sampler: as it was after its last draw where `saved` holds it (so a resumed
+    study draws what an uninterrupted one would; a fresh sampler from the seed would repeat the
+    first trials' draws), else a new one from the file's seed."""
+    if saved.is_file():
+        try:
+            return pickle.loads(saved.read_bytes())  # our own file, written by `_keep_sampler`
+        except Exception as exc:  # a torn or foreign file
+            raise OutputError(f"{saved} cannot be read ({type(exc).__name__}); delete it to go on with a "
+                              "fresh sampler (the study then differs from an uninterrupted one)") from exc
     if tuning.sampler == "cmaes":
         return optuna.samplers.CmaEsSampler(seed=tuning.seed, warn_independent_sampling=False)
     return optuna.samplers.TPESampler(seed=tuning.seed)
+
+
+def _keep_sampler(sampler, saved: Path) -> None:
+    write_atomic(saved, pickle.dumps(sampler))
 
 
 def _batch_sweep(tuning: Tuning, controller: str, overrides: list[dict[str, Any]]) -> Sweep:
@@ -239,8 +254,7 @@ def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, 
     except ImportError as exc:
         raise ScenarioError("loadersim tune needs Optuna: pip install 'loadersim[tune]'") from exc
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_folder(out, "tune")
     say = progress or (lambda message: None)
     budget = trials or tuning.trials
     tuning = dataclasses.replace(tuning, trials=budget)  # the report says what was run
@@ -252,25 +266,36 @@ def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, 
     results = {}
     for controller in tuning.controllers:
         params = tuning.parameters[controller]
+        saved = out / f"sampler-{controller}.pkl"
         study = optuna.create_study(study_name=f"{tuning.name}-{controller}", storage=storage, load_if_exists=True,
-                                    direction="minimize", sampler=_sampler(tuning, optuna))
+                                    direction="minimize", sampler=_sampler(tuning, optuna, saved))
         states = optuna.trial.TrialState
-        for stale in (t for t in study.trials if t.state == states.RUNNING):  # an interrupted batch
-            study.tell(stale.number, state=states.FAIL)
+        # an interrupted batch is finished with the parameters it was drawn with, as it would
+        # have been without the interruption
+        stale = [t for t in study.trials if t.state == states.RUNNING]
         finished = [t for t in study.trials if t.state == states.COMPLETE]
         if not study.trials and start and controller in start:
             study.enqueue_trial(start[controller])
         remaining = budget - len(finished)
         say(f"{controller}: {len(finished)} trials stored, {max(remaining, 0)} to run")
         while remaining > 0:
-            batch = [study.ask() for _ in range(min(max(parallel_trials, 1), remaining))]
-            values = [{p.label: t.suggest_float(p.label, p.low, p.high, log=p.log) for p in params} for t in batch]
+            if stale:
+                batch, stale = stale[:remaining], []
+                values = [{p.label: t.params[p.label] for p in params} for t in batch]
+            else:
+                batch = [study.ask() for _ in range(min(max(parallel_trials, 1), remaining))]
+                values = [{p.label: t.suggest_float(p.label, p.low, p.high, log=p.log) for p in params}
+                          for t in batch]
+                _keep_sampler(study.sampler, saved)  # its state after these draws
             grid = _batch_sweep(tuning, controller, [settings_values(tuning, controller, v) for v in values])
             records = run_sweep(grid, out / "cells" / controller, **run)
+            # a trial's records are its cells' (by the cell, in this grid): a stored record keeps
+            # the label of the batch that first ran it, which need not be this one's
+            labels = [c.values.get("scenario") for c in sweep_cells(grid)]
             for i, (trial, v) in enumerate(zip(batch, values)):
-                mine = [r for r in records if len(batch) == 1 or r.values.get("scenario") == f"trial-{i}"]
+                mine = [r for r, label in zip(records, labels) if len(batch) == 1 or label == f"trial-{i}"]
                 value = score(mine, tuning)
-                study.tell(trial, value)
+                study.tell(trial.number, value)
                 say(f"  {controller} trial {trial.number}: {v} -> {value * 1e3:.1f} mm")
             remaining -= len(batch)
         best = study.best_trial

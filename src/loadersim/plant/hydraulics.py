@@ -75,12 +75,14 @@ class CylinderState:
                 h.hose_volume + self.area_rod * (c.stroke_max - s + h.dead_length))
 
     def set_holding(self, force: float) -> None:
-        """Pressures that hold an axial force [N] (+ pushing) with the other side at tank."""
+        """Pressures that hold an axial force [N] (+ pushing) with the other side at tank, at most
+        the port relief's: a load that needs more opens the relief, and the cylinder yields from
+        the first step (as it would on the machine) instead of holding it at any pressure."""
         tank = self.circuit.tank_pressure
         if force >= 0:
-            self.p_rod, self.p_cap = tank, (force + tank * self.area_rod) / self.area_cap
+            self.p_rod, self.p_cap = tank, min((force + tank * self.area_rod) / self.area_cap, self.relief_cap)
         else:
-            self.p_cap, self.p_rod = tank, (tank * self.area_cap - force) / self.area_rod
+            self.p_cap, self.p_rod = tank, min((tank * self.area_cap - force) / self.area_rod, self.relief_rod)
 
     @property
     def load_pressure(self) -> float:

@@ -1,0 +1,130 @@
+"""Hardening, third round: the study commands (tune, montecarlo, sweep) and the plant lose no
+data and give the same numbers however they are interrupted or misused. The report's and the
+FMU's cases live in test_report.py and test_fmu.py."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_tune import TUNE as TINY_TUNE
+
+from loadersim import cli
+from loadersim.exceptions import ScenarioError
+from loadersim.paths import scenarios_dir
+from loadersim.experiments.montecarlo import draw, load_montecarlo
+from loadersim.experiments.sweep import CellRecord, ResultStore
+
+TUNE = TINY_TUNE.replace("trials = 5", "trials = 6").replace('"trajectory.s1" = [0.8, 1.2]', '"trajectory.s1" = [1.0]')
+SWEEP = f'name = "s"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontroller = "pid"\n[grid]\n"trajectory.s1" = [1.0]\n'
+
+
+def _mc(tmp_path, perturbations: str):
+    path = tmp_path / "mc.toml"
+    path.write_text(f'name = "mc"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontrollers = ["pid"]\n'
+                    f"samples = 8\nseed = 1\n[perturbations]\n{perturbations}")
+    return path
+
+
+def _trials(folder):
+    import optuna
+
+    study = optuna.load_study(study_name="tiny-pid", storage=f"sqlite:///{folder / 'study.db'}")
+    return [(t.number, t.params, t.value, t.state.name) for t in study.trials]
+
+
+@pytest.mark.slow
+def test_a_resumed_or_killed_tuning_study_is_the_uninterrupted_one(tmp_path):
+    from loadersim.experiments import tune as tune_module
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(TUNE)
+    tuning = tune_module.load_tuning(path)
+    run = dict(workers=1, parallel_trials=2)
+    tune_module.tune(tuning, tmp_path / "whole", trials=6, **run)
+    tune_module.tune(tuning, tmp_path / "resumed", trials=2, **run)  # was: ZeroDivisionError on resume
+    tune_module.tune(tuning, tmp_path / "resumed", trials=6, **run)
+    original, calls = tune_module.run_sweep, {"n": 0}
+
+    def killed_in_the_second_batch(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt  # as kill -9: the batch's trials stay RUNNING in the storage
+        return original(*args, **kwargs)
+
+    tune_module.run_sweep = killed_in_the_second_batch
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            tune_module.tune(tuning, tmp_path / "killed", trials=6, **run)
+    finally:
+        tune_module.run_sweep = original
+    assert [t[3] for t in _trials(tmp_path / "killed")] == ["COMPLETE"] * 2 + ["RUNNING"] * 2
+    tune_module.tune(tuning, tmp_path / "killed", trials=6, **run)
+    whole = _trials(tmp_path / "whole")
+    assert len(whole) == 6 and all(t[3] == "COMPLETE" for t in whole)
+    assert _trials(tmp_path / "resumed") == whole  # same draws (the sampler's state, not its seed)
+    assert _trials(tmp_path / "killed") == whole  # and the same objective for the same gains
+
+
+STUDIES = {"sweep": SWEEP, "montecarlo": None, "tune": TUNE}
+
+
+@pytest.mark.parametrize("command, other", [(c, o) for c in STUDIES for o in ("run", *STUDIES, "a file") if o != c])
+def test_a_study_refuses_a_folder_another_command_made(tmp_path, capsys, command, other):
+    study = STUDIES[command]
+    path = tmp_path / "study.toml"
+    path.write_text(study) if study else _mc(tmp_path, "payload = [0.0, 100.0]\n").rename(path)
+    out = tmp_path / "out"
+    if other == "a file":
+        out.write_text("precious")
+    else:
+        out.mkdir()
+        (out / "manifest.json").write_text(json.dumps({"kind": other, "name": "precious"}))
+    before = out.read_text() if other == "a file" else (out / "manifest.json").read_text()
+    code = cli.main([command, str(path), "--out", str(out)] + (["--trials", "1"] if command == "tune" else []))
+    err = capsys.readouterr().err
+    assert code == 2 and ("is a file" in err if other == "a file" else f"holds a {other}" in err), err
+    assert (out.read_text() if other == "a file" else (out / "manifest.json").read_text()) == before
+
+
+def test_a_normal_perturbation_stays_in_its_settings_range(tmp_path):
+    mc = load_montecarlo(_mc(tmp_path, "payload = 500.0\nlatency_steps = 1.0\npump_flow_scale = 5.0\n"))
+    draws = [draw(mc, i) for i in range(200)]  # was: negative payloads and latencies (failed samples)
+    assert min(d["payload"] for d in draws) >= 0.0 and max(d["payload"] for d in draws) > 500.0
+    assert min(d["latency_steps"] for d in draws) >= 0 and all(isinstance(d["latency_steps"], int) for d in draws)
+    assert all(0.1 <= d["pump_flow_scale"] <= 10.0 for d in draws)
+    assert draws == [draw(mc, i) for i in range(200)]  # reproducible
+
+
+@pytest.mark.parametrize("perturbation, message", [
+    ("payload = [-100.0, 100.0]", "within the setting's range [0.0, 100000.0]"),
+    ("pump_flow_scale = [0.05, 1.0]", "within the setting's range [0.1, 10.0]"),
+    ("soil_phi_deg = [30.0, 90.0]", "within the setting's range (0.0, 80.0)"),
+    ("payload = -5.0", "σ must be >= 0"),
+])
+def test_a_perturbation_outside_its_settings_range_is_refused(tmp_path, perturbation, message):
+    with pytest.raises(ScenarioError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+        load_montecarlo(_mc(tmp_path, perturbation + "\n"))
+
+
+def test_a_record_from_another_controllers_store_is_not_read_as_this_ones(tmp_path):
+    store = ResultStore(tmp_path / "samples" / "nmpc")
+    record = CellRecord(key="abc", index=0, values={"sample": 0}, controller="pid", status="failed", error="x")
+    store.put(record)  # a pid record copied (or swapped) into the nmpc store
+    assert store.get("abc") == record and store.get("abc", "pid") == record
+    assert store.get("abc", "nmpc") is None  # run again, not read as NMPC's
+
+
+@pytest.mark.parametrize("payload", [15000.0, 1e5])
+def test_a_load_the_cylinders_cannot_hold_opens_their_relief_from_the_start(payload):
+    from loadersim.plant import Plant
+    from loadersim.plant.drives import PlantSettings
+
+    plant = Plant(settings=PlantSettings(drives="hydraulic", payload=payload))
+    signals = plant.reset().drive_signals
+    for side in ("lift", "tilt"):  # was: 27.7 MPa at 15 t and 164 MPa at 100 t, past the 20.5 MPa reliefs
+        cylinder = plant.drives.machine.cylinder(side)
+        assert signals[f"p_{side}_cap"] <= cylinder.port_relief_cap * (1 + 1e-12)
+        assert signals[f"p_{side}_rod"] <= cylinder.port_relief_rod * (1 + 1e-12)
+    assert np.isfinite(plant.step([0.0, 0.0, 0.0]).q).all()
