@@ -9,7 +9,8 @@ is recent and uneven, and pythonfmu is the mature one of the two Python FMU buil
   ``theta_P`` [deg] (degrees, as in the CSV), and where the plant has them the pressures
   ``p_lift_cap`` … [Pa], forces ``f_lift, f_tilt, f_vehicle`` [N], ``payload`` [kg].
 - The communication step is the scenario's control period; a step that is a multiple of it runs
-  that many periods, any other step is refused (the FMU returns an error).
+  that many periods; any other step, and a non-finite or absurd input, is refused: fmi2Discard
+  with the reason logged (pythonfmu returns no fmi2Error), the instance stays usable.
 
 The FMU carries the scenario (with its includes merged) and, for a custom machine, its MJCF; it
 runs the plant through the target's Python, which needs loadersim installed (`pip install loadersim`
