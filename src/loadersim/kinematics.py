@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Callable
 
 import casadi as ca
@@ -194,13 +195,19 @@ class Kinematics:
 
     def __init__(self, geometry: Geometry):
         self.geometry = geometry
-        q = ca.SX.sym("q", 3)
-        xi = ca.SX.sym("xi", 3)
-        fwd = self.forward_expr(q)
-        inv = self.inverse_expr(xi)
-        self._jacobian = ca.Function("J", [q], [ca.jacobian(fwd, q)])  # Eq. 16, velocity level
-        self._inverse_jacobian = ca.Function("Jinv", [xi], [ca.jacobian(inv, xi)])
         self._jacobian_maps: dict[int, ca.Function] = {}
+
+    @cached_property
+    def _jacobian(self) -> ca.Function:
+        """∂ξ/∂q (Eq. 16, velocity level), built on first use: a plant that never asks (most of a
+        Monte Carlo study's perturbed machines) does not pay the 5 ms."""
+        q = ca.SX.sym("q", 3)
+        return ca.Function("J", [q], [ca.jacobian(self.forward_expr(q), q)])
+
+    @cached_property
+    def _inverse_jacobian(self) -> ca.Function:
+        xi = ca.SX.sym("xi", 3)
+        return ca.Function("Jinv", [xi], [ca.jacobian(self.inverse_expr(xi), xi)])
 
     # ---- symbolic -------------------------------------------------------------------------
     def forward_expr(self, q) -> ca.SX:

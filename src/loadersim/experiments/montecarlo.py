@@ -34,6 +34,7 @@ from __future__ import annotations
 import copy
 import csv
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -206,7 +207,7 @@ def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
     if mc.base_table.get("simulation", {}).get("model"):
         raise ScenarioError("pin_mm perturbs the reference machine's table; a base with its own "
                             "[simulation] model has none")
-    table = read_toml(table_path)
+    table = copy.deepcopy(_reference_table(table_path, table_path.stat().st_mtime_ns))
     rng = np.random.default_rng(seed)
     sigma = float(mc.perturbations["pin_mm"]) / 1e3
     for section, pins in PINNED.items():
@@ -219,6 +220,12 @@ def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
     if not model.is_file():
         write_atomic(model, generate(toml_path))
     return model
+
+
+@functools.lru_cache(maxsize=4)
+def _reference_table(path: Path, mtime_ns: int) -> dict:
+    """The machine table, parsed once per study (every perturbed sample starts from it)."""
+    return read_toml(path)
 
 
 def sample_cells(mc: MonteCarlo, out: Path) -> list[Cell]:

@@ -24,6 +24,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -343,25 +344,50 @@ class CellRecord:
         return cls(**{**d, "metrics": metrics})
 
 
+def _built(cell: Cell, controller: str):
+    """(scenario, plant, controller, whether the controller was built before in this process)
+    for a cell, from the worker's cache where they were built for an earlier cell."""
+    from loadersim.simulation import build_controller, build_plant
+
+    scenario = scenario_from_table(cell.table, cell.base_path)
+    sim = scenario.simulation
+    plant, _ = _cached(("plant", str(sim.model), sim.control_period, repr(scenario.plant)),  # soil: per run
+                       lambda: build_plant(scenario))
+    settings = scenario.settings_for(controller)
+    # a controller depends on the model it is designed with and whether the plant has
+    # hydraulics, not on the plant's perturbations (noise, latency, pins): reuse it across those
+    design = sim.controller_model or sim.model
+    ctrl, reused = _cached(
+        ("controller", controller, repr(settings), repr(scenario.constraints), str(design),
+         sim.control_period, scenario.plant.drives != "kinematic"),
+        lambda: build_controller(scenario, controller, plant))
+    return scenario, plant, ctrl, reused
+
+
+def _prepare_before_fork(jobs: list["Job"]) -> None:
+    """Builds each controller's first cell here, so that forked workers start with it built
+    (an NMPC costs 0.3–0.5 s to build and load, which every worker would pay on its first
+    cell). Only where workers are forked; a cell that fails here fails in its worker too."""
+    if multiprocessing.get_start_method(allow_none=True) not in (None, "fork"):
+        return
+    firsts = {}
+    for cell, controller in jobs:
+        firsts.setdefault(controller, cell)
+    for controller, cell in firsts.items():
+        try:
+            _built(cell, controller)
+        except Exception:  # reported by the worker that runs it
+            pass
+
+
 def run_cell(cell: Cell, controller: str) -> CellRecord:
     """Runs one cell and returns its record; never raises for a failing cell."""
-    from loadersim.simulation import build_controller, build_plant, run_controller
+    from loadersim.simulation import run_controller
 
     start = time.perf_counter()
     reused = None
     try:
-        scenario = scenario_from_table(cell.table, cell.base_path)
-        sim = scenario.simulation
-        plant, _ = _cached(("plant", str(sim.model), sim.control_period, repr(scenario.plant)),  # soil: per run
-                           lambda: build_plant(scenario))
-        settings = scenario.settings_for(controller)
-        # a controller depends on the model it is designed with and whether the plant has
-        # hydraulics, not on the plant's perturbations (noise, latency, pins): reuse it across those
-        design = sim.controller_model or sim.model
-        ctrl, reused = _cached(
-            ("controller", controller, repr(settings), repr(scenario.constraints), str(design),
-             sim.control_period, scenario.plant.drives != "kinematic"),
-            lambda: build_controller(scenario, controller, plant))
+        scenario, plant, ctrl, reused = _built(cell, controller)
         result = run_controller(scenario, controller, plant, controller=ctrl)
     except Exception as exc:  # a failing cell is a result too: keep it, go on with the others
         return CellRecord.of(cell, controller, "failed", error=f"{type(exc).__name__}: {exc}",
@@ -428,6 +454,7 @@ def _run_local(jobs: list[Job], workers: int, on_done: Callable[[CellRecord], No
             on_done(run_cell(cell, controller))
         return
     pending = list(jobs)
+    _prepare_before_fork(pending)
     while pending:
         with _pool(workers) as pool:
             futures = {pool.submit(run_cell, *job): job for job in pending}
