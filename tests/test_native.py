@@ -52,3 +52,23 @@ def test_the_kinematic_plant_has_no_native_period(plant):
 def test_a_native_plant_can_be_asked_to_step_in_python():
     scenario = load_scenario("dig_gravel")
     assert _plant(scenario, native=False)._native is None
+
+
+@pytest.mark.parametrize("drives", ["kinematic", "hydraulic"])
+def test_the_native_measurement_is_the_python_one_at_the_stops_too(drives):
+    from loadersim.plant.drives import PlantSettings
+
+    plant = Plant(settings=PlantSettings(drives=drives))
+    if plant._kernel is None:
+        pytest.skip("no C compiler: the plant measures in Python")
+    plant.reset()
+    seen = set()
+    for u in [[0.2, 0.2, 0.2]] * 60 + [[0.0, -0.2, -0.2]] * 120:  # out to the lift and tilt ends and back
+        fast = plant.step(u)
+        slow = plant._measured_in_python()
+        assert fast.t == slow.t and fast.stops == slow.stops and fast.loop_opening == slow.loop_opening
+        np.testing.assert_array_equal(fast.xi, slow.xi)
+        np.testing.assert_array_equal(fast.q, slow.q)
+        np.testing.assert_array_equal(fast.cylinder_force, slow.cylinder_force)
+        seen.update(fast.stops)
+    assert len(seen) >= 2  # the flags were exercised (measured: tilt_max and bucket_dump, or lift_max)

@@ -145,3 +145,33 @@ def test_the_measured_cylinder_forces_are_the_constraint_rows(plant):
             axis = d.site_xpos[pin] - d.site_xpos[base]
             expected = -(sign * d.efc_force[mine] @ axis) / np.sqrt(axis @ axis)
             assert meas.cylinder_force[i] == pytest.approx(expected, rel=1e-12)
+
+
+def _numpy_pid(settings, period, drive, q, state):
+    """Eq. 31 as the PID computed it in NumPy before its float version (the reference)."""
+    e = drive - q
+    last = e if state["last"] is None else state["last"]
+    total = state["sum"] + e
+    raw = settings.kp * (e + period / settings.ti * total + settings.td / period * (e - last))
+    return e, total, raw
+
+
+@pytest.mark.parametrize("anti_windup", [False, True])
+def test_the_float_pid_is_the_numpy_pid(plant, anti_windup):
+    from loadersim.controllers.pid import PIDSettings
+
+    scenario = load_scenario("group2").replace(controller_settings={"pid": PIDSettings(anti_windup=anti_windup)})
+    pid = build_controller(scenario, "pid", plant)
+    run = run_controller(scenario, "pid", plant, controller=pid)
+    trajectory, T = run.trajectory, plant.control_period
+    constraints, state, previous = scenario.constraints, {"sum": np.zeros(3), "last": None}, np.zeros(3)
+    for k in range(len(run.t)):
+        drive = pid.context.kinematics.inverse(trajectory.reference(float(run.t[k])))
+        e, total, raw = _numpy_pid(pid.settings, T, drive, run.q[k], state)
+        u = constraints.apply(raw, previous, T)
+        if anti_windup:
+            saturated = np.abs(u - raw) > 1e-12
+            total = np.where(saturated & (np.sign(raw - u) == np.sign(e)), state["sum"], total)
+        state.update(sum=total, last=e)
+        assert np.array_equal(u, run.u[k])  # bit for bit
+        previous = u

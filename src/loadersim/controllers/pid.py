@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from loadersim.controllers.base import Command, Controller
 from loadersim.exceptions import SettingsError
 
@@ -40,18 +38,26 @@ class PID(Controller):
     description = "inverse-kinematics decoupled PID (Eqs. 31-33)"
 
     def reset(self) -> None:
-        self._sum = np.zeros(3)
-        self._last_error: np.ndarray | None = None
+        self._sum = [0.0, 0.0, 0.0]
+        self._last_error: list[float] | None = None
 
     def compute(self, measurement, reference, previous) -> Command:
+        # per drive in plain floats: three numbers cost less than NumPy's calls (same arithmetic)
         s, T = self.settings, self.context.period
-        e = reference.drive(measurement.t) - measurement.q  # Eq. 32-33
+        e = (reference.drive(measurement.t) - measurement.q).tolist()  # Eq. 32-33
         last = e if self._last_error is None else self._last_error  # no derivative kick at t = 0
-        total = self._sum + e
-        raw = s.kp * (e + T / s.ti * total + s.td / T * (e - last))
+        total = [a + b for a, b in zip(self._sum, e)]
+        raw = [s.kp * (ei + T / s.ti * si + s.td / T * (ei - li)) for ei, si, li in zip(e, total, last)]  # Eq. 31
         u = self.context.constraints.apply(raw, previous, T)
-        saturated = np.abs(u - raw) > 1e-12
-        if s.anti_windup:
-            total = np.where(saturated & (np.sign(raw - u) == np.sign(e)), self._sum, total)
+        limited = u.tolist()
+        saturated = [abs(a - b) > 1e-12 for a, b in zip(limited, raw)]
+        if s.anti_windup:  # freeze the sum where the saturation works against the error
+            total = [old if sat and _sign(r - a) == _sign(ei) else new
+                     for old, new, sat, r, a, ei in zip(self._sum, total, saturated, raw, limited, e)]
         self._sum, self._last_error = total, e
-        return Command(u, {"saturated": int(saturated.sum())})
+        return Command(u, {"saturated": sum(saturated)})
+
+
+def _sign(x: float) -> int:
+    """np.sign of a float: −1, 0 or 1."""
+    return (x > 0) - (x < 0)

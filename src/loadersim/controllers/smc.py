@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
+import math
 
 from loadersim.controllers.base import Command, Controller
 from loadersim.exceptions import SettingsError
@@ -41,11 +41,12 @@ class SMC(Controller):
         pass
 
     def compute(self, measurement, reference, previous) -> Command:
+        # per drive in plain floats: three numbers cost less than NumPy's calls (same arithmetic)
         st, T, t = self.settings, self.context.period, measurement.t
         q_ref = reference.drive(t)
-        e = q_ref - measurement.q  # Eq. 32
-        s = st.c * e  # Eq. 34
-        feedforward = (reference.drive(t + T) - q_ref) / T  # Eq. 36
-        raw = (st.mu * np.sign(s) + st.k * s) / st.c + feedforward  # Eq. 39
+        e = (q_ref - measurement.q).tolist()  # Eq. 32
+        s = [st.c * ei for ei in e]  # Eq. 34
+        feedforward = ((reference.drive(t + T) - q_ref) / T).tolist()  # Eq. 36
+        raw = [(st.mu * ((si > 0) - (si < 0)) + st.k * si) / st.c + fi for si, fi in zip(s, feedforward)]  # Eq. 39
         u = self.context.constraints.apply(raw, previous, T)
-        return Command(u, {"sliding_norm": float(np.linalg.norm(s))})
+        return Command(u, {"sliding_norm": math.sqrt(sum(si * si for si in s))})

@@ -24,7 +24,7 @@ from loadersim.kinematics import Kinematics
 from loadersim.paths import default_model_path
 from loadersim.plant.drives import GRAVITY, HydraulicDrives, LagDrives, PlantSettings
 from loadersim.plant.hydraulic_machine import HydraulicMachine
-from loadersim.plant.native import native_period
+from loadersim.plant.native import native_measurement, native_period
 from loadersim.plant.soil import Digging, Pile, SoilSettings, tool_from_model
 
 STOP_TOLERANCE_M = 0.5e-3
@@ -106,6 +106,7 @@ class Plant:
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
             self.drives = level(m, self.data, self._plant_machine(), self.settings)
         self._native = native_period(self) if native and self.drives is not None else None  # C or Python: same numbers
+        self._kernel = native_measurement(self) if native else None
         self._noise_sigma = np.array(self.settings.measurement_noise)
         self._noisy = bool(self._noise_sigma.any())
         self.true_measurement: Measurement | None = None  # the last measurement without noise
@@ -253,6 +254,8 @@ class Plant:
         self._rng = np.random.default_rng(self.settings.noise_seed if noise_seed is None else noise_seed)
         self._bucket_ref = float(self.data.qpos[self._bucket_qpos])
         self._th3_ref = float(self.kinematics.drive_points(self._q(), check=False)["th3"])
+        if self._kernel is not None:
+            self._kernel.references(self._th3_ref, self._bucket_ref)
         return self.measure()
 
     def step(self, command) -> Measurement:
@@ -268,6 +271,10 @@ class Plant:
             self._latency.append(u)
             u = self._latency.popleft()
         if self.drives is None and self.digging is None:
+            if self._kernel is not None:  # the same steps and forward pass, from C
+                self._kernel.kinematic_period(u, self._external, self._nstep)
+                self._check_warnings()
+                return self.measure()
             self.data.ctrl[:3] = u
             self.data.qfrc_applied[:] = self._external
             mujoco.mj_step(self.model, self.data, self._nstep)
@@ -352,21 +359,31 @@ class Plant:
 
     def measure(self) -> Measurement:
         """Reads the measurement of the current state (no stepping)."""
-        d, s = self.data, self._site
-        xpos = d.site_xpos.tolist()  # plain floats: a measurement is a few dozen scalar operations
-        (tip_x, _, tip_y), (hinge_x, _, hinge_y) = xpos[s["P"]], xpos[s["O3"]]
-        theta_P = math.atan2(tip_y - hinge_y, tip_x - hinge_x) + self.geometry.pins.beta
-        q = self._q()
-        true = Measurement(
-            t=float(d.time), xi=np.array([tip_x, tip_y, theta_P]), q=q,
-            loop_opening=self._loop_opening(xpos), cylinder_force=self._axial_forces(xpos),
-            stops=self._stops(q), drive_signals=self._signals())
+        if self._kernel is not None:  # the numbers `_measured_in_python` computes, from C
+            t, tip_x, tip_y, theta_P, s_v, l_l, l_t, loop, f_lift, f_tilt, *flags = self._kernel.measure()
+            true = Measurement(t, np.array([tip_x, tip_y, theta_P]), np.array([s_v, l_l, l_t]), loop,
+                               np.array([f_lift, f_tilt]), tuple(n for n, f in zip(STOP_NAMES, flags) if f),
+                               self._signals())
+        else:
+            true = self._measured_in_python()
         self.true_measurement = true
         if not self._noisy:
             return true
         noise = self._rng.normal(0.0, 1.0, 6) * self._noise_sigma
         return Measurement(true.t, true.xi + noise[:3], true.q + noise[3:], true.loop_opening,
                            true.cylinder_force, true.stops, true.drive_signals)
+
+    def _measured_in_python(self) -> Measurement:
+        """The measurement without noise, in Python (the reference of `plant.native`)."""
+        d, s = self.data, self._site
+        xpos = d.site_xpos.tolist()  # plain floats: a measurement is a few dozen scalar operations
+        (tip_x, _, tip_y), (hinge_x, _, hinge_y) = xpos[s["P"]], xpos[s["O3"]]
+        theta_P = math.atan2(tip_y - hinge_y, tip_x - hinge_x) + self.geometry.pins.beta
+        q = self._q()
+        return Measurement(
+            t=float(d.time), xi=np.array([tip_x, tip_y, theta_P]), q=q,
+            loop_opening=self._loop_opening(xpos), cylinder_force=self._axial_forces(xpos),
+            stops=self._stops(q), drive_signals=self._signals())
 
     def _signals(self) -> dict[str, float]:
         out = self.drives.signals() if self.drives is not None else {}
@@ -379,7 +396,8 @@ class Plant:
         widest = 0.0
         for a, b in self._loop_pairs:
             (ax, ay, az), (bx, by, bz) = xpos[a], xpos[b]
-            widest = max(widest, (ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2)
+            dx, dy, dz = ax - bx, ay - by, az - bz
+            widest = max(widest, dx * dx + dy * dy + dz * dz)  # products, not ** 2 (libm's pow rounds otherwise)
         return math.sqrt(widest)
 
     def _axial_forces(self, xpos: list) -> np.ndarray:

@@ -55,6 +55,14 @@ CONSTANTS = (("level", 1), ("h", 1), ("alpha", 1), ("delay_steps", 1), ("qpos", 
              ("vertical_ratio", 1))
 """The constants vector's blocks (name, size), in order."""
 SOIL_CODES = {"none": 0, "fee": 1, "balovnev": 2}
+MAX_LOOPS = 16
+MEASURE = (("site_P", 1), ("site_O3", 1), ("beta", 1), ("qpos", 3), ("bucket_qpos", 1), ("th3_ref", 1),
+           ("bucket_ref", 1), ("bucket_sign", 1), ("lift_lo", 1), ("lift_hi", 1), ("tilt_lo", 1), ("tilt_hi", 1),
+           ("bucket_lo", 1), ("bucket_hi", 1), ("tol_m", 1), ("tol_r", 1), ("n_loops", 1), ("loops", 2 * MAX_LOOPS),
+           ("cylinders", 8))
+"""The measurement's constants (`loadersim_measure`): sites, drive addresses, the bucket's
+angle reference, the stops' limits and tolerances, the loop closures' site pairs, and per
+cylinder (equality, base site, pin site, sign)."""
 
 
 def _offsets(blocks) -> dict[str, int]:
@@ -66,12 +74,13 @@ def _offsets(blocks) -> dict[str, int]:
     return out
 
 
-S, K = _offsets(STATE), _offsets(CONSTANTS)
+S, K, M = _offsets(STATE), _offsets(CONSTANTS), _offsets(MEASURE)
 
 
 def _header() -> str:
     lines = [f"#define S_{n} {i}" for n, i in S.items() if n != "_size"]
     lines += [f"#define K_{n} {i}" for n, i in K.items() if n != "_size"]
+    lines += [f"#define M_{n} {i}" for n, i in M.items() if n != "_size"]
     lines += [f"#define CYL_STATE {len(CYL_STATE)}", f"#define CYL_CONST {len(CYL_CONST)}"]
     return "\n".join(lines) + "\n"
 
@@ -109,10 +118,14 @@ def _library():
         if proc.returncode != 0:
             raise LoaderSimError(f"compiling the native plant step failed:\n{proc.stderr[-2000:]}")
         partial.replace(lib)
-    f = ctypes.CDLL(str(lib)).loadersim_period
-    f.restype = ctypes.c_int
-    f.argtypes = [ctypes.c_void_p] * 9 + [ctypes.c_int]
-    return f
+    library = ctypes.CDLL(str(lib))
+    library.loadersim_period.restype = ctypes.c_int
+    library.loadersim_period.argtypes = [ctypes.c_void_p] * 9 + [ctypes.c_int]
+    library.loadersim_measure.restype = ctypes.c_int
+    library.loadersim_measure.argtypes = [ctypes.c_void_p] * 4
+    library.loadersim_kinematic_period.restype = None
+    library.loadersim_kinematic_period.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
+    return library
 
 
 class NativePeriod:
@@ -125,7 +138,7 @@ class NativePeriod:
     def __init__(self, plant):
         from loadersim.plant.drives import LAG_SERVO_KP, LAG_SERVO_KV, VEHICLE_SERVO_KP, VEHICLE_SERVO_KV
 
-        self.function = _library()
+        self.function = _library().loadersim_period
         self.plant = plant
         drives, m = plant.drives, plant.model
         self.hydraulic = type(drives).__name__ == "HydraulicDrives"
@@ -290,3 +303,56 @@ def native_period(plant) -> NativePeriod | None:
         warnings.warn(f"the native plant step is unavailable ({exc}); stepping in Python, same results, "
                       "about 4x slower", RuntimeWarning, stacklevel=2)
         return None
+
+
+class NativeMeasurement:
+    """`Plant.measure`'s numbers and the kinematic plant's period in C (`loadersim_measure`,
+    `loadersim_kinematic_period`): the same operations as the Python, one call instead of a few
+    dozen NumPy and MuJoCo-binding reads per control period."""
+
+    def __init__(self, plant):
+        from loadersim.plant.core import STOP_TOLERANCE_M, STOP_TOLERANCE_RAD
+
+        library = _library()
+        self._measure, self._period = library.loadersim_measure, library.loadersim_kinematic_period
+        self.model, self.data = plant.model, plant.data
+        c = self.constants = np.zeros(M["_size"])
+        lim = plant.geometry.limits
+        c[M["site_P"]], c[M["site_O3"]], c[M["beta"]] = plant._site["P"], plant._site["O3"], plant.geometry.pins.beta
+        c[M["qpos"]:M["qpos"] + 3] = plant._drive_qpos
+        c[M["bucket_qpos"]], c[M["bucket_sign"]] = plant._bucket_qpos, plant._bucket_sign
+        for name, interval in (("lift", lim.lift), ("tilt", lim.tilt), ("bucket", lim.bucket)):
+            c[M[f"{name}_lo"]], c[M[f"{name}_hi"]] = interval.lo, interval.hi
+        c[M["tol_m"]], c[M["tol_r"]] = STOP_TOLERANCE_M, STOP_TOLERANCE_RAD
+        c[M["n_loops"]] = len(plant._loop_pairs)
+        c[M["loops"]:M["loops"] + 2 * len(plant._loop_pairs)] = np.ravel(plant._loop_pairs)
+        c[M["cylinders"]:M["cylinders"] + 8] = np.ravel(plant._cylinders)
+        self.out = np.zeros(16)
+        self._pointers = (ctypes.c_void_p(self.model._address), ctypes.c_void_p(self.data._address),
+                          ctypes.c_void_p(c.ctypes.data), ctypes.c_void_p(self.out.ctypes.data))
+        self._u = np.zeros(3)
+
+    def references(self, th3: float, bucket_qpos: float) -> None:
+        """The bucket angle th3 [rad] at the bucket joint's position [rad] (set at each reset)."""
+        self.constants[M["th3_ref"]], self.constants[M["bucket_ref"]] = th3, bucket_qpos
+
+    def measure(self) -> list[float]:
+        """(t, x_P, y_P, θ_P, s_v, l_l, l_t, loop opening, lift force, tilt force, 6 stop flags)."""
+        self._measure(*self._pointers)
+        return self.out.tolist()
+
+    def kinematic_period(self, u, external: np.ndarray, nstep: int) -> None:
+        """`Plant.step`'s kinematic period: u [m/s] held for nstep physics steps, then mj_forward."""
+        self._u[:] = u
+        self._period(self._pointers[0], self._pointers[1], self._u.ctypes.data, external.ctypes.data, nstep)
+
+
+def native_measurement(plant) -> NativeMeasurement | None:
+    """The C measurement for this plant, or None where it measures in Python (no compiler,
+    `LOADERSIM_NATIVE=0`, more loop closures than `MAX_LOOPS`)."""
+    if not enabled() or len(plant._loop_pairs) > MAX_LOOPS:
+        return None
+    try:
+        return NativeMeasurement(plant) if _library() is not None else None
+    except (LoaderSimError, OSError):
+        return None  # native_period warns once where it matters; the Python gives the same numbers

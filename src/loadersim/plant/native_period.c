@@ -321,3 +321,55 @@ int loadersim_period(const mjModel *m, mjData *d, double *st, const double *k, d
   }
   return 0;
 }
+
+/* Plant.measure's numbers (plant/core.py), the same operations: out = (t, x_P, y_P, θ_P,
+ * s_v, l_l, l_t, loop opening, lift and tilt cylinder forces, the six stop flags); c holds the
+ * M_ constants `native.py` packs. Returns the sum of MuJoCo's warning counters. */
+int loadersim_measure(const mjModel *m, const mjData *d, const double *c, double *out) {
+  const double *tip = d->site_xpos + 3 * (int)c[M_site_P], *hinge = d->site_xpos + 3 * (int)c[M_site_O3];
+  out[0] = d->time;
+  out[1] = tip[0];
+  out[2] = tip[2];
+  out[3] = atan2(tip[2] - hinge[2], tip[0] - hinge[0]) + c[M_beta];
+  for (int i = 0; i < 3; i++) out[4 + i] = d->qpos[(int)c[M_qpos + i]];
+  double widest = 0.0;
+  for (int i = 0; i < (int)c[M_n_loops]; i++) {
+    const double *a = d->site_xpos + 3 * (int)c[M_loops + 2 * i], *b = d->site_xpos + 3 * (int)c[M_loops + 2 * i + 1];
+    double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
+    widest = max2(widest, dx * dx + dy * dy + dz * dz);
+  }
+  out[7] = sqrt(widest);
+  for (int i = 0; i < 2; i++) {  /* the first three equality rows of the cylinder's loop */
+    const double *cyl = c + M_cylinders + 4 * i;  /* equality, base site, pin site, sign */
+    int eq = (int)cyl[0], found = 0;
+    double f[3];
+    for (int r = 0; r < d->nefc && found < 3; r++)
+      if (d->efc_type[r] == mjCNSTR_EQUALITY && d->efc_id[r] == eq) f[found++] = cyl[3] * d->efc_force[r];
+    out[8 + i] = NAN;
+    if (found == 3) {
+      const double *base = d->site_xpos + 3 * (int)cyl[1], *pin = d->site_xpos + 3 * (int)cyl[2];
+      double ax = pin[0] - base[0], ay = pin[1] - base[1], az = pin[2] - base[2];
+      out[8 + i] = -(f[0] * ax + f[1] * ay + f[2] * az) / sqrt(ax * ax + ay * ay + az * az);
+    }
+  }
+  double th3 = c[M_th3_ref] + c[M_bucket_sign] * (d->qpos[(int)c[M_bucket_qpos]] - c[M_bucket_ref]);
+  double tol_m = c[M_tol_m], tol_r = c[M_tol_r];
+  out[10] = out[5] <= c[M_lift_lo] + tol_m;
+  out[11] = out[5] >= c[M_lift_hi] - tol_m;
+  out[12] = out[6] <= c[M_tilt_lo] + tol_m;
+  out[13] = out[6] >= c[M_tilt_hi] - tol_m;
+  out[14] = th3 <= c[M_bucket_lo] + tol_r;
+  out[15] = th3 >= c[M_bucket_hi] - tol_r;
+  int warnings = 0;
+  for (int i = 0; i < mjNWARNING; i++) warnings += d->warning[i].number;
+  return warnings;
+}
+
+/* The kinematic plant's period (Plant.step): the command held by MuJoCo's servos for nstep
+ * physics steps, the external loads applied, then the forward pass the measurement reads. */
+void loadersim_kinematic_period(const mjModel *m, mjData *d, const double *u, const double *external, int nstep) {
+  for (int i = 0; i < 3; i++) d->ctrl[i] = u[i];
+  memcpy(d->qfrc_applied, external, sizeof(double) * m->nv);
+  for (int n = 0; n < nstep; n++) mj_step(m, d);
+  mj_forward(m, d);
+}
