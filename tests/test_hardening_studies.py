@@ -5,6 +5,7 @@ FMU's cases live in test_report.py and test_fmu.py."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -128,3 +129,44 @@ def test_a_load_the_cylinders_cannot_hold_opens_their_relief_from_the_start(payl
         assert signals[f"p_{side}_cap"] <= cylinder.port_relief_cap * (1 + 1e-12)
         assert signals[f"p_{side}_rod"] <= cylinder.port_relief_rod * (1 + 1e-12)
     assert np.isfinite(plant.step([0.0, 0.0, 0.0]).q).all()
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("controllers.nmpc.n_p=3000", "n_p must be at most 100 steps"),
+    ("controllers.nmpc.n_p=9223372036854775807", "n_p must be at most 100 steps"),
+    ("controllers.nmpc.gn_iterations=100000", "gn_iterations must be an integer from 1 to 20"),
+    ("simulation.timeout=0.01", "less than two control periods"),
+    ("trajectory.s1=1e-9", "longer than 50.0 m, which no loader reaches"),
+    ("trajectory.run_up=1e6", "run_up must be in [0, 50.0] m"),
+    ("plant.noise_seed=-1", "noise_seed must be an integer from 0"),
+])
+def test_settings_that_hung_or_crashed_are_refused_naming_them(tmp_path, capsys, setting, message):
+    code = cli.main(["run", "group2", "--controller", "nmpc", "--no-rerun", "--out", str(tmp_path / "o"),
+                     "--set", setting])  # was: a hang past 75 s, a 3 TiB allocation, a traceback
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
+
+
+@pytest.mark.slow
+def test_a_dollar_in_a_name_is_text_in_the_figures(tmp_path, capsys):
+    scenario = tmp_path / "dollar.toml"
+    scenario.write_text(f'include = ["{scenarios_dir() / "group2.toml"}"]\n' + "name = '$\\badcommand$'\n")
+    code = cli.main(["run", str(scenario), "--controller", "pid", "--no-rerun", "--out", str(tmp_path / "o")])
+    # was: a mathtext traceback after the run
+    assert code == 0, capsys.readouterr().err
+    assert len(list((tmp_path / "o").glob("*.png"))) == 4
+
+
+@pytest.mark.parametrize("numeric, value, message", [
+    ("loadersim_bucket_edge_angle_deg", "0", "edge_angle must be in (0, 90) deg"),  # was: ZeroDivisionError
+    ("loadersim_bucket_width", "-2.2", "width must be > 0"),  # was: ran, and diverged
+])
+def test_a_bucket_tool_that_cannot_dig_is_refused_naming_it(tmp_path, capsys, numeric, value, message):
+    from loadersim.paths import default_model_path
+
+    model = tmp_path / "loader.xml"
+    model.write_text(re.sub(f'(<numeric name="{numeric}" data=")[^"]*', rf"\g<1>{value}", default_model_path().read_text()))
+    code = cli.main(["run", "dig_gravel", "--controller", "pid", "--no-rerun", "--skip-model-check",
+                     "--out", str(tmp_path / "o"), "--set", f'simulation.model="{model}"', "--set", 'soil.model="balovnev"'])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err

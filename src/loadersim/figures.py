@@ -13,6 +13,9 @@ from typing import Sequence
 import matplotlib
 
 matplotlib.use("Agg")  # files only: no display needed
+# Names (scenarios, sweeps, controllers) go into titles and legends as they are: a "$" in one is
+# not the start of a formula (matplotlib's mathtext would fail on it, after the runs).
+matplotlib.rcParams["text.parse_math"] = False
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 

@@ -195,7 +195,7 @@ def digging_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float
         "peak_soil_force_kN": float(force.max() / 1e3),
         "mean_soil_force_kN": float(force[inside].mean() / 1e3) if inside.any() else 0.0,
         "payload_kg": float(final["payload"]),
-        "fill_factor": float(final["payload"] / rated_payload) if np.isfinite(rated_payload) else None,
+        "fill_factor": float(final["payload"] / rated_payload) if np.isfinite(rated_payload) and rated_payload > 0 else None,
         "time_in_pile_s": float(final["time_in_pile"]),
         "soil_work_kJ": float(final["soil_work"] / 1e3),
     }

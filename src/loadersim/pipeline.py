@@ -26,7 +26,7 @@ from loadersim.results import comparison as comparison_sentence
 from loadersim.results import format_table, status_word, write_run
 from loadersim.scenario import Scenario, load_scenario
 from loadersim.style import LAYOUTS
-from loadersim.simulation import RunResult, build_plant, build_trajectory, run_controller, run_steps
+from loadersim.simulation import RunResult, build_plant, build_trajectory, pile_of, run_controller, run_steps
 
 
 @dataclass
@@ -131,6 +131,7 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
         say(f"warning: the model check was skipped: {plant.model_path} is not known to be consistent")
     trajectory = build_trajectory(scenario, plant)  # an unreachable path fails before any run
     run_steps(scenario, trajectory, plant.control_period)  # too coarse or too long: say so now
+    plant.set_soil(scenario.soil, pile_of(trajectory))  # so does a bucket that cannot dig
     result = Comparison(scenario, conflicts=trajectory.rate_conflicts(plant.kinematics, scenario.constraints))
     if result.conflicts:  # part of every controller's error there is structural (docs/trajectory.md)
         say("note: the target path demands drive rates the constraints forbid:\n  "

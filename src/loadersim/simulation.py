@@ -157,6 +157,9 @@ def run_steps(scenario: Scenario, trajectory: Trajectory, period: float) -> int:
     if t5 < MIN_STEPS_PER_PATH * period:
         raise SettingsError(f"the nominal trajectory lasts {t5:.3g} s, fewer than {MIN_STEPS_PER_PATH} "
                             f"control periods of {period} s: lower [simulation] control_period")
+    if steps < 2:
+        raise SettingsError(f"[simulation] timeout {run_length_limit(scenario, trajectory):.3g} s is less than two "
+                            f"control periods of {period} s: a run needs at least two steps")
     if steps > MAX_STEPS:
         raise SettingsError(f"the run could last {steps} control steps (timeout / control_period), "
                             f"more than {MAX_STEPS}: raise trajectory speed or lower [simulation] timeout")

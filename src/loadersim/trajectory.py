@@ -20,6 +20,9 @@ from loadersim.exceptions import SettingsError, UnreachableTrajectoryError, Work
 
 MIN_SPEED, MAX_SPEED = 1e-3, 10.0
 """[m/s] bounds of v_r: below, a 5 m path takes hours; above, no loader moves its bucket."""
+MAX_SEGMENT = 50.0
+"""[m] a dig-path segment longer than this is a typo (a loader's reach is a few metres; the
+workspace check would refuse it, after sampling it every 5 mm)."""
 SEGMENT_NAMES = ("0→1 run-up", "1→2 insertion", "2→3 slope", "3→4 in-pile rise", "4→5 exit lift")
 
 
@@ -63,15 +66,21 @@ class TrajectorySettings:
             if not getattr(self, name) > 0:
                 raise SettingsError(f"trajectory {name} must be > 0, got {getattr(self, name)}")
         for name in ("run_up", "exit_lift"):
-            if not getattr(self, name) >= 0:
-                raise SettingsError(f"trajectory {name} must be >= 0, got {getattr(self, name)}")
+            if not 0 <= getattr(self, name) <= MAX_SEGMENT:
+                raise SettingsError(f"trajectory {name} must be in [0, {MAX_SEGMENT}] m, got {getattr(self, name)}")
         if not 0 < self.rho_deg < 90:
             raise SettingsError(f"rho_deg must be in (0, 90), got {self.rho_deg}")
-        s1_max = math.sqrt(2 * self.fill_area / math.tan(math.radians(self.rho_deg)))
+        rho = math.radians(self.rho_deg)
+        s1_max = math.sqrt(2 * self.fill_area / math.tan(rho))
         if self.s1 >= s1_max:
             raise SettingsError(
                 f"s1 = {self.s1} m leaves no slope: with fill_area {self.fill_area} m² and "
                 f"rho {self.rho_deg}° it must be < {s1_max:.3f} m")
+        slope = (self.fill_area - self.s1 ** 2 * math.tan(rho) / 2) / (self.s1 * math.sin(rho))
+        if slope > MAX_SEGMENT:
+            raise SettingsError(
+                f"s1 = {self.s1} m with fill_area {self.fill_area} m² asks for a {slope:.3g} m slope (2→3), "
+                f"longer than {MAX_SEGMENT} m, which no loader reaches: raise s1 or lower fill_area")
 
 
 class Trajectory:

@@ -42,6 +42,11 @@ TIP_OFFSETS = ("auto", "none", "estimate")
 TIP_OFFSET_GAIN = 0.1
 """[-] per step, the share of the newest measured tip-minus-Φk(q) miss the tip offset takes on:
 a 10-period (0.5 s) filter, so 2 mm of sensor noise moves it by about 0.5 mm (σ·√(g/(2 − g)))."""
+MAX_N_P = 100
+"""[steps] the longest prediction horizon (5 s at T = 0.05 s): each horizon is compiled, and
+already Np 80 tracks worse than Np 10–40 (docs/nmpc.md)."""
+MAX_GN_ITERATIONS = 20
+"""Gauss–Newton steps per period at most (each is unrolled into the compiled function)."""
 MAX_DELAY = 1.0
 """[s] the longest command delay the NMPC compensates (the plant's dead time has the same limit)."""
 DISTURBANCE_LIMIT = 0.5
@@ -191,6 +196,9 @@ class NMPCSettings:
     def __post_init__(self) -> None:
         if not (isinstance(self.n_p, int) and isinstance(self.n_c, int) and 1 <= self.n_c <= self.n_p):
             raise SettingsError(f"NMPC needs integers 1 <= n_c <= n_p, got n_p={self.n_p}, n_c={self.n_c}")
+        if self.n_p > MAX_N_P:
+            raise SettingsError(f"NMPC n_p must be at most {MAX_N_P} steps, got {self.n_p}: the problem is "
+                                "compiled per horizon (Np 80 × Nc 10 takes a minute) and a longer one tracks worse")
         for name in ("q1", "q2"):
             value = tuple(float(v) for v in getattr(self, name))
             if len(value) != 3 or not all(0 < v < float("inf") for v in value):
@@ -198,8 +206,10 @@ class NMPCSettings:
             object.__setattr__(self, name, value)
         if not 0 < self.q3 < float("inf"):
             raise SettingsError(f"NMPC q3 must be > 0 and finite, got {self.q3}")
-        if isinstance(self.gn_iterations, bool) or not (isinstance(self.gn_iterations, int) and self.gn_iterations >= 1):
-            raise SettingsError(f"NMPC gn_iterations must be an integer >= 1, got {self.gn_iterations}")
+        if isinstance(self.gn_iterations, bool) or not (isinstance(self.gn_iterations, int)
+                                                        and 1 <= self.gn_iterations <= MAX_GN_ITERATIONS):
+            raise SettingsError(f"NMPC gn_iterations must be an integer from 1 to {MAX_GN_ITERATIONS} (two converge, "
+                                f"six give the same runs; each is compiled in), got {self.gn_iterations}")
         for name, choices in CHOICES.items():
             if getattr(self, name) not in choices:
                 raise SettingsError(f"NMPC {name} {getattr(self, name)!r} unknown; choose one of {choices}")

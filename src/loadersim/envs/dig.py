@@ -55,7 +55,7 @@ class LoaderDigEnv(gymnasium.Env):
                  preview: int = 5):
         super().__init__()
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
-        if not (isinstance(preview, int) and 0 <= preview <= 100):
+        if isinstance(preview, bool) or not (isinstance(preview, int) and 0 <= preview <= 100):
             raise ValueError(f"preview must be an integer in [0, 100], got {preview!r}")
         self.preview = preview
         self.plant = build_plant(self.scenario)

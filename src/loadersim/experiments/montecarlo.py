@@ -378,10 +378,7 @@ def write_outputs(mc: MonteCarlo, results: dict[str, list[CellRecord]], out: Pat
 
 def write_figures(mc: MonteCarlo, results: dict[str, list[CellRecord]], folder: Path) -> list[Path]:
     """cdf.png (max e_d, one curve per controller) and box.png (max e_d and lateness)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from loadersim.figures import plt  # the project's matplotlib settings (files only, names as text)
 
     from loadersim.style import controller_rgb
 

@@ -81,6 +81,8 @@ class PlantSettings:
             raise SettingsError("[plant] measurement_noise needs 6 σ in [0, 1] (x_P, y_P [m], θ_P [rad], "
                                 f"s_v, l_l, l_t [m]), got {self.measurement_noise!r}")
         object.__setattr__(self, "measurement_noise", noise)
+        if isinstance(self.noise_seed, bool) or not (isinstance(self.noise_seed, int) and 0 <= self.noise_seed < 2 ** 63):
+            raise SettingsError(f"[plant] noise_seed must be an integer from 0 to 2**63 - 1, got {self.noise_seed!r}")
         if not (isinstance(self.latency_steps, int) and 0 <= self.latency_steps <= 100):
             raise SettingsError(f"[plant] latency_steps must be an integer in [0, 100], got {self.latency_steps!r}")
         for name in ("pump_flow_scale", "spool_time_scale", "bulk_modulus_scale"):

@@ -123,6 +123,17 @@ class Tool:
     edge_thickness: float
     edge_angle: float
 
+    def __post_init__(self) -> None:
+        from loadersim.exceptions import ModelError
+
+        for name in ("width", "blade_length", "side_length", "side_thickness", "edge_thickness"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ModelError(f"the bucket tool's {name} must be > 0 [m], got {getattr(self, name)!r}")
+        for name in ("rake", "edge_angle"):
+            if not (math.isfinite(getattr(self, name)) and 0 < getattr(self, name) < math.pi / 2):
+                raise ModelError(f"the bucket tool's {name} must be in (0, 90) deg, got "
+                                 f"{math.degrees(getattr(self, name))!r} deg (the resistance divides by its tangent)")
+
 
 TOOL_KEYS = ("width", "rake_deg", "blade_length", "side_plate_length", "side_plate_thickness",
              "edge_thickness", "edge_angle_deg")
