@@ -7,7 +7,8 @@ A run is one sample × one controller (NMPC, PID, SMC); the samples perturb nois
 payload and pins (and the hydraulics on the hydraulic plant). Each measurement starts from an
 empty folder, pool start-up included. The physical limit is workers ÷ bare MuJoCo's time for a
 run of the same simulated length (`common.bare_commands` / `bare_forces` per simulated second of
-a PID run on the base's plant); targets: at least 75 % of it on the kinematic plant, 50 % on the
+a PID run on the base's plant, measured with as many processes replaying at once as the study
+has workers, before and after it); targets: at least 75 % of it on the kinematic plant, 50 % on the
 hydraulic plant digging.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 import statistics
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from common import Row, bare_commands, bare_forces, parser, print_rows, recorded_forces
@@ -43,11 +45,20 @@ def _bare_per_simulated_second(base: str) -> float:
     return statistics.median(walls) / simulated
 
 
+def _bare(base: str, workers: int) -> float:
+    """`_bare_per_simulated_second` with `workers` processes replaying at once (the host's cores
+    need not scale perfectly), averaged over them [s/s]."""
+    if workers == 1:
+        return _bare_per_simulated_second(base)
+    with ProcessPoolExecutor(workers) as pool:
+        return statistics.mean(pool.map(_bare_per_simulated_second, [base] * workers))
+
+
 def rows(samples: int, worker_counts=(1, 2)) -> list[Row]:
     out = []
     for plant, (base, extra) in PLANTS.items():
         for workers in worker_counts:
-            before = _bare_per_simulated_second(base)
+            before = _bare(base, workers)
             with tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp) / "mc.toml"
                 path.write_text(f'name = "bench"\nbase = "{scenarios_dir() / base}"\ncontrollers = ["nmpc", "pid", "smc"]\n'
@@ -58,7 +69,7 @@ def rows(samples: int, worker_counts=(1, 2)) -> list[Row]:
                 start = time.perf_counter()
                 results = run_montecarlo(mc, Path(tmp) / "out", workers=workers)
                 wall = time.perf_counter() - start
-            bare = (before + _bare_per_simulated_second(base)) / 2  # measured around the study: the machine drifts
+            bare = (before + _bare(base, workers)) / 2  # measured around the study: the machine drifts
             records = [r for recs in results.values() for r in recs if r.ok]
             settle = load_scenario(str(scenarios_dir() / base)).simulation.settle_time
             # each run's simulated time: to position 5 plus the settle time, or its timeout

@@ -63,15 +63,18 @@ def test_the_compiled_answer_is_the_cost_the_bounds_and_the_numpy_prediction(var
     scenario, plant, nmpc, run, calls = _replayed(*VARIANTS[variant])
     shape, at, T = nmpc.problem.shape, nmpc.problem.slices, plant.control_period
     kin = nmpc.context.kinematics
-    z_lo, z_hi = (np.array(b).ravel() for b in nmpc.problem._ipopt_bounds(calls[0][1])[2:])
     for k, (z0, p) in list(enumerate(calls))[::5]:
         z = run.diagnostics["plan"][k]
         feasible, cost, predicted = nmpc._read(z, nmpc._answer(z, p))
         assert cost == pytest.approx(float(nmpc.problem.cost(z, p)), rel=1e-12)
         u = z[:shape.n_u].reshape(shape.n_c, 3)
         du = np.diff(np.vstack([p[at["u_prev"]], u]), axis=0) / np.asarray(shape.gaps)[:, None]
-        lo, hi = nmpc.problem.z_bounds(p[at["u_min"]], p[at["u_max"]], p[at["v_min"]][0], p[at["v_max"]][0])
+        bounds = nmpc.problem.ipopt_bounds(p)  # z's box as the problem states it
+        lo, hi = np.array(bounds["lbx"]).ravel(), np.array(bounds["ubx"]).ravel()
         worst = max((lo - z).max(), (z - hi).max(), (p[at["du_min"]] - du).max(), (du - p[at["du_max"]]).max())
+        a = p[at["pump"]]  # A/Q_P per side: A_l|u_l| + A_t|u_t| <= Q_P (zeros: no pump limit)
+        flow = (np.where(u[:, 1] >= 0, a[0], a[1]) * np.abs(u[:, 1]) + np.where(u[:, 2] >= 0, a[2], a[3]) * np.abs(u[:, 2]))
+        worst = max(worst, float(flow.max()) - 1.0)
         assert feasible == (worst <= 1e-5)
         tail = p[at["tail"]].reshape(-1, 3) + p[at["disturbance"]]
         lag = None if shape.lag is None else (p[at["rates"]], shape.lag)
@@ -79,7 +82,6 @@ def test_the_compiled_answer_is_the_cost_the_bounds_and_the_numpy_prediction(var
         if shape.tip_offset:
             reference = reference + p[at["tip_offset"]][:2]
         assert np.abs(predicted - reference).max() <= 1e-12
-    assert np.allclose(z_lo, lo) and np.allclose(z_hi, hi)
 
 
 @pytest.mark.parametrize("settings", [{}, {"n_p": 20, "n_c": 4, "move_span": 9}, {"tracking": "paper"}])

@@ -429,14 +429,6 @@ class NMPCProblem:
         parts += [np.zeros(3) if given[name] is None else given[name] for name in self.shape.optional_blocks]
         return np.concatenate([np.asarray(x, float).ravel() for x in parts])
 
-    def z_bounds(self, u_min, u_max, v_min: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper) bounds of z [m/s, m/s, m]: the `lbx`/`ubx` of the problem, in NumPy
-        (a CasADi call per step would cost more than the compiled solve)."""
-        s = self.shape
-        lo = np.concatenate([np.tile(np.clip(u_min, -BIG, BIG), s.n_c), np.full(s.n_v, v_min), [0.0]])
-        hi = np.concatenate([np.tile(np.clip(u_max, -BIG, BIG), s.n_c), np.full(s.n_v, min(v_max, BIG)), [BIG]])
-        return lo, hi
-
     def ipopt(self, tol: float = 1e-6) -> ca.Function:
         """The same problem for IPOPT with the exact Hessian, tuned for warm-started re-solves
         (primal warm start, adaptive μ from 1e-4; docs/platform.md); `tol` 1e-6 is the tuned
