@@ -170,3 +170,29 @@ def test_a_bucket_tool_that_cannot_dig_is_refused_naming_it(tmp_path, capsys, nu
                      "--out", str(tmp_path / "o"), "--set", f'simulation.model="{model}"', "--set", 'soil.model="balovnev"'])
     err = capsys.readouterr().err
     assert code == 2 and message in err, err
+
+
+def test_a_deep_chain_of_includes_is_read_and_a_cycle_is_named(tmp_path):
+    from loadersim.scenario import load_scenario
+
+    (tmp_path / "f0.toml").write_text(f'include = ["{scenarios_dir() / "group2.toml"}"]\n[trajectory]\ns1 = 1.0\n')
+    for i in range(1, 7):  # six fragments deep: was refused as "a cycle?"
+        (tmp_path / f"f{i}.toml").write_text(f'include = ["f{i - 1}.toml"]\nname = "deep{i}"\n')
+    scenario = load_scenario(tmp_path / "f6.toml")
+    assert scenario.name == "deep6" and scenario.trajectory.s1 == 1.0
+    (tmp_path / "a.toml").write_text('include = ["b.toml"]\n')
+    (tmp_path / "b.toml").write_text('include = ["a.toml"]\n')
+    with pytest.raises(ScenarioError, match=r"closes a cycle: .*a\.toml -> .*b\.toml -> .*a\.toml"):
+        load_scenario(tmp_path / "a.toml")
+
+
+def test_a_model_named_in_a_fragment_is_found_beside_the_fragment(tmp_path):
+    from loadersim.paths import default_model_path
+    from loadersim.scenario import load_scenario
+
+    machine = tmp_path / "machines"
+    machine.mkdir()
+    (machine / "mine.xml").write_bytes(default_model_path().read_bytes())
+    (machine / "machine.toml").write_text('[simulation]\nmodel = "mine.xml"\n')  # relative to this fragment
+    (tmp_path / "run.toml").write_text(f'include = ["{scenarios_dir() / "group2.toml"}", "machines/machine.toml"]\n')
+    assert load_scenario(tmp_path / "run.toml").simulation.model == (machine / "mine.xml").resolve()

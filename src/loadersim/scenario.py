@@ -232,16 +232,21 @@ def parse_value(text: str) -> Any:
         return text
 
 
-MAX_INCLUDE_DEPTH = 4
+MAX_INCLUDE_DEPTH = 64
+"""Includes nest at most this deep (a safety net: a cycle is found as a cycle, named)."""
+PATH_KEYS = (("simulation", "model"), ("simulation", "controller_model"))
+"""Settings that name files: in a fragment they are relative to the fragment, not the includer."""
 
 
-def with_includes(table: dict, path: Path, depth: int = 0) -> dict:
-    """The table with its `include`d fragments merged underneath it (its own values win)."""
+def with_includes(table: dict, path: Path, chain: tuple[Path, ...] = ()) -> dict:
+    """The table with its `include`d fragments merged underneath it (its own values win); a
+    fragment's relative file paths (`PATH_KEYS`) are taken relative to the fragment's folder."""
     include = table.pop("include", [])
     if not include:
         return table
-    if depth >= MAX_INCLUDE_DEPTH:
-        raise ScenarioError(f"{path}: includes nest deeper than {MAX_INCLUDE_DEPTH} (a cycle?)")
+    chain = (*chain, Path(path).resolve())
+    if len(chain) > MAX_INCLUDE_DEPTH:
+        raise ScenarioError(f"{path}: includes nest deeper than {MAX_INCLUDE_DEPTH}")
     names = [include] if isinstance(include, str) else include
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise ScenarioError(f"{path}: include must be a path or a list of paths, got {brief(include)}")
@@ -250,9 +255,21 @@ def with_includes(table: dict, path: Path, depth: int = 0) -> dict:
         fragment = Path(name) if Path(name).is_absolute() else Path(path).parent / name
         if not fragment.is_file():
             raise ScenarioError(f"{path}: include {name!r}: file not found: {fragment}")
-        _merge(merged, with_includes(read_toml(fragment), fragment, depth + 1))
+        if fragment.resolve() in chain:
+            cycle = " -> ".join(str(p) for p in (*chain[chain.index(fragment.resolve()):], fragment.resolve()))
+            raise ScenarioError(f"{path}: include {name!r} closes a cycle: {cycle}")
+        _merge(merged, _with_absolute_paths(with_includes(read_toml(fragment), fragment, chain), fragment.parent))
     _merge(merged, table)
     return merged
+
+
+def _with_absolute_paths(table: dict, folder: Path) -> dict:
+    """A fragment's file settings (`PATH_KEYS`) made absolute against its own folder."""
+    for section, key in PATH_KEYS:
+        value = table.get(section, {}).get(key) if isinstance(table.get(section), dict) else None
+        if isinstance(value, str) and not Path(value).is_absolute():
+            table[section][key] = str((folder / value).resolve())
+    return table
 
 
 def _merge(into: dict, table: Mapping) -> None:
