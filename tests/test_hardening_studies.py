@@ -17,7 +17,7 @@ from loadersim.paths import scenarios_dir
 from loadersim.experiments.montecarlo import draw, load_montecarlo
 from loadersim.experiments.sweep import CellRecord, ResultStore
 
-TUNE = TINY_TUNE.replace("trials = 5", "trials = 6").replace('"trajectory.s1" = [0.8, 1.2]', '"trajectory.s1" = [1.0]')
+TUNE = TINY_TUNE.replace("trials = 5", "trials = 6").replace('"trajectory.s1" = [0.8, 1.2]', '"trajectory.s1" = [1.2]')
 SWEEP = f'name = "s"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontroller = "pid"\n[grid]\n"trajectory.s1" = [1.0]\n'
 
 
@@ -196,3 +196,53 @@ def test_a_model_named_in_a_fragment_is_found_beside_the_fragment(tmp_path):
     (machine / "machine.toml").write_text('[simulation]\nmodel = "mine.xml"\n')  # relative to this fragment
     (tmp_path / "run.toml").write_text(f'include = ["{scenarios_dir() / "group2.toml"}", "machines/machine.toml"]\n')
     assert load_scenario(tmp_path / "run.toml").simulation.model == (machine / "mine.xml").resolve()
+
+
+TUNE_PROBES = {  # (how the tiny study's file is changed, what the refusal says); each was a traceback or an exit 0
+    "parameters = 5": (lambda t: t.replace("[parameters.pid]\nkp = { low = 0.3, high = 30.0, log = true }\n", "")
+                       .replace("seed = 3\n", "seed = 3\nparameters = 5\n"), "parameters must be a table"),
+    "objective a list": (lambda t: t.replace("seed = 3\n", 'seed = 3\nobjective = ["x"]\n'), "objective ['x'] unknown"),
+    "seed -1": (lambda t: t.replace("seed = 3", "seed = -1"), "seed must be an integer from 0 to 2**32 - 1"),
+    "seed 2**40": (lambda t: t.replace("seed = 3", "seed = 1099511627776"), "seed must be an integer from 0"),
+    "base = 5": (lambda t: t.replace(t[t.index("base = "):t.index("\n", t.index("base = "))], "base = 5"),
+                 "base must be a scenario file or a bundled name"),
+    "q1[5]": (lambda t: t.replace('controllers = ["pid"]', 'controllers = ["nmpc"]').replace(
+        "[parameters.pid]\nkp = { low = 0.3, high = 30.0, log = true }", '[parameters.nmpc]\n"q1[5]" = { low = 1.0, high = 2.0 }'),
+              "q1 has 3 elements"),
+    "name = 5": (lambda t: t.replace('name = "tiny"', "name = 5"), "name must be a non-empty string"),
+    'log = "false"': (lambda t: t.replace("log = true", 'log = "false"'), "log must be true or false"),
+    "duplicate controllers": (lambda t: t.replace('controllers = ["pid"]', 'controllers = ["pid", "pid"]'),
+                              "lists a name twice"),
+    "bounds the controller refuses": (lambda t: t.replace("kp = { low = 0.3, high = 30.0, log = true }",
+                                                          "ti = { low = -5.0, high = -1.0 }"), "is refused by pid"),
+    "held-out = training": (lambda t: t.replace('[test]\n"trajectory.s1" = [1.0]', '[test]\n"trajectory.s1" = [0.8, 1.2]'),
+                            "[test] holds the [train] cells"),
+    "training varies the tuned gain": (lambda t: t.replace('[train]\n', '[train]\n"controllers.pid.kp" = [1.0, 2.0]\n'),
+                                       "which the study tunes"),
+}
+
+
+@pytest.mark.parametrize("probe", TUNE_PROBES)
+def test_a_tune_file_that_crashed_or_meant_nothing_is_refused(tmp_path, capsys, probe):
+    change, message = TUNE_PROBES[probe]
+    path = tmp_path / "t.toml"
+    path.write_text(change(TINY_TUNE))
+    assert path.read_text() != TINY_TUNE
+    code = cli.main(["tune", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
+    assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize("options, message", [(["--trials", "-1"], "--trials must be an integer from 1"),
+                                              (["--trials", "0"], "--trials must be an integer from 1"),
+                                              (["--trials", "20000"], "--trials must be an integer from 1 to 10000"),
+                                              (["--parallel-trials", "0"], "--parallel-trials must be"),
+                                              (["--workers", "0"], "--workers must be >= 1")])
+def test_tune_options_that_crashed_or_meant_nothing_are_refused(tmp_path, capsys, options, message):
+    path = tmp_path / "t.toml"
+    path.write_text(TINY_TUNE)
+    code = cli.main(["tune", str(path), "--out", str(tmp_path / "out"), *options])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err, err
+    assert not (tmp_path / "out").exists()

@@ -59,6 +59,7 @@ from loadersim.experiments.sweep import (
     load_base,
     read_study,
     run_jobs,
+    study_text,
 )
 
 MC_KEYS = ("name", "description", "base", "controllers", "samples", "seed", "perturbations")
@@ -150,10 +151,10 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
             raise ScenarioError(f"{where}: [low, high] must lie within the setting's range "
                                 f"{'(' if name in OPEN_ENDED else '['}{lo}, {hi}{')' if name in OPEN_ENDED else ']'}, "
                                 f"got {spec}")
-    return MonteCarlo(name=table.get("name", path.stem), base=base.path, base_table=base.table,
+    return MonteCarlo(name=study_text(table, "name", path, path.stem), base=base.path, base_table=base.table,
                       nominal=scenario_from_table(base.table, base.path), controllers=tuple(names),
                       samples=samples, seed=seed, perturbations=dict(perturbations),
-                      description=table.get("description", ""))
+                      description=study_text(table, "description", path, ""))
 
 
 def draw(mc: MonteCarlo, index: int) -> dict[str, Any]:

@@ -172,9 +172,19 @@ def read_study(path: str | Path, keys: tuple[str, ...], kind: str) -> tuple[Path
     return path, table
 
 
+def study_text(table: dict, key: str, study: Path, default: str) -> str:
+    """A study file's `name` (a non-empty string) or `description` (a string), checked."""
+    value = table.get(key, default)
+    if not isinstance(value, str) or (key == "name" and not value.strip()):
+        raise ScenarioError(f"{study}: {key} must be a {'non-empty ' if key == 'name' else ''}string, got {brief(value)}")
+    return value
+
+
 def load_base(study: Path, name: str) -> Base:
     """A study's base scenario: a file beside the study (or absolute), else a bundled name; its
     includes merged and the whole of it validated once, here (a typo would fail every cell)."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"{study}: base must be a scenario file or a bundled name, got {brief(name)}")
     beside = Path(name) if Path(name).is_absolute() else study.parent / name
     path = resolve_scenario_path(beside if beside.is_file() else name)
     table = with_includes(read_toml(path), path)
@@ -232,8 +242,8 @@ def load_sweep(path: str | Path) -> Sweep:
     except ControllerNotFound as exc:
         raise ScenarioError(f"{path}: controller: {exc}") from exc
     axes = build_axes(table["grid"], controller, bases, f"{path}: [grid]")
-    return Sweep(name=table.get("name", path.stem), bases=bases, controller=controller,
-                 axes=axes, description=table.get("description", ""), skip_invalid=skip_invalid)
+    return Sweep(name=study_text(table, "name", path, path.stem), bases=bases, controller=controller,
+                 axes=axes, description=study_text(table, "description", path, ""), skip_invalid=skip_invalid)
 
 
 def _model_digest(table: dict, base_path: Path) -> str:

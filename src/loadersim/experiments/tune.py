@@ -40,16 +40,18 @@ from pathlib import Path
 from typing import Any, Callable
 
 from loadersim import controllers as registry
-from loadersim.exceptions import OutputError, ScenarioError, brief, is_number
+from loadersim.exceptions import LoaderSimError, OutputError, ScenarioError, brief, is_number
 from loadersim.files import write_atomic
 from loadersim.outputs import claim_folder, write_manifest
 from loadersim.scenario import set_dotted
-from loadersim.experiments.sweep import Base, CellRecord, Sweep, build_axes, load_base, read_study, run_sweep
-from loadersim.experiments.sweep import cells as sweep_cells
+from loadersim.experiments.sweep import (Base, CellRecord, Sweep, build_axes, cells, check_executor, load_base,
+                                         read_study, run_sweep, study_text)
 
 TUNE_KEYS = ("name", "description", "base", "controllers", "trials", "sampler", "seed", "objective",
              "incomplete_penalty", "lateness_weight", "parameters", "train", "test")
 SAMPLERS = ("tpe", "cmaes")
+MAX_TRIALS = 10_000
+"""Trials per controller at most (the file's budget and --trials alike)."""
 OBJECTIVES = {
     "mean_max_e_d": ("max_e_d", "mean"), "worst_max_e_d": ("max_e_d", "max"),
     "mean_rms_e_d": ("rms_e_d", "mean"), "mean_max_e_t": ("max_e_t", "mean"),
@@ -107,10 +109,22 @@ def _parameter(controller: str, label: str, spec: Any, where: str) -> Parameter:
                             f"element as {name}[0]")
     if not isinstance(spec, dict) or not {"low", "high"} <= set(spec) <= {"low", "high", "log"}:
         raise ScenarioError(f"{where}: {label!r} needs {{ low = …, high = …, log = true|false }}, got {brief(spec)}")
-    low, high, log = spec["low"], spec["high"], bool(spec.get("log", False))
+    low, high, log = spec["low"], spec["high"], spec.get("log", False)
+    if not isinstance(log, bool):
+        raise ScenarioError(f"{where}: {label!r}: log must be true or false, got {brief(log)}")
     if not all(map(is_number, (low, high))) \
             or not low < high or (log and low <= 0):
         raise ScenarioError(f"{where}: {label!r} needs finite low < high (low > 0 on a log scale), got {brief(spec)}")
+    default = getattr(registry.default_settings(controller), name)
+    if index is not None and not index < len(default):
+        raise ScenarioError(f"{where}: {label!r}: {name} has {len(default)} elements ({name}[0] … {name}[{len(default) - 1}])")
+    for end in (low, high):  # a range whose ends the controller refuses would fail every trial
+        try:
+            value = float(end) if index is None else [*default[:index], float(end), *default[index + 1:]]
+            registry.controller_class(controller).Settings(**{name: int(round(value)) if isinstance(default, int)
+                                                              and index is None else value})
+        except (LoaderSimError, TypeError, ValueError) as exc:
+            raise ScenarioError(f"{where}: {label!r} = {end} is refused by {controller}: {exc}") from exc
     return Parameter(name, float(low), float(high), log, index)
 
 
@@ -123,9 +137,13 @@ def load_tuning(path: str | Path) -> Tuning:
     names = table["controllers"]
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise ScenarioError(f"{path}: controllers must be a non-empty list of names")
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"{path}: controllers lists a name twice: {names}")
     for n in names:
         registry.controller_class(n)  # names the available ones if unknown
     params_table = table["parameters"]
+    if not isinstance(params_table, dict):
+        raise ScenarioError(f"{path}: parameters must be a table of [parameters.<controller>], got {brief(params_table)}")
     params = {}
     for n in names:
         spec = params_table.get(n)
@@ -136,14 +154,15 @@ def load_tuning(path: str | Path) -> Tuning:
     if extra:
         raise ScenarioError(f"{path}: [parameters] for {extra}, which are not in controllers {names}")
     trials, seed = table.get("trials", 30), table.get("seed", 0)
-    if not isinstance(trials, int) or isinstance(trials, bool) or not 1 <= trials <= 10_000:
-        raise ScenarioError(f"{path}: trials must be an integer in [1, 10000], got {brief(trials)}")
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise ScenarioError(f"{path}: seed must be an integer, got {brief(seed)}")
+    if not isinstance(trials, int) or isinstance(trials, bool) or not 1 <= trials <= MAX_TRIALS:
+        raise ScenarioError(f"{path}: trials must be an integer in [1, {MAX_TRIALS}], got {brief(trials)}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2 ** 32:
+        raise ScenarioError(f"{path}: seed must be an integer from 0 to 2**32 - 1 (the samplers' range), "
+                            f"got {brief(seed)}")
     sampler, objective = table.get("sampler", "tpe"), table.get("objective", "mean_max_e_d")
-    if sampler not in SAMPLERS:
+    if not isinstance(sampler, str) or sampler not in SAMPLERS:
         raise ScenarioError(f"{path}: sampler {sampler!r} unknown; choose one of {SAMPLERS}")
-    if objective not in OBJECTIVES:
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
         raise ScenarioError(f"{path}: objective {objective!r} unknown; choose one of {list(OBJECTIVES)}")
     penalty = table.get("incomplete_penalty", 1.0)
     if not (is_number(penalty) and penalty > 0):
@@ -155,10 +174,19 @@ def load_tuning(path: str | Path) -> Tuning:
     grids = {part: Sweep(name=part, bases=(base,), controller=names[0],
                          axes=build_axes(table[part], names[0], (base,), f"{path}: [{part}]"))
              for part in ("train", "test")}  # checked as a sweep's [grid] is
-    return Tuning(name=table.get("name", path.stem), base=base.path, controllers=tuple(names), parameters=params,
-                  trials=trials, sampler=sampler, seed=seed, objective=objective, incomplete_penalty=float(penalty),
-                  train=grids["train"], test=grids["test"], description=table.get("description", ""),
-                  lateness_weight=float(lateness_weight))
+    if {c.key for c in cells(grids["train"])} == {c.key for c in cells(grids["test"])}:
+        raise ScenarioError(f"{path}: [test] holds the [train] cells: held-out cells must differ, or the "
+                            "evaluation measures the fit, not how the settings carry over")
+    for part, grid in grids.items():
+        for axis in grid.axes:
+            for n in names:
+                tuned = {p.name for p in params[n]}
+                if axis.key.startswith(f"controllers.{n}.") and axis.key.split(".")[2].split("[")[0] in tuned:
+                    raise ScenarioError(f"{path}: [{part}] varies {axis.key}, which the study tunes")
+    return Tuning(name=study_text(table, "name", path, path.stem), base=base.path, controllers=tuple(names),
+                  parameters=params, trials=trials, sampler=sampler, seed=seed, objective=objective,
+                  incomplete_penalty=float(penalty), train=grids["train"], test=grids["test"],
+                  description=study_text(table, "description", path, ""), lateness_weight=float(lateness_weight))
 
 
 def settings_values(tuning: Tuning, controller: str, values: dict[str, float]) -> dict[str, Any]:
@@ -254,6 +282,11 @@ def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, 
     except ImportError as exc:
         raise ScenarioError("loadersim tune needs Optuna: pip install 'loadersim[tune]'") from exc
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    if trials is not None and (isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= MAX_TRIALS):
+        raise ScenarioError(f"--trials must be an integer from 1 to {MAX_TRIALS}, got {trials!r}")
+    if isinstance(parallel_trials, bool) or not isinstance(parallel_trials, int) or not 1 <= parallel_trials <= MAX_TRIALS:
+        raise ScenarioError(f"--parallel-trials must be an integer from 1 to {MAX_TRIALS}, got {parallel_trials!r}")
+    check_executor(run.get("executor", "local"), run.get("workers"))  # before anything is written
     out = claim_folder(out, "tune")
     say = progress or (lambda message: None)
     budget = trials or tuning.trials
@@ -291,7 +324,7 @@ def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, 
             records = run_sweep(grid, out / "cells" / controller, **run)
             # a trial's records are its cells' (by the cell, in this grid): a stored record keeps
             # the label of the batch that first ran it, which need not be this one's
-            labels = [c.values.get("scenario") for c in sweep_cells(grid)]
+            labels = [c.values.get("scenario") for c in cells(grid)]
             for i, (trial, v) in enumerate(zip(batch, values)):
                 mine = [r for r, label in zip(records, labels) if len(batch) == 1 or label == f"trial-{i}"]
                 value = score(mine, tuning)
