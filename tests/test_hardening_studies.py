@@ -21,9 +21,9 @@ TUNE = TINY_TUNE.replace("trials = 5", "trials = 6").replace('"trajectory.s1" = 
 SWEEP = f'name = "s"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontroller = "pid"\n[grid]\n"trajectory.s1" = [1.0]\n'
 
 
-def _mc(tmp_path, perturbations: str):
+def _mc(tmp_path, perturbations: str, base: str = "group2.toml"):
     path = tmp_path / "mc.toml"
-    path.write_text(f'name = "mc"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontrollers = ["pid"]\n'
+    path.write_text(f'name = "mc"\nbase = "{scenarios_dir() / base}"\ncontrollers = ["pid"]\n'
                     f"samples = 8\nseed = 1\n[perturbations]\n{perturbations}")
     return path
 
@@ -90,7 +90,8 @@ def test_a_study_refuses_a_folder_another_command_made(tmp_path, capsys, command
 
 
 def test_a_normal_perturbation_stays_in_its_settings_range(tmp_path):
-    mc = load_montecarlo(_mc(tmp_path, "payload = 500.0\nlatency_steps = 1.0\npump_flow_scale = 5.0\n"))
+    mc = load_montecarlo(_mc(tmp_path, "payload = 500.0\nlatency_steps = 1.0\npump_flow_scale = 5.0\n",
+                             "group2_hydraulic.toml"))
     draws = [draw(mc, i) for i in range(200)]  # was: negative payloads and latencies (failed samples)
     assert min(d["payload"] for d in draws) >= 0.0 and max(d["payload"] for d in draws) > 500.0
     assert min(d["latency_steps"] for d in draws) >= 0 and all(isinstance(d["latency_steps"], int) for d in draws)
@@ -246,3 +247,25 @@ def test_tune_options_that_crashed_or_meant_nothing_are_refused(tmp_path, capsys
     err = capsys.readouterr().err
     assert code == 2 and message in err, err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("perturbations, message", [
+    ("soil_density = [1500.0, 1900.0]", "['soil_density'] change nothing on this base"),
+    ("pump_flow_scale = [0.9, 1.1]", "['pump_flow_scale'] change nothing on this base"),
+    ("latency_steps = [0.5, 1.5]", "give integer bounds"),
+    ("measurement_noise = [-0.1, 0.0, 0.0, 0.0, 0.0, 0.0]", "give 6 σ in [0, 1]"),  # was: pandas' "number of labels"
+])
+def test_a_perturbation_that_means_nothing_is_refused(tmp_path, perturbations, message):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        load_montecarlo(_mc(tmp_path, perturbations + "\n"))
+
+
+def test_a_study_where_no_sample_completes_still_writes_its_summary_and_figures(tmp_path, capsys):
+    (tmp_path / "short.toml").write_text(f'include = ["{scenarios_dir() / "group2.toml"}"]\nname = "short"\n'
+                                         "[simulation]\ntimeout = 2.0\n")
+    path = tmp_path / "mc.toml"
+    path.write_text(f'name = "mc"\nbase = "{tmp_path / "short.toml"}"\ncontrollers = ["pid"]\nsamples = 2\n'
+                    "seed = 1\n[perturbations]\npayload = [0.0, 100.0]\n")
+    code = cli.main(["montecarlo", str(path), "--out", str(tmp_path / "out"), "--workers", "1"])
+    assert code == 0, capsys.readouterr().err  # was: a traceback writing the summary
+    assert {"summary.md", "cdf.png", "box.png"} <= {p.name for p in (tmp_path / "out").iterdir()}

@@ -121,6 +121,8 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
     names = table.get("controllers", ["nmpc", "pid", "smc"])
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise ScenarioError(f"{path}: controllers must be a non-empty list of names")
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"{path}: controllers lists a name twice: {names}")
     for n in names:
         registry.controller_class(n)
     samples, seed = table.get("samples", 20), table.get("seed", 0)
@@ -129,6 +131,8 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ScenarioError(f"{path}: seed must be an integer >= 0, got {brief(seed)}")
     perturbations = table.get("perturbations", {})
+    if not isinstance(perturbations, dict):
+        raise ScenarioError(f"{path}: perturbations must be a table ([perturbations]), got {brief(perturbations)}")
     allowed = [*PERTURBATIONS, "measurement_noise", "pin_mm"]
     bad = sorted(set(perturbations) - set(allowed))
     if bad:
@@ -136,8 +140,9 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
     for name, spec in perturbations.items():
         where = f"{path}: [perturbations] {name}"
         if name == "measurement_noise":
-            if not (isinstance(spec, list) and len(spec) == 6):
-                raise ScenarioError(f"{where}: give 6 σ (x_P, y_P [m], θ_P [rad], s_v, l_l, l_t [m])")
+            if not (isinstance(spec, list) and len(spec) == 6 and all(is_number(v) and 0 <= v <= 1 for v in spec)):
+                raise ScenarioError(f"{where}: give 6 σ in [0, 1] (x_P, y_P [m], θ_P [rad], s_v, l_l, l_t [m]), "
+                                    f"got {brief(spec)}")
         elif name == "pin_mm":
             if not (is_number(spec) and 0 <= spec <= 50):
                 raise ScenarioError(f"{where}: give σ in [0, 50] mm, got {brief(spec)}")
@@ -146,15 +151,32 @@ def load_montecarlo(path: str | Path) -> MonteCarlo:
             raise ScenarioError(f"{where}: give a σ (number) or [low, high], got {brief(spec)}")
         elif is_number(spec) and spec < 0:
             raise ScenarioError(f"{where}: σ must be >= 0, got {spec}")
+        elif isinstance(spec, list) and PERTURBATIONS[name][1] and not all(float(v).is_integer() for v in spec):
+            raise ScenarioError(f"{where}: counts whole periods: give integer bounds, got {spec}")
         elif isinstance(spec, list) and not all(_inside(name, v) for v in spec):
             lo, hi = DOMAINS[name]
             raise ScenarioError(f"{where}: [low, high] must lie within the setting's range "
                                 f"{'(' if name in OPEN_ENDED else '['}{lo}, {hi}{')' if name in OPEN_ENDED else ']'}, "
                                 f"got {spec}")
+    nominal = scenario_from_table(base.table, base.path)
+    _felt(perturbations, nominal, path)
     return MonteCarlo(name=study_text(table, "name", path, path.stem), base=base.path, base_table=base.table,
-                      nominal=scenario_from_table(base.table, base.path), controllers=tuple(names),
+                      nominal=nominal, controllers=tuple(names),
                       samples=samples, seed=seed, perturbations=dict(perturbations),
                       description=study_text(table, "description", path, ""))
+
+
+def _felt(perturbations: dict, nominal, path: Path) -> None:
+    """Refuses perturbations the base cannot feel: a soil's on a base without a soil model, the
+    hydraulics' on the kinematic plant (their samples would all be the nominal world)."""
+    unfelt = []
+    if nominal.soil.model == "none":
+        unfelt += [n for n in perturbations if n.startswith("soil_")]
+    if nominal.plant.drives == "kinematic":
+        unfelt += [n for n in perturbations if n in ("pump_flow_scale", "spool_time_scale", "bulk_modulus_scale")]
+    if unfelt:
+        raise ScenarioError(f"{path}: [perturbations] {unfelt} change nothing on this base (the soil's need a "
+                            "[soil] model, the hydraulics' [plant] drives = \"lag\" or \"hydraulic\")")
 
 
 def draw(mc: MonteCarlo, index: int) -> dict[str, Any]:
@@ -393,15 +415,22 @@ def write_figures(mc: MonteCarlo, results: dict[str, list[CellRecord]], folder: 
     ax.set(xlabel="max displacement error e_d [mm]", ylabel="share of samples [-]",
            title=f"{mc.name}: distribution of max e_d over {mc.samples} perturbed worlds")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    if ax.get_lines():
+        ax.legend(loc="lower right")
+    else:
+        ax.text(0.5, 0.5, "no sample completed", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
     cdf = Path(folder) / "cdf.png"
     fig.savefig(cdf)
     plt.close(fig)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.5), dpi=100)
     names = [c for c in data if data[c]]
-    a1.boxplot([[r.metrics.max_e_d * 1e3 for r in data[c]] for c in names], tick_labels=names)
-    a2.boxplot([[r.metrics.lateness for r in data[c]] for c in names], tick_labels=names)
+    if names:
+        a1.boxplot([[r.metrics.max_e_d * 1e3 for r in data[c]] for c in names], tick_labels=names)
+        a2.boxplot([[r.metrics.lateness for r in data[c]] for c in names], tick_labels=names)
+    else:  # every sample incomplete or failed: say so instead of drawing nothing (was a traceback)
+        for a in (a1, a2):
+            a.text(0.5, 0.5, "no sample completed", ha="center", va="center", transform=a.transAxes)
     a1.set(ylabel="max e_d [mm]", title="max displacement error")
     a2.set(ylabel="lateness at position 5 [s]", title="lateness")
     for a in (a1, a2):
