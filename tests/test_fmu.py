@@ -123,3 +123,15 @@ def test_every_variable_has_its_unit_and_description(tmp_path):
     description = fmpy.read_model_description(str(export_fmu("group2", tmp_path / "loader.fmu")))
     for variable in description.modelVariables:
         assert variable.unit == UNITS[variable.name] and f"[{UNITS[variable.name]}]" in variable.description
+
+
+@pytest.mark.parametrize("out, message", [("dir.fmu", "is a folder"), ("afile/loader.fmu", "cannot write --out"),
+                                          ("loader.zip", "must name a .fmu file")])
+def test_an_fmu_is_written_only_where_it_can_be(tmp_path, out, message):
+    from loadersim.exceptions import OutputError
+
+    (tmp_path / "dir.fmu").mkdir()
+    (tmp_path / "afile").write_text("a file where a folder should be")
+    with pytest.raises(OutputError, match=message):
+        export_fmu("group2", tmp_path / out)
+    assert (tmp_path / "dir.fmu").is_dir() and not list((tmp_path / "dir.fmu").iterdir())

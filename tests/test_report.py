@@ -107,3 +107,42 @@ def test_a_report_is_written_again_in_place(tmp_path):
     folder = _folder(tmp_path)
     first = write_report(folder).read_text()
     assert write_report(folder, folder / "report.html").read_text() == first
+
+
+def _saved_run(tmp_path) -> Path:
+    """A run folder as `loadersim run` writes it (one controller, no figures needed)."""
+    from loadersim.results import write_run
+    from loadersim.scenario import load_scenario
+    from loadersim.simulation import run_controller
+
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "manifest.json").write_text('{"kind": "run", "name": "g2"}')
+    write_run(run_controller(load_scenario("group2"), "pid"), folder)
+    return folder
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda f: (f / "manifest.json").write_text("[1, 2]"), "not what loadersim writes"),
+    (lambda f: (f / "manifest.json").write_text('{"kind": "run", "name": 5, "description": 7, "scenario": 3}'), None),
+    (lambda f: _edit_json(f / "pid" / "metrics.json", lambda d: d.pop("controller")), "not a readable loadersim run"),
+    (lambda f: _edit_json(f / "pid" / "metrics.json", lambda d: d["metrics"].update(completion="all")),
+     "metric completion is not a number"),
+    (lambda f: (f / "summary.md").write_bytes(b"# r\xe9sum\xe9 in Latin-1\n"), "is not UTF-8 text"),
+])
+def test_a_damaged_folder_gives_a_clear_error_or_a_report(tmp_path, damage, message):
+    folder = _saved_run(tmp_path)
+    damage(folder)
+    if message is None:  # odd but harmless values: shown as text
+        assert "loadersim run: 5" in write_report(folder).read_text()
+        return
+    with pytest.raises(OutputError, match=message):
+        write_report(folder)
+
+
+def _edit_json(path: Path, change) -> None:
+    import json
+
+    data = json.loads(path.read_text())
+    change(data)
+    path.write_text(json.dumps(data))

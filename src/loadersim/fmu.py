@@ -20,6 +20,7 @@ with the versions this one pins). The plant's state after each step is what the 
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -165,7 +166,14 @@ def export_fmu(scenario: str | Path = "group2", out: str | Path = "loader.fmu") 
     out = Path(out)
     if out.suffix != ".fmu":
         raise OutputError(f"--out must name a .fmu file, got {out}")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.is_dir():
+        raise OutputError(f"--out {out} is a folder; name the FMU file, e.g. {out / 'loader.fmu'}")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(out.parent, os.W_OK):
+            raise PermissionError(f"{out.parent} is not writable")
+    except OSError as exc:  # a file where a folder should be, no permission
+        raise OutputError(f"cannot write --out {out}: {exc}") from exc
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         files = [work / "scenario.toml"]

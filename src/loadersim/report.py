@@ -139,11 +139,12 @@ def _run_section(folder: Path, manifest: dict) -> str:
     from loadersim.results import load_run
 
     runs = load_run(folder)
-    paper = (manifest.get("scenario") or {}).get("paper") or {}
+    scenario = manifest.get("scenario") if isinstance(manifest.get("scenario"), dict) else {}
+    paper = scenario.get("paper") if isinstance(scenario.get("paper"), dict) else {}
     names = list(runs)
     rows = []
     for label, fn in RUN_ROWS:
-        cells = [fn(runs[n].metrics, paper.get(n, {})) for n in names]
+        cells = [fn(runs[n].metrics, paper[n] if isinstance(paper.get(n), dict) else {}) for n in names]
         if any(c != "-" for c in cells):  # rows the run has (no pressures on the kinematic plant)
             rows.append([label, *cells])
     done = [n for n in names if runs[n].metrics.completed]
@@ -164,20 +165,27 @@ def render(folder: str | Path) -> str:
         manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise OutputError(f"{folder} is not a loadersim output folder (no readable {MANIFEST}): {exc}") from exc
-    kind = manifest.get("kind", "?")
-    name = manifest.get("name") or (manifest.get("scenario") or {}).get("name") or folder.name
+    if not isinstance(manifest, dict):
+        raise OutputError(f"{folder / MANIFEST} is not what loadersim writes (a JSON object), got {type(manifest).__name__}")
+    scenario = manifest.get("scenario") if isinstance(manifest.get("scenario"), dict) else {}
+    kind = str(manifest.get("kind", "?"))
+    name = manifest.get("name") or scenario.get("name") or folder.name
     parts = [f"<h1>loadersim {html.escape(kind)}: {html.escape(str(name))}</h1>"]
-    description = manifest.get("description") or (manifest.get("scenario") or {}).get("description")
+    description = manifest.get("description") or scenario.get("description")
     if description:
-        parts.append(f"<p>{html.escape(description)}</p>")
-    if kind == "run":
-        parts.append(_run_section(folder, manifest))
-    for text_file in ("report.md", "summary.md"):
-        if (folder / text_file).is_file():
-            parts.append(_markdown_tables((folder / text_file).read_text(encoding="utf-8")))
-    for table_file in ("cells.csv", "samples.csv"):
-        if (folder / table_file).is_file():
-            parts.append(_csv_table(folder / table_file))
+        parts.append(f"<p>{html.escape(str(description))}</p>")
+    try:
+        if kind == "run":
+            parts.append(_run_section(folder, manifest))
+        for text_file in ("report.md", "summary.md"):
+            if (folder / text_file).is_file():
+                parts.append(_markdown_tables((folder / text_file).read_text(encoding="utf-8")))
+        for table_file in ("cells.csv", "samples.csv"):
+            if (folder / table_file).is_file():
+                parts.append(_csv_table(folder / table_file))
+    except UnicodeDecodeError as exc:  # loadersim writes UTF-8: a file edited into another encoding
+        raise OutputError(f"a file in {folder} is not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                          "loadersim writes UTF-8") from exc
     parts.append(_figures(folder))
     parts.append("<h2>What made it</h2><details><summary>manifest.json</summary><pre>"
                  + html.escape(json.dumps(manifest, indent=2)) + "</pre></details>")

@@ -101,6 +101,10 @@ class SavedRun:
         return as_frame(self.series)
 
 
+NUMERIC_METRICS = ("max_e_d", "rms_e_d", "max_e_theta_deg", "rms_e_theta_deg", "completion", "max_e_t")
+"""Metrics a saved run must hold as numbers (an edited file that breaks one is refused on reading)."""
+
+
 def load_run(folder: str | Path) -> dict[str, SavedRun]:
     """Every controller's run in a run folder written by `loadersim run`: {controller: SavedRun}.
 
@@ -113,15 +117,21 @@ def load_run(folder: str | Path) -> dict[str, SavedRun]:
         try:
             payload = json.loads(metrics_path.read_text(encoding="utf-8"))
             metrics = RunMetrics.from_dict(payload["metrics"])
+            for name in NUMERIC_METRICS:  # what the tables and reports format as numbers
+                value = getattr(metrics, name)
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f"metric {name} is not a number: {value!r}")
+            if not isinstance(payload["controller"], str):
+                raise ValueError(f"controller is not a name: {payload['controller']!r}")
             with open(metrics_path.parent / "timeseries.csv", newline="", encoding="utf-8") as fh:
                 rows = list(csv.reader(fh))
             header, body = rows[0], np.array(rows[1:], dtype=float)
-        except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+            out[payload["controller"]] = SavedRun(
+                scenario=payload["scenario"], controller=payload["controller"], status=payload.get("status", ""),
+                metrics=metrics, series={h: body[:, i] for i, h in enumerate(header)},
+                positions=np.array(payload["positions"]), position_times=np.array(payload["position_times"]))
+        except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError) as exc:
             raise OutputError(f"{metrics_path.parent} is not a readable loadersim run: {exc}") from exc
-        out[payload["controller"]] = SavedRun(
-            scenario=payload["scenario"], controller=payload["controller"], status=payload.get("status", ""),
-            metrics=metrics, series={h: body[:, i] for i, h in enumerate(header)},
-            positions=np.array(payload["positions"]), position_times=np.array(payload["position_times"]))
     if not out:
         raise OutputError(f"{folder} holds no run (no <controller>/metrics.json)")
     return out
