@@ -269,3 +269,16 @@ def test_a_study_where_no_sample_completes_still_writes_its_summary_and_figures(
     code = cli.main(["montecarlo", str(path), "--out", str(tmp_path / "out"), "--workers", "1"])
     assert code == 0, capsys.readouterr().err  # was: a traceback writing the summary
     assert {"summary.md", "cdf.png", "box.png"} <= {p.name for p in (tmp_path / "out").iterdir()}
+
+
+def test_a_diverged_step_is_one_error_with_mujocos_words_and_no_log_file(tmp_path, monkeypatch):
+    from loadersim.exceptions import SimulationError
+    from loadersim.plant import Plant
+
+    monkeypatch.chdir(tmp_path)
+    plant = Plant()
+    plant.reset()
+    with pytest.raises(SimulationError) as error:
+        plant.step([1e30, 0.0, 0.0])
+    assert "mjWARN_BADCTRL" in str(error.value) and "Nan, Inf or huge value in CTRL" in str(error.value)
+    assert "\n" not in str(error.value) and not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -36,6 +36,19 @@ _WARNINGS = [k for k in mujoco.mjtWarning.__members__.values() if k != mujoco.mj
 
 _EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 
+_MUJOCO_SAID: list[str] = []
+"""MuJoCo's last warning text. Its default handler prints it and appends it to MUJOCO_LOG.TXT in
+the working folder; the plant raises on every warning counter anyway, so the text goes into that
+one error instead (unless the user installed a handler of their own)."""
+
+
+def _keep_warning(message: str) -> None:
+    _MUJOCO_SAID[:] = [" ".join(str(message).split())]
+
+
+if mujoco.get_mju_user_warning() is None:
+    mujoco.set_mju_user_warning(_keep_warning)
+
 STOP_NAMES = ("lift_min", "lift_max", "tilt_min", "tilt_max", "bucket_dump", "bucket_rollback")
 """What `Measurement.stops` may hold."""
 
@@ -350,8 +363,9 @@ class Plant:
         for kind in _WARNINGS:
             w = self.data.warning[kind]
             if w.number > 0:
+                said = f" ({_MUJOCO_SAID[0]})" if _MUJOCO_SAID else ""
                 raise SimulationError(f"MuJoCo warning {kind.name} ({w.number}x, info {w.lastinfo}) "
-                                      f"by t = {self.data.time:.3f} s: the state is not trustworthy")
+                                      f"by t = {self.data.time:.3f} s{said}: the state is not trustworthy")
 
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (nbody, 3) [m] and quaternions (nbody, 4) (w, x, y, z) of all bodies."""
