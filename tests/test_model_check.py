@@ -39,3 +39,8 @@ def test_cli_model_check(tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode != 0
     assert "['P']" in bad.stderr
+
+
+def test_the_smallest_documented_grid_passes_the_reference_model():
+    _, report = check_model(default_model_path(), grid=2)  # was: "only 3 grid poses reachable"
+    assert report.ok, report.failures

@@ -166,8 +166,8 @@ def check_model(model_path: str | Path | None = None, grid: int = 5) -> tuple[Pl
     ):
         if not value <= limit:
             report.failures.append(f"{what}: {value * scale:.4g} {unit} exceeds {limit * scale:.4g} {unit}")
-    if report.poses_visited < 4:
-        report.failures.append(f"only {report.poses_visited} grid poses reachable")
+    if report.poses_visited < (grid * grid + 1) // 2:  # half the grid (the reference reaches 75-90 %)
+        report.failures.append(f"only {report.poses_visited} of {grid * grid} grid poses reachable")
     return plant, report
 
 
