@@ -316,6 +316,9 @@ def test_an_unreachable_dask_scheduler_fails_fast(tmp_path, capsys):
     code, _, err = _main(capsys, "sweep", path, "--out", tmp_path / "o2", "--executor", "dask",
                          "--scheduler", "not an address")
     assert code == 2 and "cannot reach the Dask scheduler" in err
+    assert not (tmp_path / "o").exists() and not (tmp_path / "o2").exists()  # refused before writing
+    code, _, err = _main(capsys, "sweep", path, "--out", tmp_path / "o3", "--dpi", "5")
+    assert code == 2 and "--dpi must be" in err and not (tmp_path / "o3").exists()
 
 
 def test_version_list_and_python_m(capsys):

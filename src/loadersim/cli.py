@@ -179,11 +179,12 @@ def _sweep(args: argparse.Namespace) -> int:
         raise ScenarioError("--scheduler needs --executor dask")
     say = _say(args)
     sweep = load_sweep(args.sweep)
+    options = _figure_options(args)  # a bad --dpi or --format fails before anything is written
     out = Path(args.out) if args.out else default_folder(sweep.name)
     say(f"results in {out}/ (re-run with --out {out} to resume)")
     records = run_sweep(sweep, out, workers=args.workers, executor=args.executor,
                         scheduler=args.scheduler, progress=say)
-    written = [write_cells_csv(sweep, records, out), *write_sweep_figures(sweep, records, out, _figure_options(args))]
+    written = [write_cells_csv(sweep, records, out), *write_sweep_figures(sweep, records, out, options)]
     print(summary(sweep, records))
     print(f"\nwritten to {out}/: " + ", ".join(p.name for p in written) + ", cells/, manifest.json")
     return 0 if all(r.ok for r in records) else 1

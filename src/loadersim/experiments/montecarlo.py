@@ -285,7 +285,7 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
                    executor: str = "local", scheduler: str | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, list[CellRecord]]:
     """Runs every sample × controller not already stored; returns the records per controller."""
-    check_executor(executor, workers)
+    check_executor(executor, workers, scheduler)  # before anything is written
     mc = mc.with_samples(samples)
     out = claim_folder(out, "montecarlo")
     say = progress or (lambda message: None)

@@ -494,19 +494,14 @@ DASK_CONNECT_TIMEOUT = 8.0  # [s]
 
 def _run_dask(jobs: list[Job], scheduler: str | None, workers: int, on_done: Callable[[CellRecord], None]) -> None:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+        from dask.distributed import LocalCluster, as_completed as dask_completed
     except ImportError as exc:
         raise ScenarioError("--executor dask needs the optional extra: pip install 'loadersim[dask]'") from exc
     if scheduler is None:  # a private cluster on this machine, every port on loopback
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None) as cluster:
             return _run_dask(jobs, cluster.scheduler_address, workers, on_done)
-    try:
-        client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT)
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
-        raise ScenarioError(f"cannot reach the Dask scheduler {scheduler!r} within "
-                            f"{DASK_CONNECT_TIMEOUT:.0f} s: {exc}") from exc
-    with client:
+    with _client(scheduler) as client:
         futures = {client.submit(run_cell, *job, pure=False): job for job in jobs}
         for fut in dask_completed(futures):
             try:
@@ -518,7 +513,7 @@ def _run_dask(jobs: list[Job], scheduler: str | None, workers: int, on_done: Cal
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str = "local",
               scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> list[CellRecord]:
     """Runs every cell not already in the store; returns all records in grid order."""
-    check_executor(executor, workers)  # before anything is written
+    check_executor(executor, workers, scheduler)  # before anything is written
     all_cells = cells(sweep)
     out = claim_folder(out, "sweep")
     store = ResultStore(out)
@@ -557,12 +552,28 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, executor: str
     return [records[c.key] for c in all_cells]
 
 
-def check_executor(executor: str, workers: int | None) -> None:
-    """Refuses an unknown executor or a worker count below 1 (ScenarioError)."""
+def check_executor(executor: str, workers: int | None, scheduler: str | None = None) -> None:
+    """Refuses an unknown executor, a worker count below 1 or a Dask scheduler that cannot be
+    reached (ScenarioError), before a study writes anything."""
     if executor not in ("local", "dask"):
         raise ScenarioError(f"executor {executor!r} unknown; choose 'local' or 'dask'")
     if workers is not None and workers < 1:
         raise ScenarioError(f"--workers must be >= 1, got {workers}")
+    if executor == "dask" and scheduler is not None:
+        _client(scheduler).close()
+
+
+def _client(scheduler: str):
+    """A Dask client of `scheduler`, or ScenarioError naming it."""
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:
+        raise ScenarioError("--executor dask needs the optional extra: pip install 'loadersim[dask]'") from exc
+    try:
+        return Client(scheduler, timeout=DASK_CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise ScenarioError(f"cannot reach the Dask scheduler {scheduler!r} within "
+                            f"{DASK_CONNECT_TIMEOUT:.0f} s: {exc}") from exc
 
 
 def run_cells(todo: list[Cell], sweep: Sweep, workers: int | None, executor: str, scheduler: str | None,

@@ -286,7 +286,7 @@ def tune(tuning: Tuning, out: Path, trials: int | None = None, start: dict[str, 
         raise ScenarioError(f"--trials must be an integer from 1 to {MAX_TRIALS}, got {trials!r}")
     if isinstance(parallel_trials, bool) or not isinstance(parallel_trials, int) or not 1 <= parallel_trials <= MAX_TRIALS:
         raise ScenarioError(f"--parallel-trials must be an integer from 1 to {MAX_TRIALS}, got {parallel_trials!r}")
-    check_executor(run.get("executor", "local"), run.get("workers"))  # before anything is written
+    check_executor(run.get("executor", "local"), run.get("workers"), run.get("scheduler"))  # before anything is written
     out = claim_folder(out, "tune")
     say = progress or (lambda message: None)
     budget = trials or tuning.trials
