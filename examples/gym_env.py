@@ -1,0 +1,26 @@
+"""The README's Gymnasium example: a random policy, then the bundled PID, driving LoaderDig-v0.
+
+    python examples/gym_env.py
+"""
+
+import gymnasium
+import loadersim.envs  # registers loadersim/LoaderDig-v0
+from loadersim.simulation import build_controller
+
+env = gymnasium.make("loadersim/LoaderDig-v0", scenario="group2")   # or "dig_gravel", a file, ...
+obs, info = env.reset(seed=0)
+done = False
+while not done:                                                    # a random policy
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    done = terminated or truncated
+
+u = env.unwrapped                                                  # a bundled controller drives it
+pid = build_controller(u.scenario, "pid", u.plant)
+pid.reset()
+obs, info = env.reset(seed=0)
+done = False
+while not done:
+    command = pid.compute(u.measurement, u.reference, u.previous)
+    obs, reward, terminated, truncated, info = env.step(command.u)
+    done = terminated or truncated
+print(info["t"], info["e_d"])                                      # 8.5 s: position 5, as in the run
