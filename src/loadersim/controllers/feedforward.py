@@ -76,7 +76,7 @@ def path_inputs(kinematics, trajectory, arcs: np.ndarray, period: float, weights
 
 # ---- the same, as one CasADi function (compiled with the NMPC's step) ------------------------
 # `path_inputs` above is the readable reference; the NMPC runs this, which computes the same
-# numbers (to round-off, tests/test_nmpc_speed.py) in a fraction of the time of NumPy's per-step
+# numbers (to round-off, tests/test_step_pieces.py) in a fraction of the time of NumPy's per-step
 # calls. Every operation mirrors the reference's, in its order, so that the results agree.
 
 

@@ -1,9 +1,11 @@
 """Nonlinear model predictive control (Eqs. 20–30) with a fast Gauss–Newton/DAQP solve.
 
-The problem is built once per controller (`NMPCProblem`); a step packs the parameters, warm
-starts from the previous plan shifted by one step (its tail included, `NMPC._guess`), and calls
-one CasADi function — compiled C where a C compiler exists (`codegen`), CasADi's interpreter
-otherwise, with the same results.
+The problem is built once per process for each machine and setting (`problem_for`); a step
+writes the parameters that change into the run's fixed ones, computes the feed-forward tail
+(`NMPCProblem.tail`), warm starts from the previous plan shifted by one step (its tail
+included, `NMPC._guess`) and calls the Gauss–Newton solve, whose answer's cost, bound excess and
+predicted tip ride along (`NMPCProblem.answer`) — CasADi functions, compiled C where a C
+compiler exists (`codegen`), CasADi's interpreter otherwise, with the same results.
 """
 
 from __future__ import annotations

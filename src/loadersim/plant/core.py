@@ -256,6 +256,7 @@ class Plant:
             noise_seed: seeds the measurement noise for this run (default: the settings' seed).
         """
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
+        _MUJOCO_SAID.clear()  # an earlier run's warning is not this one's
         if self.digging is not None:
             self.digging.reset()
         self._set_payload()
