@@ -282,3 +282,24 @@ def test_a_diverged_step_is_one_error_with_mujocos_words_and_no_log_file(tmp_pat
         plant.step([1e30, 0.0, 0.0])
     assert "mjWARN_BADCTRL" in str(error.value) and "Nan, Inf or huge value in CTRL" in str(error.value)
     assert "\n" not in str(error.value) and not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_a_monte_carlo_study_shows_its_progress(tmp_path):
+    from loadersim.experiments.montecarlo import run_montecarlo
+
+    messages = []
+    mc = load_montecarlo(_mc(tmp_path, "payload = [0.0, 100.0]\n"))
+    run_montecarlo(mc.with_samples(2), tmp_path / "out", workers=1, progress=messages.append)  # was silent
+    runs = [m for m in messages if m.startswith("[")]
+    assert len(runs) == 2 and runs[-1].startswith("[  2/2] pid sample 1: complete") and "s left)" in runs[-1]
+
+
+def test_the_study_commands_take_bundled_names_as_run_does():
+    from loadersim.experiments.sweep import load_sweep
+    from loadersim.experiments.tune import load_tuning
+
+    assert load_sweep("sweep_table4").size == 44  # was: "sweep file not found"
+    assert load_montecarlo("montecarlo_group2").samples == 50
+    assert load_tuning("tune_group2").controllers == ("pid", "smc")
+    with pytest.raises(ScenarioError, match="bundled: sweep_digging_nmpc"):
+        load_sweep("sweep_nope")

@@ -38,6 +38,7 @@ import functools
 import hashlib
 import io
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -307,15 +308,21 @@ def run_montecarlo(mc: MonteCarlo, out: Path, samples: int | None = None, worker
         todo = sum(1 for c in cells if c.key not in done)
         say(f"{controller}: {len(cells)} samples, {len(cells) - todo} already done, {todo} to run")
 
+    jobs = [(c, controller) for c in cells for controller in mc.controllers if c.key not in records[controller]]
+    done, start = [0], time.perf_counter()
+
     def on_done(record: CellRecord) -> None:
         stores[record.controller].put(record)
         records[record.controller][record.key] = record
-        if record.status != "ok":
-            say(f"  {record.controller} sample {record.values['sample']}: {record.status}: {record.error}")
+        done[0] += 1
+        elapsed = time.perf_counter() - start
+        how = record.status if record.status != "ok" else ("complete" if record.metrics.completed else "incomplete")
+        say(f"[{done[0]:3d}/{len(jobs)}] {record.controller} sample {record.values['sample']}: {how}"
+            + (f": {record.error}" if record.status != "ok" else "")
+            + f"  ({elapsed:.0f} s elapsed, ~{elapsed / done[0] * (len(jobs) - done[0]):.0f} s left)")
 
     # every controller's samples in one pool, a sample's runs together (a worker keeps its plant)
-    run_jobs([(c, controller) for c in cells for controller in mc.controllers
-              if c.key not in records[controller]], workers, executor, scheduler, on_done)
+    run_jobs(jobs, workers, executor, scheduler, on_done)
     return {controller: [records[controller][c.key] for c in cells] for controller in mc.controllers}
 
 

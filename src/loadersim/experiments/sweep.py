@@ -40,7 +40,7 @@ from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioErr
 from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
 from loadersim.outputs import claim_folder, plain, sha256, write_manifest
-from loadersim.paths import default_model_path
+from loadersim.paths import default_model_path, scenarios_dir
 from loadersim.plant.drives import PlantSettings
 from loadersim.plant.soil import SoilSettings
 from loadersim.scenario import (SimulationSettings, coerce_setting, read_toml, resolve_scenario_path,
@@ -163,8 +163,13 @@ def read_study(path: str | Path, keys: tuple[str, ...], kind: str) -> tuple[Path
         ScenarioError: no such file, not TOML, or a key not in `keys` (named with the allowed ones).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{kind} file not found: {path}")
+    if not path.is_file():  # a bundled study by its name, as `run` takes a bundled scenario
+        prefix = {"sweep": "sweep_", "tune": "tune_", "Monte Carlo": "montecarlo_"}.get(kind, "")
+        bundled = scenarios_dir() / f"{path}.toml"
+        if path.suffix or not bundled.is_file() or not bundled.stem.startswith(prefix):
+            names = sorted(p.stem for p in scenarios_dir().glob(f"{prefix}*.toml"))
+            raise ScenarioError(f"{kind} file not found: {path} (bundled: {', '.join(names) or 'none'})")
+        path = bundled
     table = read_toml(path)
     unknown = sorted(set(table) - set(keys))
     if unknown:
