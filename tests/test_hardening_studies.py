@@ -4,6 +4,7 @@ FMU's cases live in test_report.py and test_fmu.py."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 
@@ -16,6 +17,7 @@ from loadersim.exceptions import ScenarioError
 from loadersim.paths import scenarios_dir
 from loadersim.experiments.montecarlo import draw, load_montecarlo
 from loadersim.experiments.sweep import CellRecord, ResultStore
+from loadersim.metrics import RunMetrics
 
 TUNE = TINY_TUNE.replace("trials = 5", "trials = 6").replace('"trajectory.s1" = [0.8, 1.2]', '"trajectory.s1" = [1.2]')
 SWEEP = f'name = "s"\nbase = "{scenarios_dir() / "group2.toml"}"\ncontroller = "pid"\n[grid]\n"trajectory.s1" = [1.0]\n'
@@ -303,3 +305,27 @@ def test_the_study_commands_take_bundled_names_as_run_does():
     assert load_tuning("tune_group2").controllers == ("pid", "smc")
     with pytest.raises(ScenarioError, match="bundled: sweep_digging_nmpc"):
         load_sweep("sweep_nope")
+
+
+def test_a_number_of_a_hundred_thousand_digits_is_refused_naming_the_file(tmp_path, capsys):
+    path = tmp_path / "big.toml"
+    path.write_text("[trajectory]\nspeed = " + "9" * 100_000 + "\n")
+    code = cli.main(["run", str(path), "--controller", "pid", "--no-rerun", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "a value cannot be read: Exceeds the limit (4300 digits)" in err, err  # was a traceback
+
+
+def test_a_stored_record_with_a_word_for_a_number_is_run_again_and_a_folder_in_its_place_is_named(tmp_path):
+    from loadersim.exceptions import OutputError
+
+    store = ResultStore(tmp_path / "store")
+    record = CellRecord(key="k", index=0, values={}, controller="pid", status="failed", error="x")
+    store.put(record)
+    text = json.loads((store.folder / "k.json").read_text())  # an ok record whose lateness became a word
+    text.update(status="ok", metrics={f.name: 0.0 for f in dataclasses.fields(RunMetrics)} | {"lateness": "late"})
+    (store.folder / "k.json").write_text(json.dumps(text))
+    assert store.get("k") is None  # unreadable: the cell runs again (was: a traceback in the summary)
+    (store.folder / "k.json").unlink()
+    (store.folder / "k.json").mkdir()
+    with pytest.raises(OutputError, match="is a folder where the store keeps a record"):
+        store.put(record)

@@ -193,6 +193,8 @@ def read_toml(path: Path) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts (4300)
+        raise ScenarioError(f"{path}: a value cannot be read: {str(exc).split(';')[0]}") from exc
 
 
 def load_scenario(path_or_name: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:

@@ -36,10 +36,11 @@ from typing import Any, Callable
 
 from loadersim import __version__, controllers
 from loadersim.constraints import SystemConstraints
-from loadersim.exceptions import ControllerNotFound, LoaderSimError, ScenarioError, brief, is_number
+from loadersim.exceptions import ControllerNotFound, LoaderSimError, OutputError, ScenarioError, brief, is_number
 from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
 from loadersim.outputs import claim_folder, plain, sha256, write_manifest
+from loadersim.results import NUMERIC_METRICS
 from loadersim.paths import default_model_path, scenarios_dir
 from loadersim.plant.drives import PlantSettings
 from loadersim.plant.soil import SoilSettings
@@ -353,7 +354,8 @@ class CellRecord:
         metrics = None
         if d["status"] == "ok":
             metrics = RunMetrics.from_dict(d.get("metrics") or {})
-            numbers = (metrics.max_e_d, metrics.max_e_theta_deg, metrics.completion)
+            numbers = [getattr(metrics, name) for name in NUMERIC_METRICS]
+            numbers += [v for v in (metrics.lateness, metrics.time_to_position_5) if v is not None]
             if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers):
                 raise ValueError("a metric is not a number")
         return cls(**{**d, "metrics": metrics})
@@ -434,7 +436,10 @@ class ResultStore:
         return record if record.key == key and controller in (None, record.controller) else None
 
     def put(self, record: CellRecord) -> None:
-        write_atomic(self.folder / f"{record.key}.json", json.dumps(plain(record.as_dict()), indent=1))
+        path = self.folder / f"{record.key}.json"
+        if path.is_dir():  # not ours to remove
+            raise OutputError(f"{path} is a folder where the store keeps a record: move it away and resume")
+        write_atomic(path, json.dumps(plain(record.as_dict()), indent=1))
 
 
 # ---- executors ----------------------------------------------------------------------------
