@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Callable
 
 import mujoco
 import numpy as np
@@ -29,7 +30,7 @@ def print_rows(title: str, rows: list[Row]) -> None:
         print(f"  {case:<{width}}  {quantity:<{qwidth}}  {value:>12.4g} {unit}")
 
 
-def timed_compute(controller_class) -> tuple[list[float], callable]:
+def timed_compute(controller_class) -> tuple[list[float], Callable[[], None]]:
     """Times every `controller_class.compute` call [s]; returns (the times, a function that
     restores the original method)."""
     times, original = [], controller_class.compute

@@ -215,6 +215,10 @@ class Kinematics:
         p = drive_to_points(self.geometry, [q[0], q[1], q[2]], CASADI)
         return ca.vertcat(p["P"][0], p["P"][1], p["theta_P"])
 
+    def jacobian_expr(self, q) -> ca.SX:
+        """∂ξ/∂q (Eq. 16, velocity level) at a 3-vector q of CasADi expressions."""
+        return self._jacobian(q)
+
     def inverse_expr(self, xi) -> ca.SX:
         """q = Φk⁻¹(ξ) as a CasADi expression (Eq. 16)."""
         p = task_to_points(self.geometry, [xi[0], xi[1], xi[2]], CASADI)

@@ -166,12 +166,7 @@ class Trajectory:
                 if d2 < best:  # the first nearest, as argmin
                     best, arc = d2, start + along
             return arc
-        p = np.asarray(point, dtype=float)[:2]
-        rel = p - self._seg_start  # (n, 2)
-        along = np.clip(np.einsum("ij,ij->i", rel, self._seg_dir), 0.0, self._seg_len)
-        off = rel - along[:, None] * self._seg_dir
-        i = int(np.argmin(np.einsum("ij,ij->i", off, off)))
-        return float(self._seg_arc[i] + along[i])
+        return float(self.nearest_arcs([[px, py]])[0])  # inf or NaN: as NumPy has it
 
     def nearest_arcs(self, points) -> np.ndarray:
         """`nearest_arc` of each tip position of points (n, ≥2) [m], vectorised: (n,) [m]."""

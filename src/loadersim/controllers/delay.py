@@ -56,6 +56,19 @@ class CommandPipeline:
         n, r, T = self.steps, self.rest, self.period
         return [(self._sent_ago(n + 1), r)] + [(self._sent_ago(j), T) for j in range(n, 0, -1)]
 
+    def first_move(self, q, rates, lag_time=None, offset=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(the drives' rates w now [m/s]; the drives q0 [m] and rates w0 [m/s] a command computed
+        now meets): the last period's commands acted on `rates` (`last_period`), then the ones
+        still pending (`pending`, with the disturbance `offset`), through `advance`. Without a lag
+        and a delay nothing is pending and the rates are the last command: that answer is given
+        without stepping (a tenth of the cost, the same numbers)."""
+        if lag_time is None and self.delay == 0:
+            now = self._sent_ago(1)
+            return now, np.array(q, dtype=float), now
+        now = advance(q, rates, self.last_period(), lag_time)[1]
+        q0, w0 = advance(q, now, self.pending(), lag_time, offset)
+        return now, q0, w0
+
 
 def advance(q, rates, segments: list[Segment], lag_time=None, offset=None) -> tuple[np.ndarray, np.ndarray]:
     """Drive coordinates q [m] and rates w [m/s] after the commands of `segments` acted.

@@ -117,8 +117,7 @@ def _point_problem(kinematics, period: float, weights) -> ca.Function:
     pose, pose_next = path_expr(s, xi0, table), path_expr(s_next, xi0, table)
     p = task_to_points(kinematics.geometry, [pose[0], pose[1], pose[2]], CASADI_AS_NUMPY)
     q_bar = ca.vertcat(p["s_v"], p["l_l"], p["l_t"])
-    q = ca.SX.sym("q", 3)
-    jac = ca.Function("J", [q], [ca.jacobian(kinematics.forward_expr(q), q)])(q_bar)
+    jac = kinematics.jacobian_expr(q_bar)  # as `kinematics.jacobians` gives the reference
     w = np.sqrt(np.asarray(weights, dtype=float))
     A = [[(w[i] * jac[i, j]) * period for j in range(3)] for i in range(3)]
     b = [w[i] * (pose_next[i] - pose[i]) for i in range(3)]

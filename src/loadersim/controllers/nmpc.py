@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim.controllers.base import Command, Controller
-from loadersim.controllers.delay import CommandPipeline, advance
+from loadersim.controllers.delay import CommandPipeline
 from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape, lag_step
 from loadersim.exceptions import SettingsError, brief, is_number
 
@@ -506,12 +506,7 @@ class NMPC(Controller):
         # acted (run from the commands sent), then the commands still in the pipeline (none
         # without a delay).
         self._pipeline.push(previous)
-        if shape.lag_time is None and self._pipeline.delay == 0:  # `advance` with nothing to advance
-            self._rates = rates0 = previous
-            q0 = np.array(measurement.q, dtype=float)
-        else:
-            self._rates = advance(measurement.q, self._rates, self._pipeline.last_period(), shape.lag_time)[1]
-            q0, rates0 = advance(measurement.q, self._rates, self._pipeline.pending(), shape.lag_time, disturbance)
+        self._rates, q0, rates0 = self._pipeline.first_move(measurement.q, self._rates, shape.lag_time, disturbance)
         tip = measurement.xi[:2]
         if self._pipeline.delay > 0:  # where the tip will be when the first move acts
             tip = self.context.kinematics.forward(q0, check=False)[:2] + (0.0 if offset is None else offset[:2])

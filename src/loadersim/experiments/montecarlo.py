@@ -82,8 +82,10 @@ DOMAINS = {
     "soil_phi_deg": (0.0, 80.0), "soil_delta_deg": (0.0, 80.0),
 }
 """Each perturbation's valid range, the setting's own (`PlantSettings`, `Material`; the soil
-angles exclusive of their ends): a [low, high] range must lie in it, and a σ draws a normal
-truncated to it (redrawn until inside), so no sample is invalid by construction."""
+angles exclusive of their ends), in its unit: latency [control periods], the three scales [-],
+payload [kg], soil density [kg/m³], friction angles [deg]. A [low, high] range must lie in it,
+and a σ draws a normal truncated to it (redrawn until inside, at most MAX_REDRAWS times, else
+the nominal value), so no sample is invalid by construction."""
 OPEN_ENDED = ("soil_phi_deg", "soil_delta_deg")
 MAX_REDRAWS = 1000
 PINNED = {"frame": ("A0", "B0"), "boom": ("A1", "O4"), "rocker": ("B1",), "bucket": ("O6",)}

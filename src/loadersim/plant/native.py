@@ -56,6 +56,8 @@ CONSTANTS = (("level", 1), ("h", 1), ("alpha", 1), ("delay_steps", 1), ("qpos", 
 """The constants vector's blocks (name, size), in order."""
 SOIL_CODES = {"none": 0, "fee": 1, "balovnev": 2}
 MAX_LOOPS = 16
+"""Loop closures (site connect equalities) the C measurement reads at most; the reference loader
+has 3, a model with more is measured in Python."""
 MEASURE = (("site_P", 1), ("site_O3", 1), ("beta", 1), ("qpos", 3), ("bucket_qpos", 1), ("th3_ref", 1),
            ("bucket_ref", 1), ("bucket_sign", 1), ("lift_lo", 1), ("lift_hi", 1), ("tilt_lo", 1), ("tilt_hi", 1),
            ("bucket_lo", 1), ("bucket_hi", 1), ("tol_m", 1), ("tol_r", 1), ("n_loops", 1), ("loops", 2 * MAX_LOOPS),
