@@ -17,24 +17,25 @@ from loadersim.plant.core import Plant
 from loadersim.plant.drives import PlantSettings
 from loadersim.plant.payload import capacity_from_model, polygon
 from loadersim.plant.pile_profile import PileProfile
-from loadersim.plant.soil import PoseDigging, Resistance, SoilSettings, tool_from_model
+from loadersim.plant.soil import CUTTING_SPEED_SCALE, PoseDigging, Resistance, SoilSettings, tool_from_model
 from loadersim.scenario import load_scenario
 from loadersim.simulation import build_trajectory, pile_of
 
 TABLE = tomllib.loads((default_model_path().parent / "loader_geometry.toml").read_text())
 
 
-def _fee_by_hand(d, rake, phi, delta, gamma, width):
-    """McKyes' FEE for a cohesionless soil without surcharge, minimised by brute force over β."""
+def _fee_by_hand(d, rake, phi, delta, gamma, width, q=0.0):
+    """McKyes' FEE for a cohesionless soil with surcharge q [Pa], minimised by brute force over β."""
     best = math.inf
     for k in range(1, 20000):
         beta = k * math.pi / 20000
         if rake + delta + beta + phi >= math.pi:
             break
         cot = lambda a: 1 / math.tan(a)  # noqa: E731
-        n_gamma = (cot(rake) + cot(beta)) / (2 * (math.cos(rake + delta) + math.sin(rake + delta) * cot(beta + phi)))
+        denominator = math.cos(rake + delta) + math.sin(rake + delta) * cot(beta + phi)
+        n_gamma = (cot(rake) + cot(beta)) / (2 * denominator)
         if n_gamma > 0:
-            best = min(best, width * gamma * d * d * n_gamma)
+            best = min(best, width * d * (gamma * d * n_gamma + q * 2 * n_gamma))  # N_q = 2 N_γ
     return best
 
 
@@ -53,6 +54,58 @@ def test_the_force_vector_follows_an_independent_fee_at_the_bucket_rake(rake_deg
     assert f_h == pytest.approx(f * math.sin(rake + delta), rel=2e-3)
     # down (positive) while ρ + δ < 90°, up beyond (gravel: δ = 30°, so 70° pulls up)
     assert (f_v > 0) == (rake_deg + m.delta_deg < 90)
+
+
+@pytest.mark.parametrize("q", [5e3, 2e4])
+def test_a_surcharge_adds_to_the_force_as_the_fee_says(q):
+    settings = SoilSettings(model="fee", material="gravel", level=2)
+    tool = tool_from_model(mujoco.MjModel.from_xml_path(str(default_model_path())))
+    resistance = Resistance(settings, tool)
+    m = settings.resolved()
+    rake = math.radians(40.0)
+    f_h, f_v = resistance.forces_at(0.6, rake, q)
+    f = _fee_by_hand(0.6, rake, math.radians(m.phi_deg), math.radians(m.delta_deg), m.density * 9.81, tool.width, q)
+    assert math.hypot(f_h, f_v) == pytest.approx(f, rel=2e-3)
+    assert math.hypot(f_h, f_v) > math.hypot(*resistance.forces_at(0.6, rake))
+
+
+def test_the_surcharge_is_the_slope_in_front_over_the_failure_plane():
+    """On the untouched slope the material above the wedge's level y + d rises at tan ρ over the
+    failure plane's reach L = d·cot β*: on average γ·tan ρ·L/2; on level ground nothing."""
+    digging = _digging()
+    x, d = 6.0, 0.4
+    y = digging.profile.surface(x) - d
+    reach = digging.resistance.failure_length(d, math.radians(40.0))
+    digging.rake = math.radians(40.0)
+    expected = digging.resistance.gamma * math.tan(math.radians(38.0)) * reach / 2
+    assert digging._surcharge(x, y, d) == pytest.approx(expected, rel=0.02)  # noqa: SLF001 - the 1 cm cells
+    flat = PoseDigging(SoilSettings(model="fee", level=2), digging.tool,
+                       PileProfile((5.0, 0.0), math.radians(1e-3), 6.0, 1700.0, digging.tool.width),
+                       digging.capacity, math.radians(20.0))
+    flat.rake = math.radians(40.0)
+    assert flat._surcharge(6.0, -d, d) < 1.0  # noqa: SLF001 - [Pa]
+
+
+def test_the_overburden_on_a_full_bucket_resists_its_rise_as_a_strip_anchor():
+    """A full bucket under 0.5 m of material, rising: the pile pulls it down with the
+    overburden's weight plus the shear on its two end planes (Meyerhof & Adams); not while it
+    sinks, nor with nothing above it."""
+    from loadersim.plant.soil import UPLIFT_COEFFICIENT
+
+    digging = _digging()
+    profile = digging.profile
+    box = np.array([[6.0, 0.0], [7.0, 0.0], [7.0, 0.4], [6.0, 0.4]])  # a 1 m long bucket, top at 0.4 m
+    profile.height[:] = 0.9  # 0.5 m above its top
+    digging.payload = digging.capacity.area * 1700.0 * digging.tool.width  # struck full: no heap above it
+    gamma, phi = digging.resistance.gamma, digging.resistance.phi
+    area, height = 0.5 * 1.0, 0.5
+    by_hand = digging.tool.width * gamma * (area + height ** 2 * UPLIFT_COEFFICIENT * math.tan(phi))
+    fx, fy, moment = digging._uplift(7.0, 0.0, 1.0, 0.0, box)  # noqa: SLF001 - rising at 1 m/s, the edge at (7, 0)
+    assert (fx, -fy) == pytest.approx((0.0, by_hand), rel=0.02)  # the 1 cm cells
+    assert moment == pytest.approx(-(6.5 - 7.0) * -fy, rel=0.02)  # down at the middle, behind the edge
+    assert digging._uplift(7.0, 0.0, -1.0, 0.0, box) == (0.0, 0.0, 0.0)  # noqa: SLF001 - sinking
+    profile.height[:] = 0.3  # nothing above the top
+    assert digging._uplift(7.0, 0.0, 1.0, 0.0, box) == (0.0, 0.0, 0.0)  # noqa: SLF001
 
 
 def _digging(capacity_scale: float = 1.0):
@@ -83,7 +136,7 @@ def test_the_ground_holds_the_edge_up_and_only_below_it():
     digging = _digging()
     assert digging.update(4.0, 0.05, math.radians(30), 0.2, 0.0, 0.0, 0.001) == (0.0, 0.0, 0.0)  # above the floor
     fx, fy, _ = digging.update(4.0, -0.002, math.radians(30), 0.2, 0.0, 0.0, 0.001)  # 2 mm below, sliding forward
-    assert fy == pytest.approx(5e6 * 0.002) and fx == pytest.approx(-math.tan(math.radians(30)) * fy * math.tanh(20))
+    assert fy == pytest.approx(5e6 * 0.002) and fx == pytest.approx(-math.tan(math.radians(30)) * fy * math.tanh(0.2 / CUTTING_SPEED_SCALE))
 
 
 def test_mass_is_conserved_and_what_does_not_fit_spills():
@@ -95,7 +148,8 @@ def test_mass_is_conserved_and_what_does_not_fit_spills():
         y += 0.0008 if k > 600 else 0.0
         digging.update(x, y, math.radians(25), 2.0, 0.8 if k > 600 else 0.0, 0.0, 0.001)
         assert digging.removed == pytest.approx(digging.payload + digging.spill, rel=1e-12)
-        assert start - digging.profile.mass() == pytest.approx(digging.removed, rel=5e-3)  # relaxing keeps it
+        # the spill stays in the pile: the profile loses the payload, relaxing keeps the rest
+        assert start - digging.profile.mass() == pytest.approx(digging.payload, rel=5e-3)
     assert digging.payload == pytest.approx(digging.rated) and digging.spill > 0.5 * digging.rated
 
 
@@ -176,18 +230,29 @@ def test_a_second_level_run_writes_its_signals_and_conserves_the_pile(tmp_path):
     pile = result.pile  # the profile before and after, and its snapshots for the recording
     width, density, cell = 2.2, 1700.0, 0.01
     dug = density * width * cell * float(np.sum(pile["before"] - pile["after"]))
-    assert dug == pytest.approx(digging["pile_removed_kg"], rel=5e-3)  # what left the profile is what was removed
+    assert dug == pytest.approx(digging["payload_kg"], rel=5e-3)  # what left the profile is in the bucket
+    assert digging["spill_kg"] > 0  # s1 = 1.3 m cuts more than the bucket holds: the rest stays in the pile
+    # the energy balance closes: the drives' work = the soil's + the change of kinetic and potential
+    # energy + what damping and friction took + what the material brought in; 5 % of the drives'
+    # work allowed (the issue's bound; measured 0.4 %); the pile model's own soil-work tally is the
+    # work its force and moment did on the generalized coordinates, within 1 %
+    balance = digging["energy_balance_kJ"]
+    assert abs(balance["residual_pct"]) < 5.0
+    assert balance["drives"] > 100 and balance["soil"] < 0
+    assert -balance["soil"] == pytest.approx(digging["soil_work_kJ"], rel=0.01)
     assert (tmp_path / "pile_profile.png").stat().st_size > 10_000
     from rerun.chunk import RrdReader
 
     assert "/runs/pid/pile" in RrdReader(str(tmp_path / "recording.rrd")).store().schema().entity_paths()
 
 
-@pytest.mark.xfail(strict=True, reason="the second level has no uplift resistance yet: curling with the edge 0.5 m "
-                   "deep in gravel, the bucket breaks out of the pile with the tilt cap at 6 MPa (relief 20.5 MPa); "
-                   "the class's breakout is 127-164 kN at the relief (docs/soil.md). strict: when it passes, say why")
-def test_the_tilt_relief_opens_when_the_bucket_curls_in_the_pile():
-    from loadersim.hydraulic_check import BREAKOUT_BAND_KN, breakout_in_pile
+def test_the_main_relief_opens_when_the_bucket_curls_in_the_pile():
+    """Curling from where the machine stalls in gravel, the tilt reaches the main relief: the
+    pile then loads the tilt as a breakout force in the class band, and within 10 % of the
+    rigid-fixture breakout (the rest: the curl's acceleration, the cylinder's friction, the pose)."""
+    from loadersim.hydraulic_check import BREAKOUT_BAND_KN, breakout_force, breakout_in_pile
 
     force = breakout_in_pile() / 1e3
+    rigid = breakout_force(Plant(settings=PlantSettings(drives="hydraulic"))) / 1e3
     assert BREAKOUT_BAND_KN[0] <= force <= BREAKOUT_BAND_KN[1]
+    assert force == pytest.approx(rigid, rel=0.1)

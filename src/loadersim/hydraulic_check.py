@@ -39,8 +39,9 @@ class HydraulicReport:
     pump_flow_lpm: float = 0.0
     breakout_force_kN: float = 0.0
     breakout_in_pile_kN: float = float("nan")
-    """The pile's resistance on the bucket when the tilt's cap relief opens as it curls in
-    gravel (the second digging level); NaN where the model cannot dig (no tool or outline)."""
+    """The pile's load on the bucket, as the breakout force it equals, when the main relief
+    opens as the bucket curls in gravel (`breakout_in_pile`); NaN where the model cannot dig (no
+    tool or outline) or the bucket breaks out first."""
     raise_time_s: float = 0.0
     raise_stroke_m: tuple[float, float] = (0.0, 0.0)
     hold_drift_mm: float = 0.0
@@ -52,12 +53,13 @@ class HydraulicReport:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
-def breakout_force(plant: Plant) -> float:
-    """The largest downward force [N] at 100 mm behind the edge, bucket flat on the ground, that
-    the tilt cylinder lifts at the main relief: (p·A_A − F_static)/(∂y/∂l_t), the lever from the
-    kinematics, F_static the tilt's share of the bucket's own weight (statics of the model)."""
-    machine = plant.hydraulic_machine()
-    home = plant.reset()
+PILE_DRIVE_TIME = 6.0  # [s] the machine drives into the pile at the flat dig pose this long (it stalls)
+PILE_DRIVE_SPEED = 0.3  # [m/s] the vehicle command into the pile, kept while the bucket curls (crowding)
+PILE_CURL_TIME = 5.0  # [s] the longest curl before the bucket is out of the pile
+
+
+def _lever(plant: Plant, q) -> float:
+    """∂y/∂l_t [m/m] of the point 100 mm behind the edge along the floor, at drive position q."""
     kin = plant.kinematics
 
     def height(q) -> float:
@@ -65,19 +67,28 @@ def breakout_force(plant: Plant) -> float:
         return y - BREAKOUT_BEHIND_EDGE * math.sin(th)  # along the floor, back from the edge
 
     dq = np.array([0.0, 0.0, 1e-6])
-    lever = (height(home.q + dq) - height(home.q - dq)) / 2e-6  # [m/m]
+    return (height(q + dq) - height(q - dq)) / 2e-6
+
+
+def breakout_force(plant: Plant) -> float:
+    """The largest downward force [N] at 100 mm behind the edge, bucket flat on the ground, that
+    the tilt cylinder lifts at the main relief: (p·A_A − F_static)/(∂y/∂l_t), the lever from the
+    kinematics, F_static the tilt's share of the bucket's own weight (statics of the model)."""
+    machine = plant.hydraulic_machine()
+    home = plant.reset()
     static = plant.static_drive_forces()[2]
-    return (machine.circuit.main_relief * machine.tilt.area_cap - static) / lever
-
-
-PILE_TEST_DEPTH = 0.5  # [m] the edge's depth in the pile when the curl starts
+    return (machine.circuit.main_relief * machine.tilt.area_cap - static) / _lever(plant, home.q)
 
 
 def breakout_in_pile(model_path=None) -> float:
-    """The pile's force on the bucket [N] (|F_soil|, second digging level, gravel) when the tilt's
-    cap relief opens as the bucket curls with its edge 0.5 m deep: driven in at the flat dig
-    pose, stopped, then the tilt at full speed while the lift holds. NaN if it breaks out of the
-    pile first."""
+    """The pile's load on the curling bucket when the tilt reaches the main relief, as the
+    breakout force it equals [N]: the downward force 100 mm behind the edge that loads the tilt
+    stroke as the pile's force and moment do (their virtual work per unit tilt stroke, the lift
+    and the vehicle held, over ∂y/∂l_t). Second digging level, gravel: the machine drives into
+    the pile at the flat dig pose until it stalls, then curls at full speed while its wheels
+    keep pushing. NaN if the bucket breaks out of the pile before the relief opens."""
+    import mujoco
+
     from loadersim.plant.soil import Pile, SoilSettings
 
     plant = Plant(model_path, settings=PlantSettings(drives="hydraulic"))
@@ -86,20 +97,27 @@ def breakout_in_pile(model_path=None) -> float:
     rho = math.radians(TrajectorySettings().rho_deg)  # the pile the trajectories assume
     plant.set_soil(SoilSettings(model="fee", material="gravel", level=2), Pile((home.xi[0] + 0.02, 0.0), rho))
     meas = plant.reset()
-    target = home.xi[0] + 0.02 + PILE_TEST_DEPTH / math.tan(rho)
-    while meas.xi[0] < target and meas.t < 20:
-        meas = plant.step([0.3, 0.0, 0.0])
-    relief = machine.tilt.port_relief_cap
-    while meas.t < 40 and plant.digging.depth > 0:
-        meas = plant.step([0.0, 0.0, 0.2])
+    while meas.t < PILE_DRIVE_TIME:
+        meas = plant.step([PILE_DRIVE_SPEED, 0.0, 0.0])
+    relief, start = machine.circuit.main_relief, meas.t
+    digging = plant.digging
+    while meas.t < start + PILE_CURL_TIME and digging.depth > 0:
+        meas = plant.step([PILE_DRIVE_SPEED, 0.0, 0.2])
         if meas.drive_signals["p_tilt_cap"] >= 0.98 * relief:
-            return float(math.hypot(*plant.digging.force))
+            m, d = plant.model, plant.data
+            loads = np.zeros(m.nv)
+            tip = d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "P")].copy()
+            bucket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bucket")
+            mujoco.mj_applyFT(m, d, np.array([digging.force[0], 0.0, digging.force[1]]),
+                              np.array([0.0, -digging.moment, 0.0]), tip, bucket, loads)
+            per_stroke = float(_unit_stroke(plant, 2) @ loads)  # [N]: the pile's load on the tilt stroke
+            return -per_stroke / _lever(plant, meas.q)
     return float("nan")
 
 
-def _reflected_mass(plant: Plant, drive: int) -> float:
-    """Mass reflected to one drive's rod [kg] with the other drives locked: vᵀMv, v the joint
-    velocities per unit rod speed that keep every loop closed."""
+def _unit_stroke(plant: Plant, drive: int) -> np.ndarray:
+    """The joint velocities per unit rod speed of one drive with the other drives locked that
+    keep every loop closed (nv)."""
     import mujoco
 
     m, d = plant.model, plant.data
@@ -108,7 +126,16 @@ def _reflected_mass(plant: Plant, drive: int) -> float:
     fix = np.zeros((3, m.nv))
     fix[[0, 1, 2], plant.drive_dofs] = 1.0
     rhs = np.concatenate([np.zeros(len(loops)), np.eye(3)[drive]])
-    v = np.linalg.lstsq(np.vstack([loops, fix]), rhs, rcond=None)[0]
+    return np.linalg.lstsq(np.vstack([loops, fix]), rhs, rcond=None)[0]
+
+
+def _reflected_mass(plant: Plant, drive: int) -> float:
+    """Mass reflected to one drive's rod [kg] with the other drives locked: vᵀMv, v the joint
+    velocities per unit rod speed that keep every loop closed."""
+    import mujoco
+
+    m, d = plant.model, plant.data
+    v = _unit_stroke(plant, drive)
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)  # MuJoCo 4: mj_fullM(m, d, dst)
     return float(v @ full @ v)
@@ -207,9 +234,9 @@ def format_hydraulics(r: HydraulicReport) -> str:
         f"  main relief {r.relief_pressure_MPa:.1f} MPa, pump {r.pump_flow_lpm:.0f} L/min",
         f"  breakout force {r.breakout_force_kN:.1f} kN (100 mm behind the edge; class "
         f"{BREAKOUT_BAND_KN[0]:g}-{BREAKOUT_BAND_KN[1]:g} kN)",
-        f"  in a gravel pile (second digging level, edge {PILE_TEST_DEPTH:g} m deep): the tilt relief opens at "
-        + ("no point before the bucket breaks out" if math.isnan(r.breakout_in_pile_kN)
-           else f"{r.breakout_in_pile_kN:.1f} kN of the pile's resistance"),
+        "  curling in a gravel pile (second digging level, driven in until it stalls, crowding): "
+        + ("the bucket breaks out before the main relief opens" if math.isnan(r.breakout_in_pile_kN)
+           else f"the main relief opens against {r.breakout_in_pile_kN:.1f} kN of the pile's (as a breakout force)"),
         f"  raise time with the rated load {r.raise_time_s:.2f} s, lift {r.raise_stroke_m[0]:.3f} -> "
         f"{r.raise_stroke_m[1]:.3f} m (class {RAISE_TIME_BAND_S[0]:g}-{RAISE_TIME_BAND_S[1]:g} s)",
         f"  drift at rest, 1 s: {r.hold_drift_mm:.4f} mm",

@@ -198,8 +198,11 @@ def digging_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float
     Returns:
         peak and mean resistance |F_soil| in the pile [kN], payload at the end [kg], fill factor
         (payload / rated; on the second level payload volume / heaped capacity) [-], time in the
-        pile [s], the soil's work [kJ] (second level: also its x, y and curl parts, the pile
-        removed, the spill, the capacity, the density, the peak curl moment), the digging energy
+        pile [s], the soil's work [kJ] (second level: also its x, y, curl and uplift parts, the
+        pile removed, the spill, the capacity, the density, the peak curl moment, uplift force
+        and surcharge, and on the lag and hydraulic plants the mechanism's energy balance
+        `energy_balance_kJ`: each force kind's work, the change of kinetic + potential energy
+        and the residual, also as % of what the drives supplied), the digging energy
         (hydraulic + traction work) [kJ] and per tonne moved [kJ/t], and the positions near which
         a relief opened or the wheels slipped.
     """
@@ -221,7 +224,15 @@ def digging_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float
                 "material_density_kg_m3": float(final["material_density"]),
                 "peak_curl_moment_kNm": float(np.max(np.abs(signals["curl_moment"])) / 1e3),
                 "soil_work_x_kJ": float(final["soil_work_x"] / 1e3), "soil_work_y_kJ": float(final["soil_work_y"] / 1e3),
-                "soil_work_curl_kJ": float(final["soil_work_curl"] / 1e3)}
+                "soil_work_curl_kJ": float(final["soil_work_curl"] / 1e3),
+                "soil_work_uplift_kJ": float(final["soil_work_uplift"] / 1e3),
+                "peak_uplift_force_kN": float(np.max(signals["uplift_force"]) / 1e3),
+                "peak_surcharge_kPa": float(np.max(signals["soil_surcharge"]) / 1e3)}
+    if "energy_residual" in final:  # the mechanism's energy balance (`plant.energy`)
+        balance = {k.removeprefix("energy_"): float(v / 1e3) for k, v in final.items() if k.startswith("energy_")}
+        supplied = balance["drives"] + max(balance["external"], 0.0)
+        balance["residual_pct"] = 100.0 * balance["residual"] / supplied if supplied > 0 else None
+        out["energy_balance_kJ"] = balance
     if hydraulics is not None:
         energy = hydraulics["hydraulic_energy_kJ"] + max(hydraulics["traction_work_kJ"], 0.0)
         out["digging_energy_kJ"] = energy

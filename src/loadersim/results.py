@@ -216,6 +216,14 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
              + g("mean_soil_force_kN", ".0f")(r)),
             ("digging energy [kJ]", g("digging_energy_kJ", ".0f")),
             ("  per tonne [kJ/t]", g("energy_per_tonne_kJ", ".1f")),
+        ]
+        if any(r.metrics.digging and "spill_kg" in r.metrics.digging for r in results):  # the second level
+            rows += [("spill / pile removed [kg]", lambda r: g("spill_kg", ".0f")(r) + " / " + g("pile_removed_kg", ".0f")(r)),
+                     ("peak curl moment [kNm]", g("peak_curl_moment_kNm", ".0f")),
+                     ("peak uplift force [kN]", g("peak_uplift_force_kN", ".0f")),
+                     ("energy balance residual [%]", lambda r: _fmt(
+                         ((r.metrics.digging or {}).get("energy_balance_kJ") or {}).get("residual_pct"), ".2f"))]
+        rows += [
             ("slipped near positions", lambda r: ",".join(map(str, (r.metrics.digging or {}).get(
                 "slip_near_positions") or [])) or "-"),
             ("stalled near positions", lambda r: ",".join(map(str, (r.metrics.digging or {}).get(

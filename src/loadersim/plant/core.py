@@ -25,6 +25,7 @@ from loadersim.paths import default_model_path
 from loadersim.plant.drives import GRAVITY, HydraulicDrives, LagDrives, PlantSettings
 from loadersim.plant.hydraulic_machine import HydraulicMachine
 from loadersim.plant.native import native_measurement, native_period
+from loadersim.plant.energy import EnergyLedger
 from loadersim.plant.payload import PayloadBody, capacity_from_model
 from loadersim.plant.pile_profile import PileProfile
 from loadersim.plant.pins import PinLoads
@@ -126,6 +127,7 @@ class Plant:
         self._bucket_body = int(m.jnt_bodyid[bucket_jid])
         self._pins = PinLoads(m, self.data, str(self.model_path))
         self._payload_body: PayloadBody | None = None  # the second digging level's payload as a body
+        self._energy: EnergyLedger | None = None  # and its energy balance
         self.drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
         """The vehicle, lift and tilt joints' dof addresses."""
         self.settings = settings or PlantSettings()
@@ -181,6 +183,7 @@ class Plant:
         if self._payload_body is not None:  # the empty bucket again
             self._payload_body.set(0.0)
             self._payload_body = None
+        self._energy = None
         if settings is None or settings.model == "none":
             self.digging = None
             return
@@ -192,6 +195,8 @@ class Plant:
             profile = PileProfile(pile.toe, math.atan(pile.slope), PILE_LENGTH, settings.resolved().density, tool.width)
             self.digging = PoseDigging(settings, tool, profile, capacity, self.geometry.pins.beta)
             self._payload_body = PayloadBody(self.model, self._bucket_body, capacity, tool.width)
+            if self.drives is not None:  # the kinematic plant's servos move the joints, they do no honest work
+                self._energy = EnergyLedger(self.model, self.data, self._soil_load, self._external)
             return
         try:
             rated = self.hydraulic_machine().circuit.rated_payload
@@ -298,6 +303,8 @@ class Plant:
         if self.drives is not None:
             self.drives.reset()
             self.drives.hold(self.static_drive_forces()[1:])  # the load is carried from t = 0
+        if self._energy is not None:
+            self._energy.reset()
         self._latency = deque([np.zeros(3)] * self.settings.latency_steps)
         self._rng = np.random.default_rng(self.settings.noise_seed if noise_seed is None else noise_seed)
         self._bucket_ref = float(self.data.qpos[self._bucket_qpos])
@@ -351,6 +358,8 @@ class Plant:
             else:
                 self.data.qfrc_applied[:] = self._loads  # external + soil, from _dig
                 mujoco.mj_step(self.model, self.data)
+            if self._energy is not None:
+                self._energy.after_step(self.timestep)
 
     def replay(self, commands) -> None:
         """Holds each command of a (n, 3) series [m/s] for one period, from home, with no
@@ -389,7 +398,8 @@ class Plant:
             velocity = self._velocity
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._site["P"], velocity, 0)
             fx, fy, moment = self.digging.update(tip.item(0), tip.item(2), psi, velocity.item(3), velocity.item(5),
-                                                 -velocity.item(1), self.timestep)  # CCW in x–z is about −y
+                                                 -velocity.item(1), self.timestep,  # CCW in x–z is about −y
+                                                 self._payload_body.outline_world(d))
         else:
             fx, fy = self.digging.update(tip.item(0), tip.item(2), self.timestep)
         self._soil_load[:] = 0.0
@@ -404,6 +414,11 @@ class Plant:
         if self.drives is not None:
             self.drives.external = self._loads
         if self.digging.payload != self._payload_applied:
+            if self._energy is not None:  # the material joins the bucket at its centroid, at the bucket's speed there
+                centre = self._payload_body.centroid_world(d)
+                arm = np.array([centre[0] - tip.item(0), 0.0, centre[1] - tip.item(2)])
+                speed = self._velocity[3:] + np.cross(self._velocity[:3], arm)
+                self._energy.intake(self.digging.payload - self._payload_applied, float(centre[1]), float(speed @ speed))
             self._set_payload()
 
     def _q(self) -> np.ndarray:
@@ -461,6 +476,8 @@ class Plant:
             out |= self.digging.signals()
         if self._payload_body is not None:
             out["payload_x"], out["payload_y"] = self._payload_body.centroid_world(self.data).tolist()
+        if self._energy is not None:
+            out |= self._energy.signals()
         return out
 
     def _loop_opening(self, xpos: list) -> float:

@@ -35,6 +35,7 @@ class Capacity:
     centroid: tuple[float, float]
     area_inertia: float
     area: float
+    outline: tuple[tuple[float, float], ...] = ()  # the outline's points (body frame x, z) [m]
 
 
 def polygon(points: np.ndarray) -> tuple[float, np.ndarray, float]:
@@ -63,7 +64,8 @@ def capacity_from_outline(outline, width: float) -> Capacity:
         raise ModelError("the bucket outline encloses no area")
     strike = float(np.linalg.norm(points[-1] - points[0]))
     return Capacity(struck=area * width, heaped=(area + strike * strike / 8) * width,
-                    centroid=(float(centroid[0]), float(centroid[1])), area_inertia=polar, area=area)
+                    centroid=(float(centroid[0]), float(centroid[1])), area_inertia=polar, area=area,
+                    outline=tuple((float(u), float(v)) for u, v in points))
 
 
 def capacity_from_model(model, width: float) -> Capacity:
@@ -90,6 +92,13 @@ class PayloadBody:
         self.iquat0 = model.body_iquat[body].copy()
         self.inertia0 = model.body_inertia[body].copy()
         self.applied = 0.0
+        self._outline = np.zeros((len(capacity.outline), 3))  # body frame, y = 0 (the machine's plane is x–z)
+        self._outline[:, [0, 2]] = capacity.outline
+
+    def outline_world(self, data) -> np.ndarray:
+        """The bucket's outline in the world's (x, z) [m], (n, 2)."""
+        points = data.xpos[self.body] + self._outline @ data.xmat[self.body].reshape(3, 3).T
+        return points[:, [0, 2]]
 
     def _tensor(self, inertia, iquat) -> np.ndarray:
         r = np.zeros(9)

@@ -2,9 +2,9 @@
 
 The profile starts as the pile the trajectory assumes (a slope at the angle of repose ρ from its
 toe, level ground in front) on a grid of ``cell`` [m]. Each physics step the cutting edge's move
-takes what lies above its path: every cell it passes over is lowered to the edge's height there,
-and the material removed, ρ_bulk·w·Σ(Δh·cell) [kg], is what the bucket takes in (the caller puts
-it in the bucket up to its heaped capacity; the rest spills). ``relax`` lets slopes steeper than
+cuts what lies above its path, ρ_bulk·w·Σ(Δh·cell) [kg]: what fits in the bucket enters it (every
+cell it passes over lowered to the edge's height while there is room), what does not fit stays
+in the pile above the full bucket: the spill is the overburden a curl or a lift must raise. ``relax`` lets slopes steeper than
 the angle of repose flow downhill, conserving the material (while digging, only in front of the
 edge: behind it lies the bucket, and the trench it cut stays for a second pass). A profile kept between runs (``Digging.reset(
 keep_pile=True)``) is a second pass into the same pile: it sees the hole. Units: [m], [kg].
@@ -31,11 +31,13 @@ class PileProfile:
         self.x = self.toe[0] + np.arange(int(math.ceil(length / cell)) + 1) * cell
         self.initial = self.toe[1] + (self.x - self.toe[0]) * math.tan(rho)
         self.height = self.initial.copy()
-        self.removed = 0.0  # [kg] taken by the edge since the profile was made
+        self.passed = np.full(self.x.shape, np.inf)  # [m] the lowest the edge passed each cell this pass
+        self.removed = 0.0  # [kg] taken into the bucket since the profile was made
 
     def reset(self) -> None:
         """The untouched pile again."""
         self.height[:] = self.initial
+        self.new_pass()
         self.removed = 0.0
 
     def surface(self, x: float) -> float | None:
@@ -55,24 +57,38 @@ class PileProfile:
         """The material above the ground line y_toe [kg] on the profile (for conservation checks)."""
         return float(self.density * self.width * self.cell * np.sum(self.height - self.toe[1]))
 
-    def cut(self, x0: float, y0: float, x1: float, y1: float) -> float:
-        """The edge moved from (x0, y0) to (x1, y1) [m]: every cell between is lowered to the
-        edge's height there; returns the mass removed [kg]."""
+    def cut(self, x0: float, y0: float, x1: float, y1: float, room: float = math.inf) -> tuple[float, float]:
+        """The edge moved from (x0, y0) to (x1, y1) [m] with ``room`` [kg] left in the bucket.
+
+        What lies above the edge's path between, below where the edge already passed this pass,
+        is cut; up to ``room`` of it enters the bucket (each cell lowered by the same fraction of
+        its cut), the rest stays where it is: it flows over the full bucket and lies above it
+        (the overburden a curl or a lift must raise). Returns (cut, taken) [kg]: taken ≤ room,
+        cut − taken is the spill; a cell's material is cut once per pass.
+        """
         lo, hi = (x0, x1) if x0 <= x1 else (x1, x0)
         i0 = int(np.searchsorted(self.x, lo - 0.5 * self.cell))
         i1 = int(np.searchsorted(self.x, hi + 0.5 * self.cell))
         if i1 <= i0:
-            return 0.0
+            return 0.0, 0.0
         xs = self.x[i0:i1]
         edge = np.interp(xs, (lo, hi), (y0, y1) if x0 <= x1 else (y1, y0)) if hi > lo else np.full(xs.shape, min(y0, y1))
         edge = np.maximum(edge, self.toe[1])  # the ground under the pile is not dug
-        above = np.maximum(self.height[i0:i1] - edge, 0.0)
-        if not above.any():
-            return 0.0
-        self.height[i0:i1] -= above
-        mass = float(self.density * self.width * self.cell * above.sum())
-        self.removed += mass
-        return mass
+        passed = self.passed[i0:i1]
+        fresh = np.maximum(np.minimum(self.height[i0:i1], passed) - edge, 0.0)  # not cut before this pass
+        np.minimum(passed, edge, out=passed)
+        if not fresh.any():
+            return 0.0, 0.0
+        cut = float(self.density * self.width * self.cell * fresh.sum())
+        taken = min(cut, max(room, 0.0))
+        if taken > 0.0:
+            self.height[i0:i1] -= fresh * (taken / cut)
+        self.removed += taken
+        return cut, taken
+
+    def new_pass(self) -> None:
+        """The next dig into this pile: its material may be cut again."""
+        self.passed[:] = np.inf
 
     def relax(self, ahead_of: float | None = None, sweeps: int = RELAX_SWEEPS) -> None:
         """Slopes steeper than the angle of repose flow downhill, conserving the material;
@@ -88,6 +104,32 @@ class PileProfile:
             move = 0.25 * excess  # a quarter each way per sweep: stable with both neighbours moving
             h[:-1] += move
             h[1:] -= move
+
+
+    def over(self, outline: np.ndarray) -> tuple[float, float, float]:
+        """The pile's material above a body's outline (world (x, y) points of a closed polygon
+        [m], any order): its area A [m²] over the outline's upper envelope, the centroid's x [m]
+        and the envelope's height there [m]; (0, nan, nan) where nothing lies above it."""
+        ax, ay = outline[:, 0], outline[:, 1]
+        bx, by = np.roll(ax, -1), np.roll(ay, -1)
+        i0 = int(np.searchsorted(self.x, ax.min()))
+        i1 = int(np.searchsorted(self.x, ax.max()))
+        if i1 <= i0:
+            return 0.0, math.nan, math.nan
+        xs = self.x[i0:i1, None]
+        lo, hi = np.minimum(ax, bx), np.maximum(ax, bx)
+        span = np.where(hi > lo, bx - ax, 1.0)
+        on = (xs >= lo) & (xs <= hi) & (hi > lo)
+        ys = np.where(on, ay + (xs - ax) * (by - ay) / span, -np.inf)
+        top = ys.max(axis=1)
+        above = np.where(np.isfinite(top), np.maximum(self.height[i0:i1] - top, 0.0), 0.0)
+        area = float(above.sum() * self.cell)
+        if area <= 0.0:
+            return 0.0, math.nan, math.nan
+        cells = self.x[i0:i1]
+        centroid = float((cells * above).sum() / above.sum())
+        seen = np.isfinite(top)
+        return area, centroid, float(np.interp(centroid, cells[seen], top[seen]))
 
 
 def dug_slice(x: np.ndarray, change: np.ndarray, threshold: float, margin: float = 1.0) -> slice | None:

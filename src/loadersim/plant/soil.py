@@ -245,15 +245,15 @@ class Resistance:
         i = int(np.argmin(forces))
         return min(float(forces[i]), self.settings.max_force), float(self.betas[i])
 
-    def balovnev(self, d: float, rake: float | None = None) -> float:
+    def balovnev(self, d: float, rake: float | None = None, surcharge: float = 0.0) -> float:
         """Balovnev's horizontal resistance [N] at depth d: blade, blunt edge, side walls; the
-        blade at ``rake`` [rad] (default: the tool's)."""
+        blade at ``rake`` [rad] (default: the tool's), ``surcharge`` [Pa] over the material's."""
         if d <= 0:
             return 0.0
         t, phi, delta, g = self.tool, self.phi, self.delta, self.gamma
         rake = t.rake if rake is None else rake
         m = self.material
-        c_cot, q = m.cohesion / math.tan(phi), m.surcharge
+        c_cot, q = m.cohesion / math.tan(phi), m.surcharge + surcharge
         k_p = (1 - math.sin(phi)) / (1 + math.sin(phi))  # the soil above acting as surcharge
 
         def buried(length: float) -> float:  # the part of the tool below the surface
@@ -268,31 +268,46 @@ class Resistance:
                  * (d * g / 2 + c_cot + q + buried(t.side_length) * g * k_p))
         return min(blade + edge + sides, self.settings.max_force)
 
-    def fee_at(self, d: float, rake: float) -> float:
-        """The FEE's F [N] at depth d [m] for a blade at ``rake`` [rad] (minimised over the
-        failure plane, as `fee`; the cap where the admissible range is empty)."""
+    def fee_at(self, d: float, rake: float, surcharge: float = 0.0) -> tuple[float, float]:
+        """The FEE's (F [N], β* [rad]) at depth d [m] for a blade at ``rake`` [rad] with
+        ``surcharge`` [Pa] on the surface in front over the material's own (minimised over the
+        failure plane, as `fee`; the cap and β* nan where the admissible range is empty)."""
         if d <= 0:
-            return 0.0
+            return 0.0, math.nan
         top = math.pi - FAILURE_ANGLE_GUARD - rake - self.delta - self.phi
         if top <= FAILURE_ANGLE_GUARD:
-            return self.settings.max_force
+            return self.settings.max_force, math.nan
         betas = FAILURE_ANGLE_GUARD + (top - FAILURE_ANGLE_GUARD) * _UNIT_GRID  # np.linspace's samples
         n_g, n_c, n_a, n_q = fee_factors(rake, self.phi, self.delta, betas)
         m = self.material
-        forces = self.tool.width * (self.gamma * d * d * n_g + d * (m.cohesion * n_c + m.adhesion * n_a + m.surcharge * n_q))
+        q = m.surcharge + surcharge
+        forces = self.tool.width * (self.gamma * d * d * n_g + d * (m.cohesion * n_c + m.adhesion * n_a + q * n_q))
         forces = np.where(forces > 0, forces, np.inf)
-        return min(float(forces.min()), self.settings.max_force)
+        i = int(np.argmin(forces))
+        return min(float(forces[i]), self.settings.max_force), float(betas[i])
 
-    def forces_at(self, d: float, rake: float) -> tuple[float, float]:
-        """(F_h, F_v) [N] at depth d for a blade at ``rake`` [rad] (F_v > 0 pulls the edge down)."""
+    def forces_at(self, d: float, rake: float, surcharge: float = 0.0) -> tuple[float, float]:
+        """(F_h, F_v) [N] at depth d for a blade at ``rake`` [rad] (F_v > 0 pulls the edge down),
+        ``surcharge`` [Pa] on the surface in front over the material's own."""
         rake = min(max(rake, MIN_RAKE), MAX_RAKE)
         if self.settings.model == "fee":
-            f = self.fee_at(d, rake)
+            f = self.fee_at(d, rake, surcharge)[0]
             return f * math.sin(rake + self.delta), f * math.cos(rake + self.delta)
         if self.settings.model == "balovnev":
-            h = self.balovnev(d, rake)
+            h = self.balovnev(d, rake, surcharge)
             return h, h / math.tan(rake + self.delta)
         return 0.0, 0.0
+
+    def failure_length(self, d: float, rake: float) -> float:
+        """How far in front of the edge the failure plane meets the surface [m], d·cot β* of the
+        surcharge-free wedge (FEE); Balovnev's straight-line plane at x₀ otherwise."""
+        rake = min(max(rake, MIN_RAKE), MAX_RAKE)
+        if d <= 0:
+            return 0.0
+        beta = self.fee_at(d, rake)[1] if self.settings.model == "fee" else math.nan
+        if not math.isfinite(beta):  # Balovnev's (or an ill-posed wedge): the passive plane
+            beta = 0.25 * math.pi - 0.5 * self.phi
+        return d / math.tan(beta)
 
     def forces(self, d: float) -> tuple[float, float]:
         """(F_h, F_v) [N] at depth d [m] by the settings' model."""
@@ -378,6 +393,16 @@ class Digging:
                 "payload": self.payload, "time_in_pile": self.time_in_pile, "soil_work": self.work}
 
 
+CUTTING_SPEED_SCALE = 0.1
+"""[m/s] the second level's forces grow from 0 to full over this speed of the point they resist
+(the cut along the floor, the curl at the floor's middle, the overburden's rise, the ground's
+friction). The physics step evaluates them explicitly, at the step's start: a ramp of F/v_s
+over a bucket-sized mass m is stable while h·F/(v_s·m) < 2 (F ≈ 200 kN, m ≈ 1 t, h = 1 ms:
+v_s > 0.1 m/s). At the first level's 0.01 m/s the curl moment reversed every two or three
+steps (ω ±0.2 rad/s) and the work tallied missed the work done by a fifth."""
+UPLIFT_COEFFICIENT = 0.95
+"""K_u: the earth-pressure coefficient on the vertical planes an anchor plate lifts the soil
+along (Meyerhof & Adams 1968: 0.9–0.95 for φ = 30–48°)."""
 GROUND_STIFFNESS = 5e6  # [N/m] the floor under the pile [ASM]: 1 mm of sinking carries 5 kN
 GROUND_DAMPING = 3e5  # [N s/m] about critical for the loaded bucket on it [ASM]
 
@@ -391,7 +416,7 @@ class PoseDigging:
       angle + β, 0 at the flat dig pose).
     - The FEE (or Balovnev) force as a vector at that rake, F_h = F·sin(ρ+δ) against the cut,
       F_v = F·cos(ρ+δ) (down when ρ + δ < 90°, up beyond), scaled by how fast the edge moves into
-      the material along the floor (the cutting speed, over `FORWARD_SPEED_SCALE`).
+      the material along the floor (the cutting speed, over `CUTTING_SPEED_SCALE`).
     - A curl moment while the bucket turns in the pile: the same F over half the floor's length,
       against the rotation [ASM].
     - The pile dug away: the edge's path lowers the profile; what it removes enters the bucket up
@@ -409,18 +434,23 @@ class PoseDigging:
 
     def reset(self, keep_pile: bool = False) -> None:
         """A new run; ``keep_pile``: into the pile as the last run left it (a second pass)."""
-        if not keep_pile:
+        if keep_pile:
+            self.profile.new_pass()
+        else:
             self.profile.reset()
         self.removed = 0.0  # [kg] this run
         self.payload = 0.0
         self.spill = 0.0
         self.force = (0.0, 0.0)
-        self.moment = 0.0  # about the bucket, counter-clockwise in the x–y plane [N m]
+        self.moment = 0.0  # on the bucket about the edge, counter-clockwise in the x–y plane [N m]
         self.depth = 0.0
         self.rake = 0.0
         self.time_in_pile = 0.0
         self.work = 0.0  # the soil's resistance work against the machine [J] (all of it)
-        self.work_x = self.work_y = self.work_curl = 0.0
+        self.work_x = self.work_y = self.work_curl = self.work_uplift = 0.0
+        self.curl = 0.0  # the curl resistance [N m], part of ``moment``
+        self.uplift, self._uplift_speed = 0.0, 0.0  # the overburden's pull down [N], the speed it acts at [m/s]
+        self.surcharge = 0.0  # [Pa] on the failure wedge from the material in front
         self.ground_force = 0.0  # [N] the floor's push on the edge, up
         self._tip: tuple[float, float] | None = None
 
@@ -439,42 +469,87 @@ class PoseDigging:
             return 0.0, 0.0
         up = max(GROUND_STIFFNESS * sink - GROUND_DAMPING * vy, 0.0)
         self.ground_force = up
-        return -math.tan(self.resistance.delta) * up * math.tanh(vx / FORWARD_SPEED_SCALE), up
+        return -math.tan(self.resistance.delta) * up * math.tanh(vx / CUTTING_SPEED_SCALE), up
 
-    def update(self, x: float, y: float, psi: float, vx: float, vy: float, omega: float, h: float
-               ) -> tuple[float, float, float]:
+    def update(self, x: float, y: float, psi: float, vx: float, vy: float, omega: float, h: float,
+               outline: np.ndarray | None = None) -> tuple[float, float, float]:
         """The edge at (x, y) [m] moving at (vx, vy) [m/s], the floor at ψ = θ_P [rad], the bucket
-        turning at ω [rad/s] (counter-clockwise), for the coming step h [s]: the force (F_x, F_y)
-        [N] at the edge and the moment [N m] on the bucket; the pile, payload and tallies advanced."""
+        turning at ω [rad/s] (counter-clockwise), its outline ``outline`` (world (x, y) points
+        [m]), for the coming step h [s]: the force (F_x, F_y) [N] at the edge and the moment
+        [N m] on the bucket about the edge; the pile, payload and tallies advanced."""
         last = self._tip or (x, y)
         self._tip = (x, y)
-        taken = self.profile.cut(last[0], last[1], x, y)
-        if taken:
-            self.removed += taken
-            room = max(self.limit - self.payload, 0.0)
-            self.payload += min(taken, room)
-            self.spill += max(taken - room, 0.0)
+        cut, taken = self.profile.cut(last[0], last[1], x, y, room=self.limit - self.payload)
+        if cut:
+            self.removed += cut
+            self.payload += taken
+            self.spill += cut - taken
         self.profile.relax(ahead_of=x)
         d = self.profile.depth(x + 2 * self.profile.cell, y)  # the face in front of the edge: what it cuts into
         self.depth = d
         self.rake = min(max(psi, MIN_RAKE), MAX_RAKE)
         ground = self._ground(y, vx, vy)
-        if d <= 0.0:
-            self.force, self.moment = ground, 0.0
+        uplift_x, uplift_y, uplift_moment = self._uplift(x, y, vy, omega, outline)
+        if d <= 0.0 and not self.uplift:
+            self.force, self.moment, self.curl, self.surcharge = ground, 0.0, 0.0, 0.0
             return ground[0], ground[1], 0.0
         self.time_in_pile += h
-        f_h, f_v = self.resistance.forces_at(d, psi)
+        f_h = f_v = 0.0
+        self.curl = self.surcharge = 0.0
+        if d > 0.0:
+            self.surcharge = self._surcharge(x, y, d)
+            f_h, f_v = self.resistance.forces_at(d, psi, self.surcharge)
+            lever = 0.5 * self.tool.blade_length
+            turning = min(abs(omega) * lever / CUTTING_SPEED_SCALE, 1.0)
+            self.curl = -math.copysign(math.hypot(f_h, f_v) * lever * turning, omega) if omega else 0.0
         cutting = vx * math.cos(psi) - vy * math.sin(psi)  # along the floor toward the edge
-        push = min(max(cutting / FORWARD_SPEED_SCALE, 0.0), 1.0)
-        self.force = (-f_h * push + ground[0], -f_v * push + ground[1])
-        lever = 0.5 * self.tool.blade_length
-        turning = min(abs(omega) * lever / FORWARD_SPEED_SCALE, 1.0)
-        self.moment = -math.copysign(math.hypot(f_h, f_v) * lever * turning, omega) if omega else 0.0
-        self.work_x -= self.force[0] * vx * h
-        self.work_y -= self.force[1] * vy * h
-        self.work_curl -= self.moment * omega * h
-        self.work = self.work_x + self.work_y + self.work_curl
+        push = min(max(cutting / CUTTING_SPEED_SCALE, 0.0), 1.0)
+        cut_x, cut_y = -f_h * push, -f_v * push
+        self.force = (cut_x + ground[0] + uplift_x, cut_y + ground[1] + uplift_y)
+        self.moment = self.curl + uplift_moment
+        self.work_x -= (cut_x + ground[0]) * vx * h
+        self.work_y -= (cut_y + ground[1]) * vy * h
+        self.work_curl -= self.curl * omega * h
+        self.work_uplift += self.uplift * self._uplift_speed * h
+        self.work = self.work_x + self.work_y + self.work_curl + self.work_uplift
         return self.force[0], self.force[1], self.moment
+
+    def _surcharge(self, x: float, y: float, d: float) -> float:
+        """The weight [Pa] of the material in front of the edge above the failure wedge's
+        surface (the level y + d), averaged over where the failure plane reaches: the pile's
+        slope and what the bucket pushed up in front bear on the wedge."""
+        reach = self.resistance.failure_length(d, self.rake)
+        cells = max(int(reach / self.profile.cell), 1)
+        xs = x + self.profile.cell * np.arange(1, cells + 1)
+        heights = np.interp(xs, self.profile.x, self.profile.height)
+        return float(self.resistance.gamma * np.maximum(heights - (y + d), 0.0).mean())
+
+    def _uplift(self, x: float, y: float, vy: float, omega: float, outline) -> tuple[float, float, float]:
+        """The overburden's resistance to the bucket rising under it (a curl or a lift), as a
+        shallow strip anchor (Meyerhof & Adams 1968): its weight plus the shear on the two
+        vertical planes through the bucket's ends, Q = w·(γ·A + γ·H²·K_u·tan φ + 2·c·H), A the
+        material above the bucket's outline (less the heap it carries), H = A over the bucket's
+        length; down at A's centroid, scaled by how fast that point rises. Returns the force
+        (F_x, F_y) [N] and its moment about the edge [N m]."""
+        self.uplift, self._uplift_speed = 0.0, 0.0
+        if outline is None:
+            return 0.0, 0.0, 0.0
+        area, cx, cy = self.profile.over(outline)
+        heaped = max(self.payload / (self.resistance.material.density * self.tool.width) - self.capacity.area, 0.0)
+        area -= heaped  # the heap above the strike line is the payload, not overburden
+        if area <= 0.0:
+            return 0.0, 0.0, 0.0
+        rising = vy + omega * (cx - x)  # the centroid's vertical speed on the bucket [m/s]
+        if rising <= 0.0:
+            return 0.0, 0.0, 0.0
+        length = float(np.ptp(outline[:, 0]))
+        height = area / length
+        m = self.resistance.material
+        q = self.tool.width * (self.resistance.gamma * (area + height * height * UPLIFT_COEFFICIENT
+                                                        * math.tan(self.resistance.phi)) + 2 * m.cohesion * height)
+        self.uplift = q * min(rising / CUTTING_SPEED_SCALE, 1.0)
+        self._uplift_speed = rising
+        return 0.0, -self.uplift, -(cx - x) * self.uplift
 
     @property
     def downward_force(self) -> float:
@@ -485,6 +560,7 @@ class PoseDigging:
         return {"f_soil_x": self.force[0], "f_soil_y": self.force[1], "soil_depth": self.depth,
                 "payload": self.payload, "time_in_pile": self.time_in_pile, "soil_work": self.work,
                 "soil_rake_deg": math.degrees(self.rake), "pile_removed": self.removed, "spill": self.spill,
-                "curl_moment": self.moment, "soil_work_x": self.work_x, "soil_work_y": self.work_y,
-                "soil_work_curl": self.work_curl, "heaped_capacity": self.capacity.heaped, "ground_force": self.ground_force,
+                "curl_moment": self.curl, "uplift_force": self.uplift, "soil_surcharge": self.surcharge,
+                "soil_work_x": self.work_x, "soil_work_y": self.work_y,
+                "soil_work_curl": self.work_curl, "soil_work_uplift": self.work_uplift, "heaped_capacity": self.capacity.heaped, "ground_force": self.ground_force,
                 "material_density": self.resistance.material.density}
