@@ -18,7 +18,7 @@ from loadersim.plant.drives import PlantSettings
 from loadersim.plant.payload import capacity_from_model, polygon
 from loadersim.plant.pile_profile import PileProfile
 from loadersim.plant.soil import CUTTING_SPEED_SCALE, PoseDigging, Resistance, SoilSettings, tool_from_model
-from loadersim.scenario import load_scenario
+from loadersim.scenario import load_scenario, resolve_scenario_path
 from loadersim.simulation import build_trajectory, pile_of
 
 TABLE = tomllib.loads((default_model_path().parent / "loader_geometry.toml").read_text())
@@ -256,3 +256,32 @@ def test_the_main_relief_opens_when_the_bucket_curls_in_the_pile():
     rigid = breakout_force(Plant(settings=PlantSettings(drives="hydraulic"))) / 1e3
     assert BREAKOUT_BAND_KN[0] <= force <= BREAKOUT_BAND_KN[1]
     assert force == pytest.approx(rigid, rel=0.1)
+
+
+@pytest.mark.slow
+def test_a_scenario_digs_the_same_pile_pass_after_pass(tmp_path):
+    """`[soil] passes = 2`: each controller digs twice, the second pass starting in the pile the
+    first left, so it finds the hole and takes less at the same path."""
+    scenario = tmp_path / "two_passes.toml"
+    base = resolve_scenario_path("dig_gravel_pile")
+    scenario.write_text(f'include = ["{base}"]\nname = "two_passes"\n[soil]\npasses = 2\n[simulation]\ntimeout = 6.0\n')
+    comparison = run_scenario(load_scenario(scenario), ["pid"], out=tmp_path / "out", recording=False)
+    first, second = comparison.results
+    assert (first.controller, second.controller) == ("pid_pass1", "pid_pass2")
+    assert np.array_equal(second.pile["before"], first.pile["after"])
+    assert second.metrics.digging["pile_removed_kg"] < 0.8 * first.metrics.digging["pile_removed_kg"]
+    assert (tmp_path / "out" / "pid_pass2" / "metrics.json").is_file()
+
+
+def test_passes_need_a_pile_that_is_dug_away_and_studies_refuse_them(tmp_path):
+    from loadersim.exceptions import ScenarioError, SettingsError
+    from loadersim.experiments.sweep import load_base
+
+    with pytest.raises(SettingsError, match="level = 2"):
+        SoilSettings(model="fee", passes=2)
+    with pytest.raises(SettingsError, match="1..20"):
+        SoilSettings(model="fee", level=2, passes=0)
+    base = resolve_scenario_path("dig_gravel_pile")
+    (tmp_path / "base.toml").write_text(f'include = ["{base}"]\nname = "b"\n[soil]\npasses = 3\n')
+    with pytest.raises(ScenarioError, match="digs once"):
+        load_base(tmp_path / "study.toml", "base.toml")

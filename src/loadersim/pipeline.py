@@ -118,6 +118,7 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     say = say or (lambda message: None)
     scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     names = controller_names(scenario, controllers)
+    runs = [(name, pass_label(name, k, scenario.soil.passes)) for name in names for k in range(1, scenario.soil.passes + 1)]
     if layout not in LAYOUTS:
         raise OutputError(f"recording layout {layout!r} unknown; choose one of {', '.join(LAYOUTS)}")
     plant = build_plant(scenario)
@@ -149,17 +150,23 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
                                    inputs=[scenario.source, plant.model_path])
     if out is not None:
         result.folder = Path(out)
-        result.removed = prepare_folder(result.folder, [*names, *RUN_FILES], overwrite=overwrite)
+        result.removed = prepare_folder(result.folder, [*(label for _, label in runs), *RUN_FILES], overwrite=overwrite)
         _manifest(result, plant, names)
     recorder = _open_recording(rrd, scenario, trajectory, spawn, say, layout) if rrd else None
-    for name in names:
-        say(f"running {name} on {scenario.name} ...")
+    failed_passes: set[str] = set()
+    for name, label in runs:
+        if name in failed_passes:  # a later pass needs the pile the failed one would have left
+            result.failed[label] = f"not run: an earlier pass of {name} failed"
+            continue
+        say(f"running {label} on {scenario.name} ...")
         try:
-            run = run_controller(scenario, name, plant, trajectory=trajectory,
-                                 observer=_progress_lines(name, every, say) if every else None)
+            run = run_controller(scenario, name, plant, trajectory=trajectory, label=label,
+                                 keep_pile=label != pass_label(name, 1, scenario.soil.passes),
+                                 observer=_progress_lines(label, every, say) if every else None)
         except LoaderSimError as exc:  # keep the other controllers' results
-            result.failed[name] = str(exc)
-            say(f"{name} failed: {exc}")
+            result.failed[label] = str(exc)
+            failed_passes.add(name)
+            say(f"{label} failed: {exc}")
             continue
         result.results.append(run)
         if result.folder is not None:
@@ -180,6 +187,12 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
                                            figures or FigureOptions())
         _manifest(result, plant, names)
     return result
+
+
+def pass_label(name: str, k: int, passes: int) -> str:
+    """A run's name: the controller's, with ``_pass<k>`` when the scenario digs ``passes`` > 1
+    times into one pile."""
+    return name if passes == 1 else f"{name}_pass{k}"
 
 
 def _progress_lines(name: str, every: float, say: Callable[[str], None]) -> Callable:
@@ -215,8 +228,10 @@ def _open_recording(rrd: Path, scenario, trajectory, spawn: bool, say, layout: s
 def _manifest(result: Comparison, plant: Plant, names: list[str]) -> None:
     runs = {r.controller: status_word(r).lower() for r in result.results}
     runs.update({n: f"failed: {msg}" for n, msg in result.failed.items()})
+    passes = result.scenario.soil.passes
+    labels = [pass_label(n, k, passes) for n in names for k in range(1, passes + 1)]
     write_manifest(result.folder, kind="run", **scenario_manifest(result.scenario, plant.model_path, names),
-                   runs={n: runs.get(n, "not run yet") for n in names},
+                   runs={n: runs.get(n, "not run yet") for n in labels},
                    recording=str(result.recording) if result.recording else None,
                    figures=[p.name for p in result.figures])
 

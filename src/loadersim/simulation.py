@@ -177,7 +177,8 @@ def run_steps(scenario: Scenario, trajectory: Trajectory, period: float) -> int:
 
 def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
                    observer: Callable[[StepRecord], None] | None = None, controller=None,
-                   trajectory: Trajectory | None = None) -> RunResult:
+                   trajectory: Trajectory | None = None, keep_pile: bool = False, label: str | None = None
+                   ) -> RunResult:
     """Runs one controller on the scenario and returns the whole record.
 
     Args:
@@ -186,6 +187,9 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
             logging); it must not change what it is given.
         controller: a controller built for this scenario and plant, to reuse (it is reset).
         trajectory: the scenario's trajectory from `build_trajectory`, if the caller has it.
+        keep_pile: dig into the pile as the plant's last run left it (second digging level: a
+            further pass); otherwise a fresh pile.
+        label: the result's name (default: the controller's).
     Raises:
         UnreachableTrajectoryError: the trajectory leaves the workspace (before any step).
         SimulationError: MuJoCo warned, or the controller gave a non-finite command.
@@ -198,7 +202,8 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     if plant.settings != scenario.plant:
         raise SettingsError(f"the plant runs {plant.settings} but the scenario asks for {scenario.plant}")
     trajectory = trajectory or build_trajectory(scenario, plant)
-    plant.set_soil(scenario.soil, pile_of(trajectory))
+    if not (keep_pile and plant.digging is not None and plant.digging.profile is not None):
+        plant.set_soil(scenario.soil, pile_of(trajectory))
     T = plant.control_period
     controller = controller or build_controller(scenario, name, plant)
     controller.reset()
@@ -206,7 +211,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     n = run_steps(scenario, trajectory, T)  # at most
     settle_steps = int(math.ceil(sim.settle_time / T - 1e-9))
     reached_at: int | None = None  # the step after which the tip was at position 5
-    meas = plant.reset()
+    meas = plant.reset(keep_pile=keep_pile)
     profile = plant.digging.profile if plant.digging is not None else None  # the second level's dug pile
     pile = {"x": profile.x.copy(), "before": profile.height.copy(), "times": [], "snapshots": []} if profile is not None \
         else None
@@ -265,7 +270,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
             signals, meas.drive_signals, plant.digging.rated if plant.digging else float("inf"), hydraulics,
             lambda flags: sorted({trajectory.nearest_position(a) for a in errors[2][flags]})))
     return RunResult(
-        scenario=scenario.name, controller=name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
+        scenario=scenario.name, controller=label or name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
         q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,
         loop_opening=arr["loop"], cylinder_force=arr["force"], stops=rows["stops"],
         diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=plant.true_measurement.xi,

@@ -198,6 +198,10 @@ def load_base(study: Path, name: str) -> Base:
         scenario = scenario_from_table(table, path)
     except LoaderSimError as exc:
         raise ScenarioError(f"{study}: base scenario: {exc}") from exc
+    if scenario.soil.passes > 1:
+        raise ScenarioError(f"{study}: base scenario {scenario.name!r} digs [soil] passes = {scenario.soil.passes} "
+                            "times into one pile: that is for `loadersim run` (a result per pass); a study's cell "
+                            "digs once: leave passes out of the base")
     return Base(scenario.name, path, table)
 
 

@@ -27,6 +27,7 @@ from loadersim.exceptions import SettingsError
 
 GRAVITY = 9.81  # [m/s²]
 SOIL_MODELS = ("none", "fee", "balovnev")
+MAX_PASSES = 20  # digs into one pile per controller: a pile of PILE_LENGTH holds about this many buckets
 FAILURE_ANGLE_GUARD = math.radians(5.0)
 """ε: the failure plane stays this far inside its admissible range [rad]."""
 BETA_SAMPLES = 400  # failure-plane angles tried over the admissible range
@@ -88,6 +89,8 @@ class SoilSettings:
             the rake and depth from the bucket's pose, the force against the edge's motion, a
             curl moment, a pile that is dug away, the payload a body up to the bucket's heaped
             capacity, the rest spilt (in Python, docs/soil.md).
+        passes: how many times `loadersim run` digs each controller into the same pile (second
+            level; pass k starts at home in the pile pass k − 1 left; results `<name>_pass<k>`).
     """
 
     model: str = "none"
@@ -100,11 +103,17 @@ class SoilSettings:
     surcharge: float | None = None
     max_force: float = 2e6
     level: int = 1
+    passes: int = 1
 
     def __post_init__(self) -> None:
         if self.level not in (1, 2) or isinstance(self.level, bool):
             raise SettingsError(f"[soil] level must be 1 (fixed rake, static pile) or 2 (the bucket's pose, a pile "
                                 f"dug away, the payload a body), got {self.level!r}")
+        if isinstance(self.passes, bool) or not isinstance(self.passes, int) or not 1 <= self.passes <= MAX_PASSES:
+            raise SettingsError(f"[soil] passes must be a whole number of digs in 1..{MAX_PASSES}, got {self.passes!r}")
+        if self.passes > 1 and (self.level != 2 or self.model == "none"):
+            raise SettingsError(f"[soil] passes = {self.passes} needs a pile that is dug away: level = 2 and a model "
+                                f"of {SOIL_MODELS[1:]} (the first level's pile keeps its shape)")
         if self.model not in SOIL_MODELS:
             raise SettingsError(f"[soil] model {self.model!r} unknown; choose one of {SOIL_MODELS}")
         if self.material not in MATERIALS:
