@@ -150,7 +150,7 @@ def test_mass_is_conserved_and_what_does_not_fit_spills():
         assert digging.removed == pytest.approx(digging.payload + digging.spill, rel=1e-12)
         # the spill stays in the pile: the profile loses the payload, relaxing keeps the rest
         assert start - digging.profile.mass() == pytest.approx(digging.payload, rel=5e-3)
-    assert digging.payload == pytest.approx(digging.rated) and digging.spill > 0.5 * digging.rated
+    assert digging.payload == pytest.approx(digging.limit) and digging.spill > 0.5 * digging.limit
 
 
 def test_the_capacity_comes_from_the_outline():
@@ -164,6 +164,7 @@ def test_the_capacity_comes_from_the_outline():
     assert capacity.struck == pytest.approx(area * width, rel=1e-9)
     assert capacity.heaped == pytest.approx((area + strike ** 2 / 8) * width, rel=1e-9)
     assert capacity.struck == pytest.approx(1.53, abs=0.01)  # the 1.53 m³
+    assert capacity.holds(math.atan(0.5)) == pytest.approx(capacity.heaped, rel=1e-12)  # 2:1 is the rating's heap
 
 
 @pytest.mark.parametrize("drives", ["kinematic", "hydraulic"])
@@ -221,7 +222,14 @@ def test_a_second_level_run_writes_its_signals_and_conserves_the_pile(tmp_path):
     s = result.drive_signals
     assert np.allclose(s["pile_removed"], s["payload"] + s["spill"], rtol=5e-3, atol=1.0)
     digging = result.metrics.digging
-    assert digging["payload_kg"] <= digging["heaped_capacity_m3"] * digging["material_density_kg_m3"] + 1e-6
+    # the gravel heaps at its repose (38°), steeper than the rating's 2:1: a full bucket is over 1
+    uv = np.array(TABLE["bucket"]["outline_uv"])
+    area, _, _ = polygon(uv)
+    rho = math.radians(load_scenario("dig_gravel_pile").trajectory.rho_deg)
+    holds = (area + np.sum((uv[-1] - uv[0]) ** 2) * math.tan(rho) / 4) * TABLE["bucket"]["width"] * 1700.0
+    assert digging["payload_kg"] == pytest.approx(holds, rel=1e-9)
+    assert digging["fill_factor"] == pytest.approx(holds / (digging["heaped_capacity_m3"] * 1700.0))
+    assert digging["fill_factor"] > 1.05
     assert digging["pile_removed_kg"] == pytest.approx(digging["payload_kg"] + digging["spill_kg"], rel=5e-3)
     header = (tmp_path / "pid" / "timeseries.csv").read_text().splitlines()[0]
     for column in ("soil_rake_deg", "curl_moment", "pile_removed", "spill", "payload_x", "payload_y"):

@@ -4,7 +4,9 @@ inertia in MuJoCo's bucket body.
 Capacity (SAE J742): the struck area is the outline's polygon closed by the strike line from the
 cutting edge P (the outline's first point) to the lip (its last); the heap above it rises at 2:1
 from both ends, a triangle of area L²/8 on a strike line of length L. Times the bucket's width:
-the struck and heaped volumes [m³].
+the struck and heaped volumes [m³]. The rating's 2:1 heap is a convention: a material heaps at its
+own angle of repose ρ, L²·tan ρ/4 (`Capacity.holds`), so a bucket of gravel (ρ ≈ 38°) holds more
+than its rated heaped capacity and its fill factor exceeds 1.
 
 The material sits at the struck region's centroid with that region's own inertia (scaled to its
 mass): each time the payload changes, the bucket body's mass, mass centre and inertia in the
@@ -14,6 +16,7 @@ wheels and the oil columns carry it as a mass, not as a force. Units: [m], [kg],
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -36,6 +39,12 @@ class Capacity:
     area_inertia: float
     area: float
     outline: tuple[tuple[float, float], ...] = ()  # the outline's points (body frame x, z) [m]
+    strike: float = 0.0  # the strike line's length, edge to lip [m]
+
+    def holds(self, repose: float) -> float:
+        """The volume [m³] of a material heaping at ``repose`` [rad] above the strike line
+        (tan ρ = 1/2 gives the rated heaped capacity)."""
+        return self.struck + self.strike ** 2 * math.tan(repose) / 4 * (self.struck / self.area)
 
 
 def polygon(points: np.ndarray) -> tuple[float, np.ndarray, float]:
@@ -65,7 +74,7 @@ def capacity_from_outline(outline, width: float) -> Capacity:
     strike = float(np.linalg.norm(points[-1] - points[0]))
     return Capacity(struck=area * width, heaped=(area + strike * strike / 8) * width,
                     centroid=(float(centroid[0]), float(centroid[1])), area_inertia=polar, area=area,
-                    outline=tuple((float(u), float(v)) for u, v in points))
+                    outline=tuple((float(u), float(v)) for u, v in points), strike=strike)
 
 
 def capacity_from_model(model, width: float) -> Capacity:

@@ -429,7 +429,8 @@ class PoseDigging:
     - A curl moment while the bucket turns in the pile: the same F over half the floor's length,
       against the rotation [ASM].
     - The pile dug away: the edge's path lowers the profile; what it removes enters the bucket up
-      to the heaped capacity × density; the rest spills (removed = payload + spill).
+      to what it holds (heaped at the material's angle of repose) × density; the rest spills and
+      stays in the pile above the full bucket (removed = payload + spill).
     - The ground under it holds the edge up (a stiff, damped floor at the toe's height, with
       soil–tool friction): the pile pulls the edge down at low rakes.
     """
@@ -438,7 +439,8 @@ class PoseDigging:
         self.resistance = Resistance(settings, tool)
         self.tool, self.profile, self.capacity = tool, profile, capacity
         self.floor_angle = floor_angle  # β [rad]
-        self.limit = capacity.heaped * self.resistance.material.density  # [kg]
+        # what the bucket holds: the material heaps at its angle of repose, not the rating's 2:1 [kg]
+        self.limit = capacity.holds(profile.rho) * self.resistance.material.density
         self.reset()
 
     def reset(self, keep_pile: bool = False) -> None:
@@ -465,8 +467,9 @@ class PoseDigging:
 
     @property
     def rated(self) -> float:
-        """What the bucket holds: its heaped capacity × the material's density [kg]."""
-        return self.limit
+        """The bucket's rated load in this material: its heaped capacity (SAE J742, 2:1) × the
+        material's density [kg] (the fill factor's reference; it holds ``limit``, more)."""
+        return self.capacity.heaped * self.resistance.material.density
 
     def _ground(self, y: float, vx: float, vy: float) -> tuple[float, float]:
         """The ground under the pile holding the edge up (a stiff, damped floor at the toe's
