@@ -45,6 +45,32 @@
     <numeric name="loadersim_bucket_side_plate_thickness" data="0.03"/>
     <numeric name="loadersim_bucket_edge_thickness" data="0.05"/>
     <numeric name="loadersim_bucket_edge_angle_deg" data="45"/>
+    <numeric name="loadersim_driveline_torque_curve_rpm" data="700 1000 1400 1800 2200 2400"/>
+    <numeric name="loadersim_driveline_torque_curve_Nm" data="560 820 960 880 694 0"/>
+    <numeric name="loadersim_driveline_idle_rpm" data="750"/>
+    <numeric name="loadersim_driveline_rated_rpm" data="2200"/>
+    <numeric name="loadersim_driveline_high_idle_rpm" data="2400"/>
+    <numeric name="loadersim_driveline_engine_inertia" data="3"/>
+    <numeric name="loadersim_driveline_governor_gain" data="40"/>
+    <numeric name="loadersim_driveline_bsfc_min" data="210"/>
+    <numeric name="loadersim_driveline_bsfc_rpm" data="1400"/>
+    <numeric name="loadersim_driveline_bsfc_load_weight" data="0.8"/>
+    <numeric name="loadersim_driveline_bsfc_speed_weight" data="0.5"/>
+    <numeric name="loadersim_driveline_idle_fuel" data="0.5"/>
+    <numeric name="loadersim_driveline_converter_speed_ratio" data="0 0.2 0.4 0.6 0.8 0.85 0.9 0.95 1"/>
+    <numeric name="loadersim_driveline_converter_torque_ratio" data="2.8 2.4 2 1.6 1.1 1 1 1 1"/>
+    <numeric name="loadersim_driveline_converter_capacity" data="58 58 60 64 75 85 110 170 400"/>
+    <numeric name="loadersim_driveline_gear_ratio" data="55"/>
+    <numeric name="loadersim_driveline_efficiency" data="0.85"/>
+    <numeric name="loadersim_driveline_wheel_radius" data="0.78"/>
+    <numeric name="loadersim_driveline_wheel_inertia" data="2000"/>
+    <numeric name="loadersim_driveline_rolling_resistance" data="0.04"/>
+    <numeric name="loadersim_driveline_tyre_peak_slip" data="0.15"/>
+    <numeric name="loadersim_driveline_tyre_shape" data="1.3"/>
+    <numeric name="loadersim_driveline_brake_torque" data="150000"/>
+    <numeric name="loadersim_driveline_pump_efficiency" data="0.9"/>
+    <numeric name="loadersim_driveline_speed_kp" data="2"/>
+    <numeric name="loadersim_driveline_speed_ki" data="4"/>
     <numeric name="loadersim_bucket_outline" data="0.93 0 0.370882890632 -0.203501985279 0.256060753091 -0.215496847949 0.143698417802 -0.167002460559 0.0507932686544 -0.0433188591326 -0.162285280638 0.542109643617 -0.153786543456 0.694187819127 0.0652240473423 0.852650310329 0.249583438822 0.889954663606"/>
   </custom>
 

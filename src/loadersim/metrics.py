@@ -164,7 +164,9 @@ def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
         peak chamber pressures ``peak_p_<lift|tilt>_<cap|rod>_MPa`` (hydraulic level), the
         seconds and shares of the run at a relief, with the pump saturated and with traction at
         its limit, the pump's hydraulic energy [kJ], the largest pump flow [L/min], the peak
-        cylinder and vehicle forces [kN] and the largest slip [-].
+        cylinder and vehicle forces [kN] and the largest slip [-]; on the driveline also the
+        fuel [g], the engine's work [kJ], its lowest and highest speed [rpm] and the time the
+        operator's loop had the inching pedal down [s].
     """
     if "q_pump" not in final:  # the kinematic plant (perhaps digging): no drive signals
         return None
@@ -182,6 +184,12 @@ def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
         out[f"peak_{name}_kN"] = float(np.max(np.abs(signals[name])) / 1e3)
     out["max_slip"] = float(np.max(signals["slip"]))
     out["traction_work_kJ"] = float(final["traction_work"] / 1e3)
+    if "fuel" in final:  # the driveline
+        out["fuel_g"] = float(final["fuel"])
+        out["engine_energy_kJ"] = float(final["engine_energy"] / 1e3)
+        out["min_engine_rpm"] = float(np.min(signals["engine_rpm"]))
+        out["peak_engine_rpm"] = float(np.max(signals["engine_rpm"]))
+        out["time_inching_s"] = float(np.sum(signals["inching"] > 0) * duration / max(len(signals["inching"]), 1))
     return out
 
 
@@ -237,6 +245,8 @@ def digging_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float
         energy = hydraulics["hydraulic_energy_kJ"] + max(hydraulics["traction_work_kJ"], 0.0)
         out["digging_energy_kJ"] = energy
         out["energy_per_tonne_kJ"] = energy / (final["payload"] / 1e3) if final["payload"] > 0 else None
+        if "fuel_g" in hydraulics:
+            out["fuel_per_tonne_g"] = hydraulics["fuel_g"] / (final["payload"] / 1e3) if final["payload"] > 0 else None
         out["relief_near_positions"] = near_positions(np.diff(signals["time_at_relief"], append=final["time_at_relief"]) > 0)
         out["slip_near_positions"] = near_positions(
             np.diff(signals["time_traction_limited"], append=final["time_traction_limited"]) > 0)

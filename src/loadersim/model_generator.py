@@ -23,6 +23,7 @@ from loadersim.geometry import BETA_NUMERIC, Geometry
 from loadersim.kinematics import task_to_points
 from loadersim.plant.hydraulic_machine import HydraulicMachine
 from loadersim.plant.payload import OUTLINE_NUMERIC
+from loadersim.plant.driveline import DrivelineSpec
 from loadersim.plant.soil import tool_numerics
 
 # Servo gains of the velocity-command drives [N/m] and [N s/m]: stiff enough that each drive
@@ -106,6 +107,9 @@ def generate(table_path: str | Path) -> str:
     name = table["meta"]["name"]
     numerics = HydraulicMachine.from_table(table).numerics() | tool_numerics(table)
     hydraulics = "".join(f'\n    <numeric name="{key}" data="{_f(value)}"/>' for key, value in numerics.items())
+    if "driveline" in table:  # [plant] vehicle = "driveline"
+        hydraulics += "".join(f'\n    <numeric name="{key}" data="{_f(*values)}"/>'
+                              for key, values in DrivelineSpec.from_table(table).numerics().items())
     # the bucket's outline (bucket frame, x along O3→P, y up; P first, the lip last): its capacity
     hydraulics += f'\n    <numeric name="{OUTLINE_NUMERIC}" data="{_f(*np.ravel(outline))}"/>'
 

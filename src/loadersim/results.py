@@ -16,6 +16,7 @@ from loadersim.exceptions import OutputError
 from loadersim.files import write_atomic
 from loadersim.metrics import RunMetrics
 from loadersim.outputs import plain
+from loadersim.plant.energy import TERMS
 from loadersim.simulation import RunResult
 
 TIMESERIES_COLUMNS = ("t", "x_P", "y_P", "theta_P", "s_v", "l_l", "l_t", "u_v", "u_l", "u_t",
@@ -25,11 +26,19 @@ DRIVE_SIGNAL_COLUMNS = ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod", 
                         "f_vehicle", "traction_limit", "slip")
 """Columns the lag and hydraulic plants add where they have them: pressures [Pa], pump flow
 delivered [m³/s], forces [N], slip [-]."""
+DRIVELINE_SIGNAL_COLUMNS = ("engine_rpm", "engine_torque", "accelerator", "inching", "brake", "pump_torque",
+                            "fuel")
+"""Columns the driveline adds (`[plant] vehicle = "driveline"`): engine speed [rpm] and torque
+[N·m], the operator's pedals [-], the pump's torque on the engine [N·m], fuel so far [g]; its
+`slip` is the tyres' κ."""
 SOIL_SIGNAL_COLUMNS = ("f_soil_x", "f_soil_y", "soil_depth", "payload", "soil_rake_deg", "curl_moment",
-                       "pile_removed", "spill", "payload_x", "payload_y")
+                       "uplift_force", "soil_surcharge", "pile_removed", "spill", "payload_x", "payload_y")
 """Columns a soil model adds: the pile's force on the edge [N], the edge's depth [m], payload [kg];
-the second digging level also the rake in use [deg], the curl moment [N m], the pile removed and
-the spill [kg], the payload's centre (x, y) [m]."""
+the second digging level also the rake in use [deg], the curl moment [N m], the overburden's pull
+on a rising bucket [N], the surcharge on the failure wedge [Pa], the pile removed and the spill
+[kg], the payload's centre (x, y) [m]."""
+ENERGY_SIGNAL_COLUMNS = tuple(f"energy_{k}" for k in (*TERMS, "mechanical", "residual"))
+"""Columns of the mechanism's energy balance on the second digging level (`plant.energy`) [J]."""
 # PIN_COLUMNS (loadersim.plant.pins): pin_<PIN>_x, pin_<PIN>_y [N], every plant level
 
 
@@ -44,7 +53,7 @@ def series(result: RunResult) -> dict[str, np.ndarray]:
                *result.u.T, result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]),
                result.e_d, deg(result.e_theta)]
     out = dict(zip(TIMESERIES_COLUMNS, columns))
-    for k in (*DRIVE_SIGNAL_COLUMNS, *SOIL_SIGNAL_COLUMNS):
+    for k in (*DRIVE_SIGNAL_COLUMNS, *DRIVELINE_SIGNAL_COLUMNS, *SOIL_SIGNAL_COLUMNS, *ENERGY_SIGNAL_COLUMNS):
         if k in result.drive_signals:
             out[k] = result.drive_signals[k]
     for pin, forces in result.pin_loads.items():
@@ -206,6 +215,11 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
             ("peak pump flow [L/min]", h("peak_q_pump_lpm", ".0f")),
             ("hydraulic energy [kJ]", h("hydraulic_energy_kJ", ".1f")),
         ]
+        if any(r.metrics.hydraulics and "fuel_g" in r.metrics.hydraulics for r in results):  # the driveline
+            rows += [("fuel [g]", h("fuel_g", ".0f")),
+                     ("engine min / peak [rpm]", lambda r: h("min_engine_rpm", ".0f")(r) + " / "
+                      + h("peak_engine_rpm", ".0f")(r)),
+                     ("max wheel slip [-]", h("max_slip", ".2f"))]
     if any(r.metrics.digging for r in results):  # a soil model
         def g(key: str, spec: str):
             return lambda r: _fmt(None if not r.metrics.digging else r.metrics.digging.get(key), spec)
@@ -216,6 +230,8 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
              + g("mean_soil_force_kN", ".0f")(r)),
             ("digging energy [kJ]", g("digging_energy_kJ", ".0f")),
             ("  per tonne [kJ/t]", g("energy_per_tonne_kJ", ".1f")),
+            *([("fuel per tonne [g/t]", g("fuel_per_tonne_g", ".0f"))]
+              if any(r.metrics.digging and "fuel_per_tonne_g" in r.metrics.digging for r in results) else []),
         ]
         if any(r.metrics.digging and "spill_kg" in r.metrics.digging for r in results):  # the second level
             rows += [("spill / pile removed [kg]", lambda r: g("spill_kg", ".0f")(r) + " / " + g("pile_removed_kg", ".0f")(r)),

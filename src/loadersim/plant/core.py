@@ -142,7 +142,9 @@ class Plant:
         if self.settings.drives != "kinematic":
             level = LagDrives if self.settings.drives == "lag" else HydraulicDrives
             self.drives = level(m, self.data, self._plant_machine(), self.settings)
-        self._native = native_period(self) if native and self.drives is not None else None  # C or Python: same numbers
+        # C or Python: the same numbers; the driveline runs in Python
+        self._native = native_period(self) if native and self.drives is not None and self.settings.vehicle == "servo" \
+            else None
         self._kernel = native_measurement(self) if native else None
         self._noise_sigma = np.array(self.settings.measurement_noise)
         self._noisy = bool(self._noise_sigma.any())

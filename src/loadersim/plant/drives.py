@@ -32,6 +32,7 @@ from loadersim.plant.hydraulic_machine import HydraulicMachine
 from loadersim.plant.hydraulics import CylinderState, pump_state
 
 DRIVE_LEVELS = ("kinematic", "lag", "hydraulic")
+VEHICLES = ("servo", "driveline")
 GRAVITY = 9.81  # [m/s²]
 LAG_SERVO_KP = 5e7  # [N/m] the order of an oil column's stiffness β·A/L (docs/hydraulics.md)
 LAG_SERVO_KV = 1e6  # [N·s/m] about half-critical with the ~20 t reflected to the lift rod
@@ -57,6 +58,9 @@ class PlantSettings:
         pump_flow_scale, spool_time_scale, bulk_modulus_scale: the plant's pump flow, valve
             time constant and bulk moduli as multiples of the machine table's (a mismatch the
             controllers do not know of; lag and hydraulic levels) [-].
+        vehicle: "servo" (default, the paper's: a velocity servo bounded by μ·N) or
+            "driveline" (engine, converter, tyres and the pump on the engine, with the
+            operator's speed loop: `plant.driveline`; lag and hydraulic levels).
     """
 
     drives: str = "kinematic"
@@ -68,6 +72,7 @@ class PlantSettings:
     pump_flow_scale: float = 1.0
     spool_time_scale: float = 1.0
     bulk_modulus_scale: float = 1.0
+    vehicle: str = "servo"
 
     def __post_init__(self) -> None:
         if self.drives not in DRIVE_LEVELS:
@@ -85,6 +90,11 @@ class PlantSettings:
             raise SettingsError(f"[plant] noise_seed must be an integer from 0 to 2**63 - 1, got {self.noise_seed!r}")
         if not (isinstance(self.latency_steps, int) and 0 <= self.latency_steps <= 100):
             raise SettingsError(f"[plant] latency_steps must be an integer in [0, 100], got {self.latency_steps!r}")
+        if self.vehicle not in VEHICLES:
+            raise SettingsError(f"[plant] vehicle {self.vehicle!r} unknown; choose one of {VEHICLES}")
+        if self.vehicle == "driveline" and self.drives == "kinematic":
+            raise SettingsError('[plant] vehicle = "driveline" needs drives = "lag" or "hydraulic": the kinematic '
+                                "plant's stiff servos move the machine without forces for an engine to supply")
         for name in ("pump_flow_scale", "spool_time_scale", "bulk_modulus_scale"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.1 <= v <= 10):
@@ -154,8 +164,8 @@ class Traction:
     def set_normal_force(self, payload: float, soil_vertical: float = 0.0) -> None:
         """Resets the force bound from the weight with a payload [kg] and a downward soil
         force [N]."""
-        normal = (self.machine_mass + payload) * GRAVITY + soil_vertical
-        self.limit = self.mu * max(normal, 0.0)
+        self.normal = max((self.machine_mass + payload) * GRAVITY + soil_vertical, 0.0)  # [N]
+        self.limit = self.mu * self.normal
 
     @staticmethod
     def slip(speed: float, command: float, limited: bool) -> float:
@@ -194,6 +204,12 @@ class _Drives:
         self.delay_steps = int(round(steps))
         self.traction = Traction(model, machine.circuit.traction_coefficient, settings.payload)
         self.vehicle = ForceServo(VEHICLE_SERVO_KP, VEHICLE_SERVO_KV)
+        self.driveline = None
+        if settings.vehicle == "driveline":
+            from loadersim.plant.driveline import Driveline, DrivelineSpec
+
+            self.driveline = Driveline(DrivelineSpec.from_model(model), machine.circuit.traction_coefficient,
+                                       machine.circuit.pump_flow, self.h)
         disable_servo(model, self.index.actuator[0])
         self.external = np.zeros(model.nv)  # generalised external loads the plant applies [N, N·m]
 
@@ -204,6 +220,8 @@ class _Drives:
         self.tallies = Tallies()
         self.q_pump = 0.0
         self.vehicle.reset(float(self.data.qpos[self.index.qpos[0]]))
+        if self.driveline is not None:
+            self.driveline.reset()
 
     def begin_period(self, u, payload: float, soil_vertical: float = 0.0) -> None:
         """A new control period: the command to hold [m/s], and the traction limit from the
@@ -224,7 +242,10 @@ class _Drives:
         d.qfrc_applied[:] = self.external
         dof = i.dof[0]
         speed = d.qvel.item(dof)
-        f = self.vehicle.step(u, d.qpos.item(i.qpos[0]), speed, -lim, lim, self.h)
+        if self.driveline is not None:
+            f = self.driveline.step(u, speed, self.traction.normal)
+        else:
+            f = self.vehicle.step(u, d.qpos.item(i.qpos[0]), speed, -lim, lim, self.h)
         d.qfrc_applied[dof] = self.external.item(dof) + f
         self.tallies.traction_work += f * speed * self.h
 
@@ -234,12 +255,30 @@ class _Drives:
             t.pump_saturated += self.h
         if relief:
             t.relief += self.h
-        if self.vehicle.at_bound:
+        if self.traction_limited:
             t.traction_limited += self.h
         t.energy += pressure * self.q_pump * self.h
+        if self.driveline is not None:
+            self.driveline.load_pump(pressure, self.q_pump)
+
+    @property
+    def traction_limited(self) -> bool:
+        """The wheels push as hard as they can: the servo at ±μ·N, or the tyres past their peak."""
+        return self.driveline.limited if self.driveline is not None else self.vehicle.at_bound
+
+    def pump_flow(self, demand: float) -> float:
+        """The most the pump delivers this step [m³/s] for the spools' ``demand`` [m³/s]: Q_P, or
+        on the driveline what the engine's speed gives (and the engine is revved for it)."""
+        if self.driveline is None:
+            return self.machine.circuit.pump_flow
+        self.driveline.ask_flow(demand)
+        return self.driveline.pump_flow()
 
     def signals(self) -> dict[str, float]:
         d = self.data
+        if self.driveline is not None:
+            return {"q_pump": self.q_pump, "f_vehicle": self.driveline.force, "traction_limit": self.traction.limit,
+                    "slip": self.driveline.slip, **self.driveline.signals(), **self.tallies.as_signals()}
         return {"q_pump": self.q_pump, "f_vehicle": self.vehicle.force, "traction_limit": self.traction.limit,
                 "slip": self.traction.slip(float(d.qvel[self.index.dof[0]]), self.command[0],
                                            self.vehicle.at_bound),
@@ -277,7 +316,8 @@ class LagDrives(_Drives):
         for i in (0, 1):
             self.w[i] += (u[i + 1] - self.w[i]) * self.alpha
             demand += cyl[i].flow(self.w[i])
-        share = min(1.0, c.pump_flow / demand) if demand > 0 else 1.0
+        flow = self.pump_flow(demand)
+        share = min(1.0, flow / demand) if demand > 0 else 1.0
         self._push_vehicle(u[0])
         relief, load = False, 0.0
         for i in (0, 1):
@@ -291,8 +331,8 @@ class LagDrives(_Drives):
             if w != 0.0:
                 load = max(load, abs(f) / cyl[i].area(w))
         mujoco.mj_step(m, d)
-        self.q_pump = min(demand, c.pump_flow)
-        self._after_step(demand > c.pump_flow, relief, min(load + c.ls_margin, c.main_relief))
+        self.q_pump = min(demand, flow)
+        self._after_step(demand > flow, relief, min(load + c.ls_margin, c.main_relief))
 
     def signals(self) -> dict[str, float]:
         return {**super().signals(), "f_lift": self.servos[0].force, "f_tilt": self.servos[1].force}
@@ -338,7 +378,10 @@ class HydraulicDrives(_Drives):
             target = v * cyl.spool_gain[0 if v >= 0 else 1]  # u·A/Q_rated
             target = -1.0 if target < -1.0 else (1.0 if target > 1.0 else target)  # the spool's travel
             cyl.x += (target - cyl.x) * alpha
-        share, pressure, saturated = pump_state(cylinders, c)
+        flow = None
+        if self.driveline is not None:
+            flow = self.pump_flow(sum(abs(cyl.x) * cyl.rated_flow for cyl in cylinders))
+        share, pressure, saturated = pump_state(cylinders, c, flow)
         relief, q_pump = False, 0.0
         qpos, qvel, qfrc = d.qpos, d.qvel, d.qfrc_applied
         for i, cyl in enumerate(cylinders):

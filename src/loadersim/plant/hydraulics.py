@@ -164,9 +164,10 @@ class CylinderState:
 
 
 
-def pump_state(cylinders, circuit: Hydraulics) -> tuple[float, float, bool]:
+def pump_state(cylinders, circuit: Hydraulics, flow: float | None = None) -> tuple[float, float, bool]:
     """(share, pump pressure [Pa], saturated) for the spools' demands: the share [-] scales every
-    demand when they add up to more than Q_P; the pump pressure is the highest load plus the
+    demand when they add up to more than the pump's flow (``flow`` [m³/s], default Q_P: on the
+    driveline it follows the engine's speed); the pump pressure is the highest load plus the
     margin, at most the main relief."""
     demand, load = 0.0, None
     for c in cylinders:
@@ -177,8 +178,9 @@ def pump_state(cylinders, circuit: Hydraulics) -> tuple[float, float, bool]:
     if load is None:
         return 1.0, circuit.tank_pressure, False
     pressure = min(load + circuit.ls_margin, circuit.main_relief)
-    if demand > circuit.pump_flow:
-        return circuit.pump_flow / demand, pressure, True
+    flow = circuit.pump_flow if flow is None else flow
+    if demand > flow:
+        return flow / demand, pressure, True
     return 1.0, pressure, False
 
 

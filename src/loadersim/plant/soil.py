@@ -424,13 +424,15 @@ class PoseDigging:
       rake the bucket floor's angle to the horizontal, ψ = θ_P (the paper's bucket angle: O3→P's
       angle + β, 0 at the flat dig pose).
     - The FEE (or Balovnev) force as a vector at that rake, F_h = F·sin(ρ+δ) against the cut,
-      F_v = F·cos(ρ+δ) (down when ρ + δ < 90°, up beyond), scaled by how fast the edge moves into
-      the material along the floor (the cutting speed, over `CUTTING_SPEED_SCALE`).
+      F_v = F·cos(ρ+δ) (down when ρ + δ < 90°, up beyond), with the surcharge of the material in
+      front above the wedge's level, scaled by how fast the edge moves into the material along
+      the floor (the cutting speed, over `CUTTING_SPEED_SCALE`).
     - A curl moment while the bucket turns in the pile: the same F over half the floor's length,
       against the rotation [ASM].
     - The pile dug away: the edge's path lowers the profile; what it removes enters the bucket up
       to what it holds (heaped at the material's angle of repose) × density; the rest spills and
       stays in the pile above the full bucket (removed = payload + spill).
+    - That overburden resists the bucket rising under it (a curl or a lift): `_uplift`.
     - The ground under it holds the edge up (a stiff, damped floor at the toe's height, with
       soil–tool friction): the pile pulls the edge down at low rakes.
     """
