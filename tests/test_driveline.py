@@ -14,6 +14,7 @@ import pytest
 from loadersim.exceptions import SettingsError
 from loadersim.paths import default_model_path
 from loadersim.plant.core import Plant
+from loadersim.plant.driveline import ENERGY_TERMS as DRIVELINE_ENERGY
 from loadersim.plant.driveline import RPM, Driveline, DrivelineSpec
 from loadersim.plant.drives import PlantSettings
 
@@ -123,3 +124,18 @@ def test_the_operator_s_loop_holds_the_speed_and_digging_pulls_the_engine_down()
     engine_flow = PUMP_FLOW * s["engine_rpm"] / SPEC.rated_rpm
     assert s["q_pump"] <= engine_flow * (1 + 1e-9)
     assert s["fuel"] > 0 and s["engine_energy"] > 0
+
+
+def test_the_engine_s_work_goes_somewhere_every_joule():
+    """Accelerating, digging and braking: the engine's work equals the pump's shaft, the
+    converter's, gears', brakes', slip and rolling losses, the push on the chassis and the
+    kinetic energy of the engine and wheels, within 1 % (the explicit engine step)."""
+    plant = Plant(settings=PlantSettings(drives="hydraulic", vehicle="driveline"))
+    plant.reset()
+    for k in range(120):
+        measurement = plant.step([0.4 if k < 80 else 0.05, 0.15 if 40 <= k < 100 else 0.0, 0.0])
+    s = measurement.drive_signals
+    parts = sum(s[f"driveline_{k}"] for k in DRIVELINE_ENERGY) + s["driveline_stored"]
+    assert parts == pytest.approx(s["engine_energy"], rel=0.01)
+    assert s["driveline_chassis"] == pytest.approx(s["traction_work"], rel=1e-6)  # the drives' own tally
+    assert s["driveline_brake_loss"] > 0 and s["driveline_converter_loss"] > 0 and s["driveline_pump_shaft"] > 0

@@ -240,6 +240,11 @@ def test_model_check_json_has_the_hydraulics(capsys):
         assert key in out
     assert 127 <= out["breakout_force_kN"] <= 164  # the class bands the machine was sized for
     assert 5.3 <= out["raise_time_s"] <= 6.3
+    # what is not in class is said, each beside its band (measured: the dump 0.80 s against
+    # 1.1-1.3, the mass 15.17 t against 16.5-18.5, an 18 MPa relief on a load-sensing circuit)
+    assert out["hydraulic_class"] == "load_sensing" and out["operating_mass_t"] == pytest.approx(15.168)
+    assert 3.0 <= out["lower_time_s"] <= 3.5 + 1e-9 and out["dump_time_s"] < 1.1
+    assert {entry.split(" ")[0] for entry in out["outside_class"]} == {"dump", "operating", "main"}
     for name in ("lift", "tilt"):
         f = out["oil_column_hz"][name]
         assert 3 < f["analytic"] < 20  # PHYSICS: 4-16 Hz for this class

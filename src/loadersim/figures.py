@@ -207,6 +207,35 @@ def pile_profile(results: Sequence[RunResult], path: Path, options: FigureOption
     return _save(fig, path, options)
 
 
+ENGINE_WORK_PARTS = (("pump_shaft", "pump shaft"), ("converter_loss", "converter and clutch"),
+                     ("gear_loss", "gears"), ("brake_loss", "brakes"), ("slip_loss", "tyre slip"),
+                     ("rolling_loss", "rolling resistance"), ("chassis", "push on the chassis"),
+                     ("stored", "engine and wheels' speed"))
+
+
+def engine_energy(results: Sequence[RunResult], path: Path, options: FigureOptions = FigureOptions()) -> Path:
+    """Where each run's engine work went (the driveline): a stacked bar per controller [kJ],
+    the fuel's heat beside it."""
+    runs = [r for r in results if r.metrics.hydraulics and "driveline_energy_kJ" in r.metrics.hydraulics]
+    fig, ax = plt.subplots(figsize=FIGSIZE, dpi=options.dpi)
+    colors = plt.get_cmap("tab10").colors
+    for i, r in enumerate(runs):
+        e = r.metrics.hydraulics["driveline_energy_kJ"]
+        left = 0.0
+        for k, (key, label) in enumerate(ENGINE_WORK_PARTS):
+            ax.barh(i, e[key], left=left, color=colors[k], label=label if i == 0 else None)
+            left += e[key]
+        ax.text(left, i, f"  engine {e['engine']:.0f} kJ, fuel {e['fuel']:.0f} kJ "
+                f"({100 * e['engine'] / e['fuel']:.0f} %)" if e["fuel"] > 0 else "", va="center", fontsize=8)
+    ax.set_yticks(range(len(runs)), [_label(r) for r in runs])
+    ax.set(xlabel="energy [kJ]", title=f"{results[0].scenario}: where the engine's work went")
+    ax.margins(x=0.35)
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=4, fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path, options)
+
+
 def _save(fig, path: Path, options: FigureOptions = FigureOptions()) -> Path:
     if not fig.get_layout_engine():
         fig.tight_layout()
@@ -217,8 +246,8 @@ def _save(fig, path: Path, options: FigureOptions = FigureOptions()) -> Path:
 
 def write_figures(results: Sequence[RunResult], constraints: SystemConstraints, folder: Path,
                   options: FigureOptions = FigureOptions()) -> list[Path]:
-    """Writes tip_paths, bucket_angle, errors, inputs, pin_loads and (a dug pile) pile_profile
-    (in `options.format`) into folder;
+    """Writes tip_paths, bucket_angle, errors, inputs, pin_loads, (a dug pile) pile_profile and
+    (the driveline) engine_energy (in `options.format`) into folder;
     returns their paths."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -229,4 +258,7 @@ def write_figures(results: Sequence[RunResult], constraints: SystemConstraints, 
             inputs(results, constraints, folder / options.name("inputs"), options),
             *([pin_loads(results, folder / options.name("pin_loads"), options)] if results[0].pin_loads else []),
             *([pile_profile(results, folder / options.name("pile_profile"), options)]
-              if any(r.pile is not None for r in results) else [])]
+              if any(r.pile is not None for r in results) else []),
+            *([engine_energy(results, folder / options.name("engine_energy"), options)]
+              if any(r.metrics.hydraulics and "driveline_energy_kJ" in r.metrics.hydraulics for r in results)
+              else [])]

@@ -21,6 +21,12 @@ from loadersim.trajectory import TrajectorySettings
 
 BREAKOUT_BAND_KN = (127.0, 164.0)
 RAISE_TIME_BAND_S = (5.3, 6.3)
+DUMP_TIME_BAND_S = (1.1, 1.3)
+LOWER_TIME_BAND_S = (3.0, 3.5)
+OPERATING_MASS_BAND_T = (16.5, 18.5)
+RELIEF_BAND_MPA = {"load_sensing": (25.0, 28.0), "open_centre": (18.0, 18.5)}
+"""The 5 t payload class (docs/hydraulics.md, "Class figures"): LiuGong 856 / 856III, SDLG LG958L,
+Volvo L120, Hyundai HL955."""
 BREAKOUT_BEHIND_EDGE = 0.1  # [m] where breakout is measured (SAE J732): 100 mm behind the edge
 CURL_BEFORE_RAISE_DEG = 40.0  # the raise starts with the bucket rolled back this far [deg]
 RAISE_END_MARGIN = 0.01  # [m] the raise ends this close to the lift's stroke end
@@ -44,6 +50,13 @@ class HydraulicReport:
     tool or outline) or the bucket breaks out first."""
     raise_time_s: float = 0.0
     raise_stroke_m: tuple[float, float] = (0.0, 0.0)
+    dump_time_s: float = float("nan")
+    """At full height with the rated load, the tilt's lever fully out: roll-back to the dump stop."""
+    lower_time_s: float = float("nan")
+    """Then empty, the lift's lever fully out: full height to the ground."""
+    operating_mass_t: float = 0.0
+    hydraulic_class: str = ""
+    """"load_sensing" (a pump that follows the highest load plus a margin) or "open_centre"."""
     hold_drift_mm: float = 0.0
     oil_column_hz: dict[str, dict[str, float]] = field(default_factory=dict)
     outside_class: list[str] = field(default_factory=list)
@@ -206,6 +219,9 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
         meas = loaded.step([0.0, full, u_t])
     report.raise_time_s = float(meas.t - t0) if meas.q[1] >= top else float("nan")
     report.raise_stroke_m = (float(l0), float(meas.q[1]))
+    report.dump_time_s, report.lower_time_s = _dump_and_lower(loaded, model_path, machine)
+    report.operating_mass_t = float(plant.model.body_subtreemass[0] / 1e3)
+    report.hydraulic_class = "load_sensing" if c.ls_margin > 0 else "open_centre"
 
     mid = {"lift": (machine.lift.stroke_min + machine.lift.stroke_max) / 2}
     plant.reset()
@@ -222,10 +238,42 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
     lo, hi = BREAKOUT_BAND_KN
     if not lo <= report.breakout_force_kN <= hi:
         report.outside_class.append(f"breakout {report.breakout_force_kN:.0f} kN outside {lo:g}-{hi:g} kN")
-    lo, hi = RAISE_TIME_BAND_S
-    if not lo <= report.raise_time_s <= hi:
-        report.outside_class.append(f"raise time {report.raise_time_s:.2f} s outside {lo:g}-{hi:g} s")
+    for name, value, (lo, hi), unit in (
+            ("raise time", report.raise_time_s, RAISE_TIME_BAND_S, "s"),
+            ("dump time", report.dump_time_s, DUMP_TIME_BAND_S, "s"),
+            ("lower time", report.lower_time_s, LOWER_TIME_BAND_S, "s"),
+            ("operating mass", report.operating_mass_t, OPERATING_MASS_BAND_T, "t"),
+            (f"main relief ({report.hydraulic_class.replace('_', '-')})", report.relief_pressure_MPa,
+             RELIEF_BAND_MPA[report.hydraulic_class], "MPa")):
+        if not lo - 1e-9 <= value <= hi + 1e-9:  # a NaN (never got there) is outside too
+            report.outside_class.append(f"{name} {value:.2f} {unit} outside {lo:g}-{hi:g} {unit}")
     return report
+
+
+def _lever_out(plant: Plant, drive: int, cylinder, end: float, stop: str) -> float:
+    """The time [s] a drive's lever fully out (retracting) takes to bring it to length ``end``
+    [m] or to the mechanical ``stop`` (a `Measurement.stops` name); NaN if neither in 10 s."""
+    meas = plant.measure()
+    start = meas.t
+    command = [0.0, 0.0, 0.0]
+    command[drive] = -cylinder.valve_flow / cylinder.area_rod  # retracting: the rod side takes the flow
+    while meas.q[drive] > end and stop not in meas.stops and meas.t - start < 10.0:
+        meas = plant.step(command)
+    return float(meas.t - start) if meas.q[drive] <= end or stop in meas.stops else float("nan")
+
+
+def _dump_and_lower(loaded: Plant, model_path, machine) -> tuple[float, float]:
+    """Dump: from full height with the rated load, the tilt to its dump stop. Lower: the empty
+    machine at full height, the lift to its bottom end. Both times [s]."""
+    dump = _lever_out(loaded, 2, machine.tilt, machine.tilt.stroke_min + RAISE_END_MARGIN, "bucket_dump")
+    empty = Plant(model_path, settings=PlantSettings(drives="hydraulic"))
+    meas = empty.reset()
+    full = machine.lift.valve_flow / machine.lift.area_cap
+    while meas.q[1] < machine.lift.stroke_max - RAISE_END_MARGIN and meas.t < 30:
+        meas = empty.step([0.0, full, 0.0])
+    for _ in range(10):  # 0.5 s at rest: the spools close
+        empty.step(np.zeros(3))
+    return dump, _lever_out(empty, 1, machine.lift, machine.lift.stroke_min + RAISE_END_MARGIN, "lift_min")
 
 
 def format_hydraulics(r: HydraulicReport) -> str:
@@ -239,6 +287,10 @@ def format_hydraulics(r: HydraulicReport) -> str:
            else f"the main relief opens against {r.breakout_in_pile_kN:.1f} kN of the pile's (as a breakout force)"),
         f"  raise time with the rated load {r.raise_time_s:.2f} s, lift {r.raise_stroke_m[0]:.3f} -> "
         f"{r.raise_stroke_m[1]:.3f} m (class {RAISE_TIME_BAND_S[0]:g}-{RAISE_TIME_BAND_S[1]:g} s)",
+        f"  dump time {r.dump_time_s:.2f} s (class {DUMP_TIME_BAND_S[0]:g}-{DUMP_TIME_BAND_S[1]:g} s), lower time "
+        f"{r.lower_time_s:.2f} s (class {LOWER_TIME_BAND_S[0]:g}-{LOWER_TIME_BAND_S[1]:g} s)",
+        f"  operating mass {r.operating_mass_t:.2f} t (class {OPERATING_MASS_BAND_T[0]:g}-{OPERATING_MASS_BAND_T[1]:g} t), "
+        f"{r.hydraulic_class.replace('_', '-')} circuit",
         f"  drift at rest, 1 s: {r.hold_drift_mm:.4f} mm",
     ]
     for name, f in r.oil_column_hz.items():

@@ -152,6 +152,10 @@ def pin_load_metrics(t: np.ndarray, pins: Mapping[str, np.ndarray]) -> dict[str,
     return out
 
 
+DIESEL_HEATING_VALUE = 42.8e3
+"""[J/g] diesel's lower heating value: the fuel's energy beside the engine's work."""
+
+
 def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
                   duration: float) -> dict[str, float] | None:
     """What the lag and hydraulic drives did over a run (None on the kinematic plant).
@@ -165,8 +169,9 @@ def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
         seconds and shares of the run at a relief, with the pump saturated and with traction at
         its limit, the pump's hydraulic energy [kJ], the largest pump flow [L/min], the peak
         cylinder and vehicle forces [kN] and the largest slip [-]; on the driveline also the
-        fuel [g], the engine's work [kJ], its lowest and highest speed [rpm] and the time the
-        operator's loop had the inching pedal down [s].
+        fuel [g], the engine's work [kJ], its lowest and highest speed [rpm], the time the
+        operator's loop had the inching pedal down [s] and ``driveline_energy_kJ``: the fuel's
+        heat, the engine's work and where it went (`plant.driveline.ENERGY_TERMS`, ``stored``).
     """
     if "q_pump" not in final:  # the kinematic plant (perhaps digging): no drive signals
         return None
@@ -190,6 +195,10 @@ def drive_metrics(signals: Mapping[str, np.ndarray], final: Mapping[str, float],
         out["min_engine_rpm"] = float(np.min(signals["engine_rpm"]))
         out["peak_engine_rpm"] = float(np.max(signals["engine_rpm"]))
         out["time_inching_s"] = float(np.sum(signals["inching"] > 0) * duration / max(len(signals["inching"]), 1))
+        out["driveline_energy_kJ"] = {"fuel": float(final["fuel"] * DIESEL_HEATING_VALUE / 1e3),
+                                      "engine": float(final["engine_energy"] / 1e3),
+                                      **{k.removeprefix("driveline_"): float(v / 1e3) for k, v in final.items()
+                                         if k.startswith("driveline_")}}
     return out
 
 

@@ -24,7 +24,7 @@ from loadersim.exceptions import OutputError
 from loadersim.files import write_atomic
 
 MANIFEST = "manifest.json"
-FIGURE_STEMS = ("tip_paths", "bucket_angle", "errors", "inputs", "pin_loads", "pile_profile")
+FIGURE_STEMS = ("tip_paths", "bucket_angle", "errors", "inputs", "pin_loads", "pile_profile", "engine_energy")
 RUN_FILES = (*(f"{s}.{ext}" for s in FIGURE_STEMS for ext in ("png", "svg", "pdf")), "recording.rrd", "report.html",
              MANIFEST)
 """What a run writes at the top of its folder, beside one folder per controller."""

@@ -27,6 +27,7 @@ One physics step h:
   brake. The engine is also revved to the speed the hydraulics' demand needs, as operators dig
   (throttle for the pump, inching for the wheels); a standing command holds clutch and brake.
 - **Fuel**: BSFC(n, load) × brake power (a bowl around its best point), plus the idle flow.
+- **Energy**: the engine's work split each step into where it goes (`ENERGY_TERMS`).
 
 Units: [rad/s], [rpm] where named, [N·m], [N], [m], [kg], [g], [J].
 """
@@ -46,6 +47,11 @@ BRAKE_SPEED = 0.05  # [rad/s] the brake's torque reaches full over this wheel sp
 ROLLING_SPEED = 0.05  # [m/s] the rolling resistance reaches full over this speed
 HOLD_COMMAND = 0.01  # [m/s] below this speed command the brake holds the machine
 NUMERIC_PREFIX = "loadersim_driveline_"
+ENERGY_TERMS = ("pump_shaft", "converter_loss", "gear_loss", "brake_loss", "slip_loss", "rolling_loss", "chassis")
+"""Where the engine's work goes [J]: the pump's shaft, the converter (and the slipping clutch),
+the gears, the brakes, the tyres' slip, the rolling resistance, and the chassis (the push that
+moves the machine); with the engine's and the wheels' kinetic energy (`stored`) they add up
+to the engine's work."""
 CURVES = ("torque_curve_rpm", "torque_curve_Nm", "converter_speed_ratio", "converter_torque_ratio",
           "converter_capacity")
 
@@ -210,6 +216,8 @@ class Driveline:
         self.fuel = 0.0  # [g]
         self.engine_energy = 0.0  # ∫T_e·ω_e dt [J]
         self.limited = False  # past the tyre's peak
+        self.energy = dict.fromkeys(ENERGY_TERMS, 0.0)  # [J], see `advance`
+        self.stored_at_start = self.stored()
 
     def pump_flow(self) -> float:
         """The most the pump delivers now [m³/s]: D·ω_e."""
@@ -278,6 +286,7 @@ class Driveline:
         d_brake = brake / BRAKE_SPEED / math.cosh(self.omega_w / BRAKE_SPEED) ** 2
         drive = s.efficiency * s.gear_ratio * t_t if t_t >= 0 else s.gear_ratio * t_t / s.efficiency
         net = drive - r * f_tyre - t_brake
+        omega_w = self.omega_w
         self.omega_w += h * net / (s.wheel_inertia + h * (r * df + d_brake))
         self.omega_e = max(omega_e + h * (self.engine_torque - t_p - self.pump_torque) / s.engine_inertia, 0.0)
         self.slip = kappa
@@ -287,9 +296,23 @@ class Driveline:
         power = self.engine_torque * omega_e
         self.engine_energy += power * h
         self.fuel += (s.bsfc(omega_e, self.engine_torque) * power / 3.6e6 + s.idle_fuel) * h
+        e = self.energy  # where the engine's work goes this step [J]
+        e["pump_shaft"] += self.pump_torque * omega_e * h
+        e["converter_loss"] += (t_p * omega_e - t_t * omega_t) * h
+        e["gear_loss"] += (t_t * omega_t - drive * omega_w) * h
+        e["brake_loss"] += t_brake * omega_w * h
+        e["slip_loss"] += f_tyre * (omega_w * r - speed) * h
+        e["rolling_loss"] += rolling * speed * h
+        e["chassis"] += self.force * speed * h
         return self.force
+
+    def stored(self) -> float:
+        """The engine's and the wheels' kinetic energy [J]."""
+        return 0.5 * (self.spec.engine_inertia * self.omega_e ** 2 + self.spec.wheel_inertia * self.omega_w ** 2)
 
     def signals(self) -> dict[str, float]:
         return {"engine_rpm": self.omega_e / RPM, "engine_torque": self.engine_torque,
                 "accelerator": self.accelerator, "inching": self.inching, "brake": self.brake, "wheel_slip": self.slip,
-                "pump_torque": self.pump_torque, "fuel": self.fuel, "engine_energy": self.engine_energy}
+                "pump_torque": self.pump_torque, "fuel": self.fuel, "engine_energy": self.engine_energy,
+                **{f"driveline_{k}": v for k, v in self.energy.items()},
+                "driveline_stored": self.stored() - self.stored_at_start}
