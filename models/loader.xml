@@ -45,6 +45,12 @@
     <numeric name="loadersim_bucket_side_plate_thickness" data="0.03"/>
     <numeric name="loadersim_bucket_edge_thickness" data="0.05"/>
     <numeric name="loadersim_bucket_edge_angle_deg" data="45"/>
+    <numeric name="loadersim_chassis_front_axle_x" data="-0.3"/>
+    <numeric name="loadersim_chassis_rear_axle_x" data="-3.5"/>
+    <numeric name="loadersim_chassis_track" data="2.2"/>
+    <numeric name="loadersim_chassis_articulation_x" data="-1.9"/>
+    <numeric name="loadersim_chassis_full_turn_deg" data="40"/>
+    <numeric name="loadersim_chassis_front_frame_share" data="0.25"/>
     <numeric name="loadersim_driveline_torque_curve_rpm" data="700 1000 1400 1800 2200 2400"/>
     <numeric name="loadersim_driveline_torque_curve_Nm" data="560 820 960 880 694 0"/>
     <numeric name="loadersim_driveline_idle_rpm" data="750"/>
@@ -90,7 +96,7 @@
     <geom name="ground" class="visual" type="plane" size="20 4 0.1" pos="0 0 0" rgba="0.55 0.5 0.45 1"/>
     <body name="chassis">
       <joint name="vehicle" type="slide" axis="1 0 0"/>
-      <inertial pos="-1.5 0 1" mass="12000" diaginertia="900 9000 9000"/>
+      <inertial pos="-3.3 0 1" mass="12000" diaginertia="900 9000 9000"/>
       <geom class="visual" type="box" size="1.6 1.0 0.45" pos="-1.6 0 0.95" rgba="0.9 0.7 0.1 1"/>
       <site name="O2" class="pin" pos="0 0 1.25"/>
       <site name="A0" class="pin" pos="0.386 0 0.4"/>

@@ -244,7 +244,9 @@ def test_model_check_json_has_the_hydraulics(capsys):
     # 1.1-1.3, the mass 15.17 t against 16.5-18.5, an 18 MPa relief on a load-sensing circuit)
     assert out["hydraulic_class"] == "load_sensing" and out["operating_mass_t"] == pytest.approx(15.168)
     assert 3.0 <= out["lower_time_s"] <= 3.5 + 1e-9 and out["dump_time_s"] < 1.1
-    assert {entry.split(" ")[0] for entry in out["outside_class"]} == {"dump", "operating", "main"}
+    # ... and the static tipping loads (61 and 49 kN against 105-133): the long boom and a light rear
+    assert {entry.split(" ")[0] for entry in out["outside_class"]} == {"dump", "operating", "main", "static"}
+    assert out["lift_capacity_kN"] >= out["tipping_load_straight_kN"]  # it tips before the lift stalls
     for name in ("lift", "tilt"):
         f = out["oil_column_hz"][name]
         assert 3 < f["analytic"] < 20  # PHYSICS: 4-16 Hz for this class

@@ -24,6 +24,8 @@ RAISE_TIME_BAND_S = (5.3, 6.3)
 DUMP_TIME_BAND_S = (1.1, 1.3)
 LOWER_TIME_BAND_S = (3.0, 3.5)
 OPERATING_MASS_BAND_T = (16.5, 18.5)
+TIPPING_LOAD_BAND_KN = (105.0, 133.0)  # 10.7-13.6 t: LiuGong 856 straight, 856III full turn
+CARRY_ROLLBACK_DEG = 45.0  # the bucket's roll-back at full reach for the tipping and lift checks [deg]
 RELIEF_BAND_MPA = {"load_sensing": (25.0, 28.0), "open_centre": (18.0, 18.5)}
 """The 5 t payload class (docs/hydraulics.md, "Class figures"): LiuGong 856 / 856III, SDLG LG958L,
 Volvo L120, Hyundai HL955."""
@@ -55,6 +57,12 @@ class HydraulicReport:
     lower_time_s: float = float("nan")
     """Then empty, the lift's lever fully out: full height to the ground."""
     operating_mass_t: float = 0.0
+    tipping_load_straight_kN: float = float("nan")
+    """The load at the bucket's load centre that unloads the rear axle, the boom level (full
+    reach), the bucket rolled back 45°, the machine straight (`plant.axles`); NaN without axles."""
+    tipping_load_full_turn_kN: float = float("nan")
+    lift_capacity_kN: float = float("nan")
+    """The load at the same point the lift raises at the main relief, at full reach."""
     hydraulic_class: str = ""
     """"load_sensing" (a pump that follows the highest load plus a margin) or "open_centre"."""
     hold_drift_mm: float = 0.0
@@ -221,6 +229,8 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
     report.raise_stroke_m = (float(l0), float(meas.q[1]))
     report.dump_time_s, report.lower_time_s = _dump_and_lower(loaded, model_path, machine)
     report.operating_mass_t = float(plant.model.body_subtreemass[0] / 1e3)
+    report.tipping_load_straight_kN, report.tipping_load_full_turn_kN, report.lift_capacity_kN = (
+        v / 1e3 for v in full_reach_loads(model_path))
     report.hydraulic_class = "load_sensing" if c.ls_margin > 0 else "open_centre"
 
     mid = {"lift": (machine.lift.stroke_min + machine.lift.stroke_max) / 2}
@@ -243,11 +253,68 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
             ("dump time", report.dump_time_s, DUMP_TIME_BAND_S, "s"),
             ("lower time", report.lower_time_s, LOWER_TIME_BAND_S, "s"),
             ("operating mass", report.operating_mass_t, OPERATING_MASS_BAND_T, "t"),
+            ("static tipping load, straight", report.tipping_load_straight_kN, TIPPING_LOAD_BAND_KN, "kN"),
+            ("static tipping load, full turn", report.tipping_load_full_turn_kN, TIPPING_LOAD_BAND_KN, "kN"),
             (f"main relief ({report.hydraulic_class.replace('_', '-')})", report.relief_pressure_MPa,
              RELIEF_BAND_MPA[report.hydraulic_class], "MPa")):
         if not lo - 1e-9 <= value <= hi + 1e-9:  # a NaN (never got there) is outside too
             report.outside_class.append(f"{name} {value:.2f} {unit} outside {lo:g}-{hi:g} {unit}")
+    if not report.lift_capacity_kN >= report.tipping_load_straight_kN:  # class machines tip first
+        report.outside_class.append(f"the lift stalls ({report.lift_capacity_kN:.0f} kN at full reach) before "
+                                    f"the machine tips ({report.tipping_load_straight_kN:.0f} kN straight)")
     return report
+
+
+def full_reach_pose(plant: Plant) -> np.ndarray:
+    """Moves the plant (from home) to full reach, the boom level with the bucket rolled back 45°,
+    at rest; returns the bucket's load centre (the rated material's centroid), world [m] (3,)."""
+    import mujoco
+
+    from loadersim.plant.payload import capacity_from_model
+    from loadersim.plant.soil import tool_from_model
+
+    home = plant.reset()
+    kin = plant.kinematics
+    lo, hi = plant.geometry.limits.lift.lo, plant.geometry.limits.lift.hi
+    for _ in range(50):  # the boom's angle th2 rises with the lift's length: level where it is 0
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if kin.drive_points(np.array([0.0, mid, home.q[2]]), check=False)["th2"] < 0 else (lo, mid)
+    _move_to(plant, 0.5 * (lo + hi), CARRY_ROLLBACK_DEG)
+    m, d = plant.model, plant.data
+    bucket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bucket")
+    centroid = capacity_from_model(m, tool_from_model(m).width).centroid
+    return d.xpos[bucket] + d.xmat[bucket].reshape(3, 3) @ np.array([centroid[0], 0.0, centroid[1]])
+
+
+def full_reach_loads(model_path=None) -> tuple[float, float, float]:
+    """At full reach (the boom level) with the bucket rolled back 45°, on the kinematic plant at
+    rest: the static tipping loads straight and at full turn, and the lift's capacity at the
+    main relief, each as a load at the bucket's load centre (the rated material's centroid) [N].
+    NaNs where the model has no axles (or no hydraulics: the lift's capacity)."""
+    import mujoco
+
+    from loadersim.plant.axles import tipping_loads
+
+    plant = Plant(model_path)
+    if plant.axles is None:
+        return math.nan, math.nan, math.nan
+    load = full_reach_pose(plant)
+    m, d = plant.model, plant.data
+    bucket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bucket")
+    origin = d.xpos[plant._chassis_body]  # noqa: SLF001 - the chassis frame the axles are given in
+    positions = (d.xipos - origin)[1:, [0, 2]]
+    straight, full_turn = tipping_loads(m.body_mass[1:], positions, (load - origin)[[0, 2]], plant.axles,
+                                        plant._chassis_body - 1)  # noqa: SLF001
+    try:
+        machine = plant.hydraulic_machine()
+    except ModelError:
+        return straight, full_turn, math.nan
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jac(m, d, jac, None, load, bucket)
+    rise = float((jac @ _unit_stroke(plant, 1))[2])  # [m per m of lift stroke], the tilt held
+    static = plant.static_drive_forces()[1]
+    capacity = (machine.circuit.main_relief * machine.lift.area_cap - static) / rise
+    return straight, full_turn, float(capacity)
 
 
 def _lever_out(plant: Plant, drive: int, cylinder, end: float, stop: str) -> float:
@@ -291,6 +358,9 @@ def format_hydraulics(r: HydraulicReport) -> str:
         f"{r.lower_time_s:.2f} s (class {LOWER_TIME_BAND_S[0]:g}-{LOWER_TIME_BAND_S[1]:g} s)",
         f"  operating mass {r.operating_mass_t:.2f} t (class {OPERATING_MASS_BAND_T[0]:g}-{OPERATING_MASS_BAND_T[1]:g} t), "
         f"{r.hydraulic_class.replace('_', '-')} circuit",
+        f"  at full reach: static tipping load {r.tipping_load_straight_kN:.0f} kN straight, "
+        f"{r.tipping_load_full_turn_kN:.0f} kN at full turn (class {TIPPING_LOAD_BAND_KN[0]:g}-"
+        f"{TIPPING_LOAD_BAND_KN[1]:g} kN); the lift raises {r.lift_capacity_kN:.0f} kN",
         f"  drift at rest, 1 s: {r.hold_drift_mm:.4f} mm",
     ]
     for name, f in r.oil_column_hz.items():

@@ -59,6 +59,7 @@ class RunMetrics:
         hydraulics: on the lag and hydraulic plants (`drive_metrics`), None on the kinematic one.
         digging: with a soil model (`digging_metrics`), None without.
         pin_loads: each pin's peak load magnitude [kN] and when [s] (`pin_load_metrics`).
+        axles: the axle loads' extremes and whether the machine tipped (`axle_metrics`).
     """
 
     max_e_d: float
@@ -94,6 +95,7 @@ class RunMetrics:
     hydraulics: dict[str, float] | None = None
     digging: dict[str, Any] | None = None
     pin_loads: dict[str, dict[str, float]] | None = None
+    axles: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values."""
@@ -150,6 +152,18 @@ def pin_load_metrics(t: np.ndarray, pins: Mapping[str, np.ndarray]) -> dict[str,
         k = int(np.argmax(magnitude))
         out[pin] = {"peak_kN": float(magnitude[k] / 1e3), "t": float(t[k])}
     return out
+
+
+def axle_metrics(t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict[str, Any] | None:
+    """The axle loads over a run: the peak front and the least rear load [kN], and the first
+    time the rear axle was unloaded (the machine tipping forward) [s], None if it never was
+    (None without axles)."""
+    if "axle_rear" not in signals or not len(t):
+        return None
+    front, rear = np.asarray(signals["axle_front"]), np.asarray(signals["axle_rear"])
+    tipped = np.flatnonzero(rear < 0)
+    return {"peak_front_kN": float(front.max() / 1e3), "min_rear_kN": float(rear.min() / 1e3),
+            "tipped_at_s": float(t[tipped[0]]) if tipped.size else None}
 
 
 DIESEL_HEATING_VALUE = 42.8e3

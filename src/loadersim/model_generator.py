@@ -23,6 +23,7 @@ from loadersim.geometry import BETA_NUMERIC, Geometry
 from loadersim.kinematics import task_to_points
 from loadersim.plant.hydraulic_machine import HydraulicMachine
 from loadersim.plant.payload import OUTLINE_NUMERIC
+from loadersim.plant.axles import Axles
 from loadersim.plant.driveline import DrivelineSpec
 from loadersim.plant.soil import tool_numerics
 
@@ -34,7 +35,7 @@ SERVO_KV = 2e5
 # Stiff loop closures and stops (docs/platform.md: loop opening ~0.005 mm with `discrete`).
 STIFF_SOLREF = "0.0005 1"
 STIFF_SOLIMP = "0.99 0.9999 0.001"
-# [PLACEHOLDER] masses of the parts the table does not give [kg]
+# [PLACEHOLDER] masses of the parts a table without [chassis] does not give [kg]
 CHASSIS_MASS = 12000.0
 CHASSIS_COM = (-1.5, 1.0)  # [m] behind and above the ground point under O2
 CHASSIS_LENGTH = 3.0  # [m], for a slender-body I_yy = m L² / 12
@@ -98,6 +99,9 @@ def generate(table_path: str | Path) -> str:
     tilt_angle = _angle(np.subtract(home["B1"], home["B0"]))
     l_l, l_t = float(home["l_l"]), float(home["l_t"])
     m, inertia = table["masses"], table["inertias"]
+    chassis = table.get("chassis", {})
+    chassis_mass = float(chassis.get("mass", CHASSIS_MASS))
+    chassis_com = tuple(chassis.get("com", CHASSIS_COM))
     outline = _bucket_outline(table, geometry)
     outline_geoms = "\n".join(
         f'          <geom class="visual" type="capsule" size="0.025" '
@@ -107,6 +111,9 @@ def generate(table_path: str | Path) -> str:
     name = table["meta"]["name"]
     numerics = HydraulicMachine.from_table(table).numerics() | tool_numerics(table)
     hydraulics = "".join(f'\n    <numeric name="{key}" data="{_f(value)}"/>' for key, value in numerics.items())
+    if "chassis" in table:  # the axles, for their loads and the tipping loads
+        hydraulics += "".join(f'\n    <numeric name="{key}" data="{_f(value)}"/>'
+                              for key, value in Axles.from_table(table).numerics().items())
     if "driveline" in table:  # [plant] vehicle = "driveline"
         hydraulics += "".join(f'\n    <numeric name="{key}" data="{_f(*values)}"/>'
                               for key, values in DrivelineSpec.from_table(table).numerics().items())
@@ -157,7 +164,7 @@ def generate(table_path: str | Path) -> str:
     <geom name="ground" class="visual" type="plane" size="20 4 0.1" pos="0 0 0" rgba="0.55 0.5 0.45 1"/>
     <body name="chassis">
       <joint name="vehicle" type="slide" axis="1 0 0"/>
-      {_inertial(CHASSIS_COM, CHASSIS_MASS, CHASSIS_MASS * CHASSIS_LENGTH ** 2 / 12)}
+      {_inertial(chassis_com, chassis_mass, chassis_mass * CHASSIS_LENGTH ** 2 / 12)}
       <geom class="visual" type="box" size="1.6 1.0 0.45" pos="-1.6 0 0.95" rgba="0.9 0.7 0.1 1"/>
       <site name="O2" class="pin" pos="{_xz(g.O2)}"/>
       <site name="A0" class="pin" pos="{_xz(g.A0)}"/>

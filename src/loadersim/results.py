@@ -26,6 +26,8 @@ DRIVE_SIGNAL_COLUMNS = ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod", 
                         "f_vehicle", "traction_limit", "slip")
 """Columns the lag and hydraulic plants add where they have them: pressures [Pa], pump flow
 delivered [m³/s], forces [N], slip [-]."""
+AXLE_SIGNAL_COLUMNS = ("axle_front", "axle_rear")
+"""Columns of a model with axles (`plant.axles`): the ground's load under each axle [N]."""
 DRIVELINE_SIGNAL_COLUMNS = ("engine_rpm", "engine_torque", "accelerator", "inching", "brake", "pump_torque",
                             "fuel")
 """Columns the driveline adds (`[plant] vehicle = "driveline"`): engine speed [rpm] and torque
@@ -53,7 +55,8 @@ def series(result: RunResult) -> dict[str, np.ndarray]:
                *result.u.T, result.xi_ref[:, 0], result.xi_ref[:, 1], deg(result.xi_ref[:, 2]),
                result.e_d, deg(result.e_theta)]
     out = dict(zip(TIMESERIES_COLUMNS, columns))
-    for k in (*DRIVE_SIGNAL_COLUMNS, *DRIVELINE_SIGNAL_COLUMNS, *SOIL_SIGNAL_COLUMNS, *ENERGY_SIGNAL_COLUMNS):
+    for k in (*DRIVE_SIGNAL_COLUMNS, *DRIVELINE_SIGNAL_COLUMNS, *AXLE_SIGNAL_COLUMNS, *SOIL_SIGNAL_COLUMNS,
+              *ENERGY_SIGNAL_COLUMNS):
         if k in result.drive_signals:
             out[k] = result.drive_signals[k]
     for pin, forces in result.pin_loads.items():

@@ -19,8 +19,8 @@ from loadersim import controllers
 from loadersim.controllers import Command, ControlContext, Reference
 from loadersim.interface import Measurement
 from loadersim.exceptions import ControllerError, LoaderSimError, PluginError, SettingsError, brief
-from loadersim.metrics import (RunMetrics, compute_metrics, digging_metrics, drive_metrics, path_errors,
-                               pin_load_metrics, reached_end)
+from loadersim.metrics import (RunMetrics, axle_metrics, compute_metrics, digging_metrics, drive_metrics,
+                               path_errors, pin_load_metrics, reached_end)
 from loadersim.plant import Plant
 from loadersim.plant.soil import Pile
 from loadersim.scenario import Scenario
@@ -265,7 +265,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, plant.true_measurement.xi, diagnostics,
         errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
         steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall,
-        pin_loads=pin_load_metrics(arr["t"], pins),
+        pin_loads=pin_load_metrics(arr["t"], pins), axles=axle_metrics(arr["t"], signals),
         hydraulics=hydraulics, digging=digging_metrics(
             signals, meas.drive_signals, plant.digging.rated if plant.digging else float("inf"), hydraulics,
             lambda flags: sorted({trajectory.nearest_position(a) for a in errors[2][flags]})))

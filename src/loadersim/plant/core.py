@@ -25,6 +25,7 @@ from loadersim.paths import default_model_path
 from loadersim.plant.drives import GRAVITY, HydraulicDrives, LagDrives, PlantSettings
 from loadersim.plant.hydraulic_machine import HydraulicMachine
 from loadersim.plant.native import native_measurement, native_period
+from loadersim.plant.axles import Axles, axle_loads
 from loadersim.plant.energy import EnergyLedger
 from loadersim.plant.payload import PayloadBody, capacity_from_model
 from loadersim.plant.pile_profile import PileProfile
@@ -126,6 +127,10 @@ class Plant:
         self._bucket_sign = -float(np.sign(m.jnt_axis[bucket_jid][1]))
         self._bucket_body = int(m.jnt_bodyid[bucket_jid])
         self._pins = PinLoads(m, self.data, str(self.model_path))
+        self.axles = Axles.from_model(m)
+        """The axle geometry (`plant.axles`), None if the model has none."""
+        self.axle_loads = (math.nan, math.nan)  # (front, rear) [N] at the last measurement
+        self._chassis_body = int(m.jnt_bodyid[name2id(mujoco.mjtObj.mjOBJ_JOINT, ACTUATOR_NAMES[0])])
         self._payload_body: PayloadBody | None = None  # the second digging level's payload as a body
         self._energy: EnergyLedger | None = None  # and its energy balance
         self.drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
@@ -338,7 +343,7 @@ class Plant:
         else:
             if self.drives is not None:  # the wheels carry the payload and the soil's pull
                 soil = self.digging.downward_force if self.digging is not None else 0.0
-                self.drives.begin_period(u, self.payload, soil)
+                self.drives.begin_period(u, self.payload, soil, self.axle_loads if self.axles is not None else None)
             else:
                 self.data.ctrl[:3] = u
             if self._native is not None and self._payload_body is None:  # C: the first digging level
@@ -437,9 +442,10 @@ class Plant:
         """Reads the measurement of the current state (no stepping)."""
         if self._kernel is not None:  # the numbers `_measured_in_python` computes, from C
             t, tip_x, tip_y, theta_P, s_v, l_l, l_t, loop, f_lift, f_tilt, *flags = self._kernel.measure()
+            pins = self.pin_loads()  # first: the axle loads read the same ground reaction
             true = Measurement(t, np.array([tip_x, tip_y, theta_P]), np.array([s_v, l_l, l_t]), loop,
                                np.array([f_lift, f_tilt]), tuple(n for n, f in zip(STOP_NAMES, flags) if f),
-                               self._signals(), self.pin_loads())
+                               self._signals(), pins)
         else:
             true = self._measured_in_python()
         self.true_measurement = true
@@ -458,7 +464,10 @@ class Plant:
             torque = np.array([0.0, -self.digging.moment, 0.0])  # the curl moment, counter-clockwise in x–z
             loads.append((self._bucket_body, np.array([fx, 0.0, fy]), self.data.site_xpos[self._site["P"]].copy(),
                           torque))
-        return self._pins.read(loads)
+        pins = self._pins.read(loads)
+        if self.axles is not None:  # the ground's reaction, from the same mj_rnePostConstraint
+            self.axle_loads = axle_loads(self.data, self._chassis_body, self.axles)
+        return pins
 
     def _measured_in_python(self) -> Measurement:
         """The measurement without noise, in Python (the reference of `plant.native`)."""
@@ -467,10 +476,11 @@ class Plant:
         (tip_x, _, tip_y), (hinge_x, _, hinge_y) = xpos[s["P"]], xpos[s["O3"]]
         theta_P = math.atan2(tip_y - hinge_y, tip_x - hinge_x) + self.geometry.pins.beta
         q = self._q()
+        pins = self.pin_loads()  # first: the axle loads read the same ground reaction
         return Measurement(
             t=float(d.time), xi=np.array([tip_x, tip_y, theta_P]), q=q,
             loop_opening=self._loop_opening(xpos), cylinder_force=self._axial_forces(xpos),
-            stops=self._stops(q), drive_signals=self._signals(), pin_loads=self.pin_loads())
+            stops=self._stops(q), drive_signals=self._signals(), pin_loads=pins)
 
     def _signals(self) -> dict[str, float]:
         out = self.drives.signals() if self.drives is not None else {}
@@ -480,6 +490,8 @@ class Plant:
             out["payload_x"], out["payload_y"] = self._payload_body.centroid_world(self.data).tolist()
         if self._energy is not None:
             out |= self._energy.signals()
+        if self.axles is not None:
+            out["axle_front"], out["axle_rear"] = self.axle_loads
         return out
 
     def _loop_opening(self, xpos: list) -> float:

@@ -223,11 +223,16 @@ class _Drives:
         if self.driveline is not None:
             self.driveline.reset()
 
-    def begin_period(self, u, payload: float, soil_vertical: float = 0.0) -> None:
+    def begin_period(self, u, payload: float, soil_vertical: float = 0.0, axle_loads=None) -> None:
         """A new control period: the command to hold [m/s], and the traction limit from the
-        payload [kg] and the soil's downward force [N] the wheels carry now."""
+        payload [kg] and the soil's downward force [N] the wheels carry now; on the driveline
+        from the axle loads (front, rear) [N] where the model has axles (an unloaded axle
+        carries nothing, so a tipping machine pushes with its front wheels alone)."""
         self.held = (float(u[0]), float(u[1]), float(u[2]))
         self.traction.set_normal_force(payload, soil_vertical)
+        if self.driveline is not None and axle_loads is not None and all(map(math.isfinite, axle_loads)):
+            self.traction.normal = max(axle_loads[0], 0.0) + max(axle_loads[1], 0.0)
+            self.traction.limit = self.traction.mu * self.traction.normal
 
     def _next_command(self):
         if self.delay_steps:

@@ -1,0 +1,67 @@
+"""Axle loads and tipping (`plant.axles`): the ground's reaction split over the axles, the static
+tipping loads, and tipping reported as a run event."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from loadersim.hydraulic_check import full_reach_pose
+from loadersim.plant.axles import axle_loads, tipping_loads
+from loadersim.plant.core import Plant
+from loadersim.plant.drives import PlantSettings
+
+
+@pytest.mark.parametrize("drives", ["kinematic", "hydraulic"])
+def test_at_rest_the_axles_carry_the_weight_split_by_the_centre_of_mass(drives):
+    plant = Plant(settings=PlantSettings(drives=drives))
+    plant.reset()
+    for _ in range(20):
+        plant.step(np.zeros(3))
+    front, rear = plant.axle_loads
+    m, d = plant.model, plant.data
+    weight = m.body_subtreemass[0] * 9.81
+    axles = plant.axles
+    assert front + rear == pytest.approx(weight, rel=1e-6 if drives == "kinematic" else 1e-5)  # the oil columns still ring
+    x_cg = d.subtree_com[0][0] - d.xpos[plant._chassis_body][0]  # noqa: SLF001 - the chassis frame
+    assert rear == pytest.approx(weight * (axles.front_axle_x - x_cg) / axles.wheelbase, rel=0.01)
+
+
+def test_the_straight_tipping_load_unloads_the_rear_axle():
+    """Geometry (the weights' moments about the front axle) against the model's own ground
+    reaction with a load put at the load centre: the rear axle's load falls linearly with it
+    and reaches 0 at the tipping load (1 %)."""
+    plant = Plant()
+    load = full_reach_pose(plant)
+    m, d = plant.model, plant.data
+    bucket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bucket")
+    origin = d.xpos[plant._chassis_body]  # noqa: SLF001
+    straight, full_turn = tipping_loads(m.body_mass[1:], (d.xipos - origin)[1:, [0, 2]], (load - origin)[[0, 2]],
+                                        plant.axles, plant._chassis_body - 1)  # noqa: SLF001
+
+    def rear(p: float) -> float:
+        plant._pins.read([(bucket, np.array([0.0, 0.0, -p]), load)])  # noqa: SLF001 - its xfrc round trip
+        return axle_loads(d, plant._chassis_body, plant.axles)[1]  # noqa: SLF001
+
+    empty, test = rear(0.0), rear(20e3)
+    assert empty > 0
+    assert empty / (empty - test) * 20e3 == pytest.approx(straight, rel=0.01)
+    assert 0.6 * straight < full_turn < straight  # articulated: turning brings the load closer to a tipping line
+
+
+def test_a_machine_that_tips_says_when():
+    """8 t in the bucket at the dig pose: the rear axle is unloaded at once (a rigid chassis
+    cannot lift a wheel: the run reports it)."""
+    import dataclasses
+
+    from loadersim.scenario import load_scenario
+    from loadersim.simulation import run_controller
+
+    scenario = load_scenario("group2")
+    scenario = dataclasses.replace(scenario, plant=PlantSettings(payload=8000.0),
+                                   simulation=dataclasses.replace(scenario.simulation, timeout=1.0))
+    result = run_controller(scenario, "pid")
+    assert result.metrics.axles["tipped_at_s"] <= 0.1 and result.metrics.axles["min_rear_kN"] < 0
+    light = run_controller(dataclasses.replace(scenario, plant=PlantSettings()), "pid")
+    assert light.metrics.axles["tipped_at_s"] is None
