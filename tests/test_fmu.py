@@ -135,3 +135,37 @@ def test_an_fmu_is_written_only_where_it_can_be(tmp_path, out, message):
     with pytest.raises(OutputError, match=message):
         export_fmu("group2", tmp_path / out)
     assert (tmp_path / "dir.fmu").is_dir() and not list((tmp_path / "dir.fmu").iterdir())
+
+
+@pytest.mark.parametrize("kind", ["include", "emoji", "infinite_bound"])
+def test_scenarios_run_accepts_export_too(tmp_path, kind):
+    """A model split by <include>, a description with an emoji, an infinite bound: what `run`
+    accepts the FMU carries (the model merged into one file, the scenario as TOML in UTF-8 with
+    TOML's inf), and it steps like the plant."""
+    from loadersim.paths import default_model_path
+    from loadersim.scenario import resolve_scenario_path
+
+    base = resolve_scenario_path("group2")
+    extra = ""
+    if kind == "include":
+        text = default_model_path().read_text()
+        i, j = text.index("<actuator>"), text.index("</actuator>") + len("</actuator>")
+        (tmp_path / "actuators.xml").write_text("<mujoco>\n" + text[i:j] + "\n</mujoco>\n")
+        (tmp_path / "model.xml").write_text(text[:i] + '<include file="actuators.xml"/>' + text[j:])
+        extra = '[simulation]\nmodel = "model.xml"\n'
+    elif kind == "emoji":
+        extra = 'description = "dig the pile \U0001F69C fast"\n'
+    else:
+        extra = "[constraints]\nu_min = [-inf, -0.2, -0.2]\n"
+    head, _, tail = extra.partition("[")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f'include = ["{base}"]\nname = "s"\n{head}' + (f"[{tail}" if tail else ""), encoding="utf-8")
+    path = export_fmu(scenario, tmp_path / "s.fmu")
+    assert validate_fmu(str(path)) == []
+    u = np.tile([0.2, 0.05, 0.0], (10, 1))
+    result = fmpy.simulate_fmu(str(path), input=_zoh(u, 0.05), stop_time=0.5, step_size=0.05, output=["s_v"])
+    plant = Plant()
+    plant.reset()
+    for command in u:
+        m = plant.step(command)
+    assert result["s_v"][-1] == pytest.approx(m.q[0], abs=1e-6)

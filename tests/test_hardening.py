@@ -9,6 +9,7 @@ import os
 import time
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,6 +160,18 @@ def test_outputs_are_checked_before_any_run(tmp_path, capsys):
     for flags in (["--spawn", "--no-rerun"], ["--rerun", "x.rrd", "--no-rerun"]):
         code, _, err = _main(capsys, "run", "group2", *flags)
         assert code == 2 and "contradicts" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_recording_into_a_read_only_folder_is_refused_before_the_runs(tmp_path, capsys, monkeypatch):
+    """(os.access stands in for the permissions: the tests may run as root, who may write anywhere)"""
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda path, mode, **kw: False if Path(path) == locked else real(path, mode, **kw))
+    code, _, err = _main(capsys, "run", "group2", "--controller", "pid", "--out", tmp_path / "o",
+                         "--rerun", locked / "x.rrd")
+    assert code == 2 and "is not writable" in err
     assert not (tmp_path / "o").exists()
 
 

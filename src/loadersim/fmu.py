@@ -180,11 +180,11 @@ def export_fmu(scenario: str | Path = "group2", out: str | Path = "loader.fmu") 
         for key in ("model", "controller_model"):
             if getattr(parsed.simulation, key) is not None:
                 target = work / f"{key}.xml"
-                shutil.copy(getattr(parsed.simulation, key), target)
+                target.write_text(_single_file(getattr(parsed.simulation, key)), encoding="utf-8")
                 sim[key] = target.name  # beside scenario.toml in the FMU's resources
                 files.append(target)
         table.pop("paper", None)
-        files[0].write_text(dump_toml(table) + "\n")
+        files[0].write_text(dump_toml(table) + "\n", encoding="utf-8")
         from loadersim.simulation import build_plant, build_trajectory, run_length_limit
 
         stop = run_length_limit(parsed, build_trajectory(parsed, build_plant(parsed)))
@@ -199,6 +199,18 @@ def export_fmu(scenario: str | Path = "group2", out: str | Path = "loader.fmu") 
         _add_units(Path(built))
         shutil.move(str(built), out)
     return out
+
+
+def _single_file(model: str | Path) -> str:
+    """The model as one MJCF text: its ``<include>``s merged (the FMU carries one file)."""
+    import mujoco
+
+    text = Path(model).read_text(encoding="utf-8")
+    if "<include" not in text:
+        return text  # byte for byte what the scenario runs
+    spec = mujoco.MjSpec.from_file(str(model))
+    spec.compile()
+    return spec.to_xml()
 
 
 def _add_units(fmu: Path) -> None:

@@ -90,7 +90,8 @@ def check_recording_path(path: str | Path, inputs: Iterable[Path] = ()) -> Path:
     """Checks a Rerun recording path before any run.
 
     Raises:
-        OutputError: not a .rrd name, a folder, under a file, or one of the input files.
+        OutputError: not a .rrd name, a folder, under a file or a folder that cannot be
+            written, or one of the input files.
     """
     path = Path(path)
     if path.suffix != ".rrd":
@@ -101,6 +102,8 @@ def check_recording_path(path: str | Path, inputs: Iterable[Path] = ()) -> Path:
         if parent.exists():
             if not parent.is_dir():
                 raise OutputError(f"--rerun {path}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):  # found before the runs, not after them
+                raise OutputError(f"--rerun {path}: {parent} is not writable")
             break
     for source in inputs:
         if source is not None and path.exists() and Path(source).resolve() == path.resolve():

@@ -241,7 +241,7 @@ def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
             table[section][pin] = [float(v) + float(rng.normal(0.0, sigma)) for v in table[section][pin]]
     folder.mkdir(parents=True, exist_ok=True)
     toml_path = folder / f"pins_{seed}.toml"
-    toml_path.write_text(dump_toml(table))
+    toml_path.write_text(dump_toml(table), encoding="utf-8")
     model = folder / f"pins_{seed}.xml"
     if not model.is_file():
         write_atomic(model, generate(toml_path))
