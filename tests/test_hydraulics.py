@@ -250,8 +250,9 @@ def test_model_check_json_has_the_hydraulics(capsys):
     for name in ("lift", "tilt"):
         f = out["oil_column_hz"][name]
         assert 3 < f["analytic"] < 20  # PHYSICS: 4-16 Hz for this class
-        # the ring-down has the other cylinder's oil in series and friction: a few per cent
-        assert f["simulated"] == pytest.approx(f["analytic"], rel=0.08)
+        # the coupled, damped mode (the other cylinder's oil and the vehicle's servo in the
+        # system; measured 0.4-0.5 % apart) against the frictionless ring-down
+        assert f["simulated"] == pytest.approx(f["analytic"], rel=0.01)
 
 
 def test_nmpc_plans_within_the_pump_where_the_path_asks_for_more():

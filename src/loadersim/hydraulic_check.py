@@ -37,6 +37,7 @@ HOLD_DRIFT_LIMIT = 1e-3  # [m] the hydraulic plant at rest at home may move this
 RESOLVED_STEPS_PER_PERIOD = 20  # an oil-column mode needs this many physics steps per period
 KNOCK_FORCE, KNOCK_TIME = 2e4, 0.02  # the ring-down's knock on the rod: [N] for [s]
 RING_DOWN_TIME = 1.0  # [s] recorded after the knock: 5 periods of the 5 Hz lift column
+OIL_COLUMN_TOLERANCE = 0.01  # the ring-down within 1 % of the analytic coupled mode
 
 
 @dataclass
@@ -162,8 +163,58 @@ def _reflected_mass(plant: Plant, drive: int) -> float:
     return float(v @ full @ v)
 
 
+def oil_column_modes(plant: Plant, machine) -> dict[str, float]:
+    """The damped natural frequencies [Hz] of the machine's oil columns at its current pose, as
+    coupled modes: the reflected mass matrix of the three drives (loop-consistent joint
+    velocities per unit rod speed, M_r = Vᵀ·M·V) against their stiffnesses (the vehicle's servo,
+    each cylinder's β_e·(A_A²/V_A + A_B²/V_B)) and viscous damping; for each cylinder the mode it
+    moves most in, ω_d = ω·√(1 − ζ²)."""
+    import mujoco
+
+    from loadersim.plant.drives import VEHICLE_SERVO_KP, VEHICLE_SERVO_KV
+    from loadersim.plant.hydraulics import CylinderState, effective_bulk_modulus
+
+    m, d = plant.model, plant.data
+    mujoco.mj_forward(m, d)
+    v = np.column_stack([_unit_stroke(plant, i) for i in range(3)])
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full)
+    mass = v.T @ full @ v
+    c, q = machine.circuit, plant.measure().q
+    stiffness, damping = [VEHICLE_SERVO_KP], [VEHICLE_SERVO_KV]
+    for drive, name in ((1, "lift"), (2, "tilt")):
+        cyl = machine.cylinder(name)
+        v_a, v_b = CylinderState(cyl, c).volumes(float(q[drive]))
+        stiffness.append(effective_bulk_modulus(v_a, c.hose_volume, c) * cyl.area_cap ** 2 / v_a
+                         + effective_bulk_modulus(v_b, c.hose_volume, c) * cyl.area_rod ** 2 / v_b)
+        damping.append(c.viscous_friction)
+    lower = np.linalg.cholesky(mass)
+    inverse = np.linalg.inv(lower)
+    omega2, shapes = np.linalg.eigh(inverse @ np.diag(stiffness) @ inverse.T)
+    shapes = inverse.T @ shapes  # the modes in drive coordinates
+    out = {}
+    for drive, name in ((1, "lift"), (2, "tilt")):
+        k = int(np.argmax(np.abs(shapes[drive]) / np.linalg.norm(shapes, axis=0)))
+        phi, omega = shapes[:, k], math.sqrt(omega2[k])
+        zeta = float(phi @ np.diag(damping) @ phi) / (2 * omega * float(phi @ mass @ phi))
+        out[name] = omega * math.sqrt(max(1 - zeta * zeta, 0.0)) / (2 * math.pi)
+    return out
+
+
 def _ring_down(plant: Plant, drive: int) -> float:
-    """Oil-column frequency of one cylinder [Hz] from a knock at rest: the zero crossings."""
+    """Oil-column frequency of one cylinder [Hz] from a knock at rest: the zero crossings. The
+    cylinders' Coulomb friction is off meanwhile (MuJoCo's friction rows act like a stiff damper
+    at small speeds and slow the ring by 3 %: it is the oil column that is measured)."""
+    dofs = plant.drive_dofs[1:]
+    friction = plant.model.dof_frictionloss[dofs].copy()
+    plant.model.dof_frictionloss[dofs] = 0.0
+    try:
+        return _ring_down_frequency(plant, drive)
+    finally:
+        plant.model.dof_frictionloss[dofs] = friction
+
+
+def _ring_down_frequency(plant: Plant, drive: int) -> float:
     knock = np.zeros(plant.model.nv)
     knock[plant.drive_dofs[drive]] = KNOCK_FORCE
     plant.set_external_load(knock)
@@ -236,15 +287,21 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
     mid = {"lift": (machine.lift.stroke_min + machine.lift.stroke_max) / 2}
     plant.reset()
     _move_to(plant, mid["lift"], 25.0)
+    modes = oil_column_modes(plant, machine)
     for drive, name in ((1, "lift"), (2, "tilt")):
         cyl = machine.cylinder(name)
         s = float(plant.measure().q[drive])
-        analytic = oil_column_frequency(cyl, c, s, _reflected_mass(plant, drive))
+        alone = oil_column_frequency(cyl, c, s, _reflected_mass(plant, drive))
+        analytic = modes[name]
         simulated = _ring_down(plant, drive)
-        report.oil_column_hz[name] = {"analytic": analytic, "simulated": simulated, "at_length_m": s}
+        report.oil_column_hz[name] = {"analytic": analytic, "alone": alone, "simulated": simulated, "at_length_m": s}
         if not analytic * RESOLVED_STEPS_PER_PERIOD * plant.timestep < 1.0:
             report.failures.append(f"the {name} oil column ({analytic:.0f} Hz) is not resolved by the "
                                    f"{plant.timestep * 1e3:g} ms physics step")
+        elif not abs(simulated / analytic - 1) <= OIL_COLUMN_TOLERANCE:
+            report.failures.append(f"the {name} oil column rings at {simulated:.2f} Hz, its analytic mode is "
+                                   f"{analytic:.2f} Hz ({100 * (simulated / analytic - 1):+.1f} %, more than "
+                                   f"{100 * OIL_COLUMN_TOLERANCE:g} %): the chambers' compliance or the masses are miswired")
     lo, hi = BREAKOUT_BAND_KN
     if not lo <= report.breakout_force_kN <= hi:
         report.outside_class.append(f"breakout {report.breakout_force_kN:.0f} kN outside {lo:g}-{hi:g} kN")
@@ -364,8 +421,8 @@ def format_hydraulics(r: HydraulicReport) -> str:
         f"  drift at rest, 1 s: {r.hold_drift_mm:.4f} mm",
     ]
     for name, f in r.oil_column_hz.items():
-        lines.append(f"  {name} oil column at {f['at_length_m']:.3f} m: {f['analytic']:.1f} Hz analytic, "
-                     f"{f['simulated']:.1f} Hz simulated ring-down")
+        lines.append(f"  {name} oil column at {f['at_length_m']:.3f} m: {f['analytic']:.2f} Hz analytic (coupled, "
+                     f"damped; {f['alone']:.2f} Hz alone), {f['simulated']:.2f} Hz simulated ring-down")
     if r.outside_class:
         lines.append("  outside the class bands: " + "; ".join(r.outside_class))
     return "\n".join(lines)
