@@ -1,4 +1,4 @@
-"""Benchmark: LoaderDig-v0 environment steps per second on one core (random policy, whole
+"""Benchmark: LoaderDig-v1 environment steps per second on one core (random policy, whole
 episodes), on the kinematic plant and on the hydraulic plant digging gravel.
 
     taskset -c 0 python benchmarks/bench_envs.py [--episodes 5]
@@ -18,7 +18,7 @@ import loadersim.envs  # noqa: F401  (registers the environment)
 def rows(episodes: int) -> list[Row]:
     out = []
     for scenario in ("group2", "dig_gravel"):
-        env = gymnasium.make("loadersim/LoaderDig-v0", scenario=scenario)
+        env = gymnasium.make("loadersim/LoaderDig-v1", scenario=scenario)
         rates = []
         for episode in range(episodes):
             env.reset(seed=episode)
@@ -38,7 +38,7 @@ def main(argv=None) -> None:
     p = parser(__doc__)
     p.add_argument("--episodes", type=int, default=5)
     args = p.parse_args(argv)
-    print_rows(f"LoaderDig-v0, random policy, median of {args.episodes} episodes", rows(2 if args.quick else args.episodes))
+    print_rows(f"LoaderDig-v1, random policy, median of {args.episodes} episodes", rows(2 if args.quick else args.episodes))
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def test_wrong_scenario_and_controller_names(tmp_path):
     assert bad.returncode != 0 and "group1, group2, group2_driveline, group2_hydraulic, group3" in bad.stderr
     bad = _cli("run", "group2", "--controller", "lqr", cwd=tmp_path)
     listed = ", ".join(controllers.available())  # with any third-party controller installed
-    assert bad.returncode == 2 and f"available: {listed}" in bad.stderr and "nmpc, pid, smc" in listed
+    assert bad.returncode == 2 and f"available: {listed}" in bad.stderr and "nmpc, pid, policy, smc" in listed
 
 
 def test_unreachable_trajectory_fails_before_running(tmp_path):

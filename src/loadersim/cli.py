@@ -142,6 +142,25 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_policy(args: argparse.Namespace) -> int:
+    from loadersim.envs.training import TrainingSettings, train
+    from loadersim.outputs import default_folder
+
+    settings = TrainingSettings(scenario=args.scenario, study=args.study, steps=args.steps,
+                                algorithm=args.algorithm, seed=args.seed)
+    out = Path(args.out) if args.out else default_folder(f"policy_{Path(args.scenario).stem}")
+    summary = train(settings, out, say=_say(args))
+    for part, rows in summary["evaluation"].items():
+        for row in rows:
+            cell = ", ".join(f"{k.split('.')[-1]}={v:g}" for k, v in row["cell"].items()) or args.scenario
+            print(f"{part:5s} {cell:32s} max e_d {row['max_e_d_mm']:7.1f} mm, "
+                  + ("complete" if row["completed"] else "INCOMPLETE"))
+    print(f"trained in {summary['wall_time_s']:.0f} s ({summary['episodes']} episodes); written to {out}/: "
+          "policy.npz (run it: --set controllers.policy.path=...), model.zip, vecnormalize.pkl, "
+          "learning_curve.csv/.png, training.json")
+    return 0
+
+
 def _montecarlo(args: argparse.Namespace) -> int:
     from loadersim.experiments.montecarlo import load_montecarlo, run_montecarlo, write_outputs
     from loadersim.outputs import default_folder
@@ -313,6 +332,15 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--parallel-trials", type=int, default=2,
                       help="trials run at once, their cells together (default 2: one per core here)")
     tune.set_defaults(func=_tune)
+    tp = sub.add_parser("train-policy", parents=[common],
+                        help="train a learned baseline (PPO or SAC, stable-baselines3) and export it for the policy controller")
+    tp.add_argument("scenario", nargs="?", default="group2", help="bundled name or scenario file (default group2)")
+    tp.add_argument("--study", default=None, help="a tuning study: train on its [train] cells, test on its [test] cells")
+    tp.add_argument("--steps", type=int, default=200_000, help="environment steps in all (default 200000)")
+    tp.add_argument("--algorithm", choices=("ppo", "sac"), default="ppo")
+    tp.add_argument("--seed", type=int, default=0)
+    tp.add_argument("--out", default=None, help="a new folder (default runs/policy_<scenario>_<time>)")
+    tp.set_defaults(func=_train_policy)
     mc = sub.add_parser("montecarlo", parents=[common],
                         help="run each controller on N seeded perturbed worlds (robustness)")
     mc.add_argument("montecarlo", help="Monte Carlo TOML file, e.g. scenarios/montecarlo_group2.toml")

@@ -17,6 +17,7 @@ ENTRY_POINT_GROUP = "loadersim.controllers"
 _BUILTIN = {
     "nmpc": "loadersim.controllers.nmpc:NMPC",
     "pid": "loadersim.controllers.pid:PID",
+    "policy": "loadersim.controllers.policy:Policy",
     "smc": "loadersim.controllers.smc:SMC",
 }
 _REGISTERED: dict[str, type[Controller]] = {}
