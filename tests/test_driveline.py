@@ -139,3 +139,19 @@ def test_the_engine_s_work_goes_somewhere_every_joule():
     assert parts == pytest.approx(s["engine_energy"], rel=0.01)
     assert s["driveline_chassis"] == pytest.approx(s["traction_work"], rel=1e-6)  # the drives' own tally
     assert s["driveline_brake_loss"] > 0 and s["driveline_converter_loss"] > 0 and s["driveline_pump_shaft"] > 0
+
+
+def test_the_pump_s_torque_limiter_keeps_an_idling_engine_alive():
+    """At idle with the pump against the main relief: the geometric displacement would ask
+    18 MPa × D / η ≈ 480 N·m of an engine that has about 580 there; the limiter gives the pump
+    at most its share of the full-load torque, and the engine holds its speed."""
+    from loadersim.plant.driveline import PUMP_TORQUE_SHARE
+
+    driveline = Driveline(SPEC, MU, PUMP_FLOW, H)
+    driveline.accelerator, driveline.inching, driveline.brake = 0.0, 0.0, 1.0  # in gear, wheels held: the converter loads it too
+    for _ in range(3000):
+        driveline.advance(0.0, NORMAL)
+        driveline.load_pump(18e6, driveline.pump_flow())
+    assert driveline.omega_e / RPM > 0.85 * SPEC.idle_rpm
+    assert driveline.pump_torque <= PUMP_TORQUE_SHARE * SPEC.full_load_torque(driveline.omega_e) * (1 + 1e-6)
+    assert driveline.pump_flow() < PUMP_FLOW * driveline.omega_e / (SPEC.rated_rpm * RPM)  # limited, not geometric

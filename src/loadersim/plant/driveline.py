@@ -19,8 +19,9 @@ One physics step h:
   μ·N at κ_peak (B = tan(π/2C)/κ_peak); N the weight on the wheels with the payload and the
   soil's pull; rolling resistance c_rr·N against the motion.
 - **Pump on the engine**: a variable pump at its largest displacement D = Q_P/ω_rated delivers
-  at most D·ω_e; its torque p·Q/(η_p·ω_e) loads the engine: digging pulls the engine down and
-  the cylinders slow with it.
+  at most D·ω_e, and less where a torque limiter keeps its torque p·Q/(η_p·ω_e) within
+  `PUMP_TORQUE_SHARE` of the engine's full-load torque; that torque loads the engine: digging
+  pulls the engine down and the cylinders slow with it.
 - **The operator's inner loop** (every controller commands speeds, as on the servo vehicle): a
   PI on the speed error sets the accelerator; below zero it presses the inching pedal (the
   transmission clutch slips: the turbine, freed, unloads the converter) and then the service
@@ -46,6 +47,9 @@ V_EPS = 0.3  # [m/s] the slip's denominator at standstill (regularises κ; a tyr
 BRAKE_SPEED = 0.05  # [rad/s] the brake's torque reaches full over this wheel speed
 ROLLING_SPEED = 0.05  # [m/s] the rolling resistance reaches full over this speed
 HOLD_COMMAND = 0.01  # [m/s] below this speed command the brake holds the machine
+PUMP_TORQUE_SHARE = 0.6
+"""[ASM] the pump's torque limiter (anti-stall): at most this share of the engine's full-load
+torque at its current speed (above rated speed, at rated), the rest left for the converter."""
 NUMERIC_PREFIX = "loadersim_driveline_"
 ENERGY_TERMS = ("pump_shaft", "converter_loss", "gear_loss", "brake_loss", "slip_loss", "rolling_loss", "chassis")
 """Where the engine's work goes [J]: the pump's shaft, the converter (and the slipping clutch),
@@ -172,8 +176,8 @@ class DrivelineSpec:
             raise ModelError(f"the model's driveline is invalid: {exc}") from exc
 
     def full_load_torque(self, omega: float) -> float:
-        """T_max(ω_e) [N·m] (0 beyond the curve)."""
-        return float(np.interp(omega / RPM, self.torque_curve_rpm, self.torque_curve_Nm, left=0.0, right=0.0))
+        """T_max(ω_e) [N·m]: the curve, falling linearly to 0 at standstill below it, 0 beyond."""
+        return float(np.interp(omega / RPM, (0.0, *self.torque_curve_rpm), (0.0, *self.torque_curve_Nm), right=0.0))
 
     def converter(self, ratio: float) -> tuple[float, float]:
         """(TR, K) at speed ratio SR ∈ [0, 1]."""
@@ -210,6 +214,7 @@ class Driveline:
         self.integral = 0.0  # the speed loop's ∫e dt [m]
         self.accelerator = self.inching = self.brake = 0.0  # [-]
         self.engine_torque = self.impeller_torque = self.pump_torque = 0.0  # [N·m]
+        self.pump_pressure = 0.0  # [Pa] at the last step
         self.force = 0.0  # the tyres' force on the chassis (rolling resistance included) [N]
         self.slip = 0.0  # κ [-]
         self.hydraulic_speed = 0.0  # [rad/s] the engine speed the hydraulics' demand asks for
@@ -220,8 +225,16 @@ class Driveline:
         self.stored_at_start = self.stored()
 
     def pump_flow(self) -> float:
-        """The most the pump delivers now [m³/s]: D·ω_e."""
-        return self.max_pump_flow * self.omega_e / (self.spec.rated_rpm * RPM)
+        """The most the pump delivers now [m³/s]: D·ω_e, less where its torque at the last
+        step's pressure would pass `PUMP_TORQUE_SHARE` of the engine's full-load torque (the
+        pump's torque limiter: without it a lugging engine stalled under the hydraulics)."""
+        geometric = self.max_pump_flow * self.omega_e / (self.spec.rated_rpm * RPM)
+        if self.pump_pressure <= 0:
+            return geometric
+        # above rated speed the governor, not the curve, bounds the torque: the engine cannot stall there
+        available = self.spec.full_load_torque(min(self.omega_e, self.spec.rated_rpm * RPM))
+        limit = PUMP_TORQUE_SHARE * available * self.spec.pump_efficiency * self.omega_e / self.pump_pressure
+        return min(geometric, limit)
 
     def ask_flow(self, demand: float) -> None:
         """The hydraulics ask for ``demand`` [m³/s]: the operator revs the engine to deliver it."""
@@ -229,6 +242,7 @@ class Driveline:
 
     def load_pump(self, pressure: float, flow: float) -> None:
         """The pump delivered ``flow`` [m³/s] at ``pressure`` [Pa] this step: its torque."""
+        self.pump_pressure = pressure
         self.pump_torque = pressure * flow / (self.spec.pump_efficiency * max(self.omega_e, 1.0))
 
     def step(self, command: float, speed: float, normal: float) -> float:
