@@ -262,6 +262,7 @@ def test_a_revolute_loop_closes_with_equality_constraints():
     assert seen[1][2] < -0.5  # it still swings about the common axis
 
 
+@pytest.mark.slow
 def test_cli_import_and_validate_exit_codes(tmp_path):
     run = lambda *a: subprocess.run([sys.executable, "-m", "loadersim", "adams", *a], capture_output=True, text=True)
     out = tmp_path / "pendulum.xml"

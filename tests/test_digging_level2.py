@@ -203,6 +203,7 @@ def test_the_payload_is_a_body_at_the_material_centroid(drives):
     assert np.hypot(*(centroid_uv - outline.mean(axis=0))) < 0.3  # the polygon's, not the vertices' mean
 
 
+@pytest.mark.slow
 def test_a_second_pass_into_the_same_pile_digs_less():
     plant = Plant(control_period=0.05)
     scenario = load_scenario("dig_gravel_pile")
@@ -254,6 +255,7 @@ def test_a_second_level_run_writes_its_signals_and_conserves_the_pile(tmp_path):
     assert "/runs/pid/pile" in RrdReader(str(tmp_path / "recording.rrd")).store().schema().entity_paths()
 
 
+@pytest.mark.slow
 def test_the_main_relief_opens_when_the_bucket_curls_in_the_pile():
     """Curling from where the machine stalls in gravel, the tilt reaches the main relief: the
     pile then loads the tilt as a breakout force in the class band, and within 10 % of the

@@ -31,6 +31,7 @@ def test_check_env_passes_without_warnings_on_the_kinematic_and_the_hydraulic_di
         assert env.observation_space.contains(obs)
 
 
+@pytest.mark.slow
 def test_stable_baselines3_s_checker_passes_without_warnings():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env

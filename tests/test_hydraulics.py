@@ -228,6 +228,7 @@ def test_breakout_force_brackets_what_the_tilt_can_lift(factor, extends):
         assert m.drive_signals["time_at_relief"] > 0.5
 
 
+@pytest.mark.slow
 def test_model_check_json_has_the_hydraulics(capsys):
     import json
 
