@@ -24,7 +24,7 @@ def test_at_rest_the_axles_carry_the_weight_split_by_the_centre_of_mass(drives):
     weight = m.body_subtreemass[0] * 9.81
     axles = plant.axles
     assert front + rear == pytest.approx(weight, rel=1e-6 if drives == "kinematic" else 1e-5)  # the oil columns still ring
-    x_cg = d.subtree_com[0][0] - d.xpos[plant._chassis_body][0]  # noqa: SLF001 - the chassis frame
+    x_cg = d.subtree_com[0][0] - d.xpos[plant.chassis_body][0]  # the chassis frame
     assert rear == pytest.approx(weight * (axles.front_axle_x - x_cg) / axles.wheelbase, rel=0.01)
 
 
@@ -36,13 +36,13 @@ def test_the_straight_tipping_load_unloads_the_rear_axle():
     load = full_reach_pose(plant)
     m, d = plant.model, plant.data
     bucket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bucket")
-    origin = d.xpos[plant._chassis_body]  # noqa: SLF001
+    origin = d.xpos[plant.chassis_body]
     straight, full_turn = tipping_loads(m.body_mass[1:], (d.xipos - origin)[1:, [0, 2]], (load - origin)[[0, 2]],
-                                        plant.axles, plant._chassis_body - 1)  # noqa: SLF001
+                                        plant.axles, plant.chassis_body - 1)
 
     def rear(p: float) -> float:
         plant._pins.read([(bucket, np.array([0.0, 0.0, -p]), load)])  # noqa: SLF001 - its xfrc round trip
-        return axle_loads(d, plant._chassis_body, plant.axles)[1]  # noqa: SLF001
+        return axle_loads(d, plant.chassis_body, plant.axles)[1]
 
     empty, test = rear(0.0), rear(20e3)
     assert empty > 0

@@ -358,10 +358,10 @@ def full_reach_loads(model_path=None) -> tuple[float, float, float]:
     load = full_reach_pose(plant)
     m, d = plant.model, plant.data
     bucket = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bucket")
-    origin = d.xpos[plant._chassis_body]  # noqa: SLF001 - the chassis frame the axles are given in
+    origin = d.xpos[plant.chassis_body]  # the chassis frame the axles are given in
     positions = (d.xipos - origin)[1:, [0, 2]]
     straight, full_turn = tipping_loads(m.body_mass[1:], positions, (load - origin)[[0, 2]], plant.axles,
-                                        plant._chassis_body - 1)  # noqa: SLF001
+                                        plant.chassis_body - 1)
     try:
         machine = plant.hydraulic_machine()
     except ModelError:

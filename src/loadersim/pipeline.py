@@ -118,7 +118,7 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     say = say or (lambda message: None)
     scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     names = controller_names(scenario, controllers)
-    runs = [(name, pass_label(name, k, scenario.soil.passes)) for name in names for k in range(1, scenario.soil.passes + 1)]
+    runs = run_labels(names, scenario.soil.passes)
     if layout not in LAYOUTS:
         raise OutputError(f"recording layout {layout!r} unknown; choose one of {', '.join(LAYOUTS)}")
     plant = build_plant(scenario)
@@ -189,6 +189,11 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
     return result
 
 
+def run_labels(names, passes: int) -> list[tuple[str, str]]:
+    """(controller, run name) of every run, each controller's passes in order."""
+    return [(name, pass_label(name, k, passes)) for name in names for k in range(1, passes + 1)]
+
+
 def pass_label(name: str, k: int, passes: int) -> str:
     """A run's name: the controller's, with ``_pass<k>`` when the scenario digs ``passes`` > 1
     times into one pile."""
@@ -228,8 +233,7 @@ def _open_recording(rrd: Path, scenario, trajectory, spawn: bool, say, layout: s
 def _manifest(result: Comparison, plant: Plant, names: list[str]) -> None:
     runs = {r.controller: status_word(r).lower() for r in result.results}
     runs.update({n: f"failed: {msg}" for n, msg in result.failed.items()})
-    passes = result.scenario.soil.passes
-    labels = [pass_label(n, k, passes) for n in names for k in range(1, passes + 1)]
+    labels = [label for _, label in run_labels(names, result.scenario.soil.passes)]
     write_manifest(result.folder, kind="run", **scenario_manifest(result.scenario, plant.model_path, names),
                    runs={n: runs.get(n, "not run yet") for n in labels},
                    recording=str(result.recording) if result.recording else None,

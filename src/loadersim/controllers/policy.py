@@ -9,7 +9,7 @@ for every controller.
 `observation` is the one definition of what the policy sees, shared with the environment:
 
 - q [m] (3), ξ [m, m, rad] (3), the path progress [-] (1) and e_d [m] (1);
-- the drive-space reference one period ahead relative to q, Φk⁻¹(ξr(t + T)) − q [m] (3), and
+- the drive-space reference one period ahead relative to q, Φk⁻¹(ξr(t + T)) − q [m] (3, Eq. 33), and
   its rate (Φk⁻¹(ξr(t + 2T)) − Φk⁻¹(ξr(t + T)))/T [m/s] (3): what PID sees, and its feedforward;
 - the previous command [m/s] (3) (the rate limits act on it);
 - the task-space reference ξr(t + i·T) − ξ for i = 1 … preview [m, m, rad] (3·preview);
@@ -80,7 +80,10 @@ def observation(measurement, reference, previous, period: float, preview: int, p
     return np.clip(np.concatenate([np.ravel(p) for p in parts]).astype(np.float32), low, high)
 
 
-def action_bounds(constraints, unbounded: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+UNBOUNDED_COMMAND = 1.0  # [m/s] what an action's ±1 stands for where the scenario sets no bound
+
+
+def action_bounds(constraints, unbounded: float = UNBOUNDED_COMMAND) -> tuple[np.ndarray, np.ndarray]:
     """The commands [m/s] a normalised action's −1 and +1 stand for: the input bounds of
     Eq. 19, ±``unbounded`` where a bound is infinite."""
     low = np.where(np.isfinite(constraints.u_min), constraints.u_min, -unbounded)

@@ -42,7 +42,6 @@ from loadersim.metrics import path_errors, reached_end
 from loadersim.scenario import Scenario, load_scenario
 from loadersim.simulation import build_plant, build_trajectory, pile_of, run_steps
 
-UNBOUNDED_COMMAND = 1.0  # [m/s] the action bound where the scenario sets none
 END_RADIUS = 0.3
 """[m] the episode ends at position 5 only with the tip this close to it: a tip far off the
 path has its nearest path point at the end too (a random policy's). The bundled controllers
@@ -101,7 +100,7 @@ class LoaderDigEnv(gymnasium.Env):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.period)}
         self.max_steps = run_steps(self.scenario, self.trajectory, self.period)
         self.settle_steps = int(math.ceil(self.scenario.simulation.settle_time / self.period - 1e-9))
-        self.command_low, self.command_high = action_bounds(self.scenario.constraints, UNBOUNDED_COMMAND)
+        self.command_low, self.command_high = action_bounds(self.scenario.constraints)
         if normalize_actions:
             self.action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         else:

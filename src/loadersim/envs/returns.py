@@ -10,14 +10,12 @@ random policy samples the action space with seed 0; every episode is reset with 
 from __future__ import annotations
 
 import argparse
-import itertools
 
 import numpy as np
 
 from loadersim.envs.dig import LoaderDigEnv
 from loadersim.simulation import build_controller
 
-TABLE4 = {"trajectory.s1": [round(0.4 + 0.1 * i, 1) for i in range(11)], "trajectory.theta_p3_deg": [10.0, 20.0, 30.0, 40.0]}
 POLICIES = ("zero", "random", "pid", "smc", "nmpc", "policy")
 
 
@@ -51,9 +49,12 @@ def main(argv=None) -> None:
                                    for p in POLICIES))
     if not args.cells:
         return
+    from loadersim.experiments.sweep import grid_overrides, load_sweep
+    from loadersim.paths import scenarios_dir
+
     results = {p: [] for p in POLICIES}
-    for s1, theta in itertools.product(*TABLE4.values()):
-        env = LoaderDigEnv("group2", {"trajectory.s1": s1, "trajectory.theta_p3_deg": theta, **extra})
+    for cell in grid_overrides(load_sweep(scenarios_dir() / "sweep_table4.toml")):  # Table 4's 44 cells
+        env = LoaderDigEnv("group2", {**cell, **extra})
         for p in POLICIES:
             results[p].append(episode_return(env, p))
     print("44 cells (median, min, max of the return; finished):")

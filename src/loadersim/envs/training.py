@@ -65,16 +65,11 @@ def cells(settings: TrainingSettings) -> tuple[list[dict], list[dict]]:
     """(training, held-out) cells as dotted overrides of the scenario."""
     if settings.study is None:
         return [{}], []
-    from itertools import product
-
+    from loadersim.experiments.sweep import grid_overrides
     from loadersim.experiments.tune import load_tuning
 
     tuning = load_tuning(settings.study)
-
-    def overrides(grid) -> list[dict]:
-        return [dict(zip((a.key for a in grid.axes), combo)) for combo in product(*(a.values for a in grid.axes))]
-
-    return overrides(tuning.train), overrides(tuning.test)
+    return grid_overrides(tuning.train), grid_overrides(tuning.test)
 
 
 def train(settings: TrainingSettings, out: Path, say=print) -> dict:

@@ -264,6 +264,11 @@ def _model_digest(table: dict, base_path: Path) -> str:
     return sha256(path)
 
 
+def grid_overrides(sweep: Sweep) -> list[dict]:
+    """Every grid point as dotted settings ({"trajectory.s1": 0.4, ...}), in the cells' order."""
+    return [dict(zip((a.key for a in sweep.axes), combo)) for combo in product(*(a.values for a in sweep.axes))]
+
+
 def cells(sweep: Sweep) -> list[Cell]:
     """Every cell of the grid with its full scenario table and the hash key of its settings."""
     out = []

@@ -28,6 +28,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from loadersim.exceptions import ModelError, SettingsError
+from loadersim.plant.drives import GRAVITY
 
 NUMERIC_PREFIX = "loadersim_chassis_"
 
@@ -119,7 +120,7 @@ def _tipping_load(masses, positions, load_centre, axles: Axles, chassis: int, al
     the machine stands on the two front tyres (a rigid front axle) and the rear axle's
     oscillation pivot; the load tips it about the edge of that triangle it lies beyond, at the
     least load over such edges (α = 0: the front axle's line, straight ahead)."""
-    g = 9.81
+    g = GRAVITY
     joint = np.array([axles.articulation_x, 0.0])
     c, s = math.cos(alpha), math.sin(alpha)
 

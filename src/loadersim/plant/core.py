@@ -130,7 +130,8 @@ class Plant:
         self.axles = Axles.from_model(m)
         """The axle geometry (`plant.axles`), None if the model has none."""
         self.axle_loads = (math.nan, math.nan)  # (front, rear) [N] at the last measurement
-        self._chassis_body = int(m.jnt_bodyid[name2id(mujoco.mjtObj.mjOBJ_JOINT, ACTUATOR_NAMES[0])])
+        self.chassis_body = int(m.jnt_bodyid[name2id(mujoco.mjtObj.mjOBJ_JOINT, ACTUATOR_NAMES[0])])
+        """The body the vehicle's slide moves (the axles' frame)."""
         self._payload_body: PayloadBody | None = None  # the second digging level's payload as a body
         self._energy: EnergyLedger | None = None  # and its energy balance
         self.drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
@@ -466,7 +467,7 @@ class Plant:
                           torque))
         pins = self._pins.read(loads)
         if self.axles is not None:  # the ground's reaction, from the same mj_rnePostConstraint
-            self.axle_loads = axle_loads(self.data, self._chassis_body, self.axles)
+            self.axle_loads = axle_loads(self.data, self.chassis_body, self.axles)
         return pins
 
     def _measured_in_python(self) -> Measurement:

@@ -167,6 +167,12 @@ class Traction:
         self.normal = max((self.machine_mass + payload) * GRAVITY + soil_vertical, 0.0)  # [N]
         self.limit = self.mu * self.normal
 
+    def set_axle_loads(self, front: float, rear: float) -> None:
+        """Resets the force bound from the ground's load under the axles [N] (an unloaded axle
+        carries nothing, so a tipping machine pushes with its front wheels alone)."""
+        self.normal = max(front, 0.0) + max(rear, 0.0)
+        self.limit = self.mu * self.normal
+
     @staticmethod
     def slip(speed: float, command: float, limited: bool) -> float:
         """1 − ṡ_v/u_v [-] while the force is at the traction limit; 0 otherwise (the wheels
@@ -226,13 +232,12 @@ class _Drives:
     def begin_period(self, u, payload: float, soil_vertical: float = 0.0, axle_loads=None) -> None:
         """A new control period: the command to hold [m/s], and the traction limit from the
         payload [kg] and the soil's downward force [N] the wheels carry now; on the driveline
-        from the axle loads (front, rear) [N] where the model has axles (an unloaded axle
-        carries nothing, so a tipping machine pushes with its front wheels alone)."""
+        from the axle loads (front, rear) [N] where the model has axles (`Traction.set_axle_loads`)."""
         self.held = (float(u[0]), float(u[1]), float(u[2]))
-        self.traction.set_normal_force(payload, soil_vertical)
         if self.driveline is not None and axle_loads is not None and all(map(math.isfinite, axle_loads)):
-            self.traction.normal = max(axle_loads[0], 0.0) + max(axle_loads[1], 0.0)
-            self.traction.limit = self.traction.mu * self.traction.normal
+            self.traction.set_axle_loads(*axle_loads)
+        else:
+            self.traction.set_normal_force(payload, soil_vertical)
 
     def _next_command(self):
         if self.delay_steps:

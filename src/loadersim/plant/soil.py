@@ -309,7 +309,8 @@ class Resistance:
 
     def failure_length(self, d: float, rake: float) -> float:
         """How far in front of the edge the failure plane meets the surface [m], d·cot β* of the
-        surcharge-free wedge (FEE); Balovnev's straight-line plane at x₀ otherwise."""
+        surcharge-free wedge (FEE); for Balovnev, or where the wedge is ill-posed, the passive
+        Rankine plane β = π/4 − φ/2."""
         rake = min(max(rake, MIN_RAKE), MAX_RAKE)
         if d <= 0:
             return 0.0
