@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import time
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint
@@ -291,7 +292,7 @@ def test_sweep_base_is_validated_up_front_and_may_be_a_bundled_name(tmp_path, ca
     assert load_sweep(_sweep_file(tmp_path, 'base = "group2"\n[grid]\n"trajectory.s1" = [1.0]\n')).base_path == GROUP2
 
 
-@pytest.mark.parametrize("content", [os.urandom(64), b"[]", b'{"status": "ok"}', b"\"a string\"",
+@pytest.mark.parametrize("content", [random.Random(64).randbytes(64), b"[]", b'{"status": "ok"}', b"\"a string\"",
                                      b"not json at all"])
 @pytest.mark.slow
 def test_any_unreadable_cell_is_run_again(tmp_path, content):
@@ -318,14 +319,15 @@ def test_a_string_metric_in_a_cell_is_run_again(tmp_path):
 
 
 @pytest.mark.slow
-def test_an_unreachable_dask_scheduler_fails_fast(tmp_path, capsys):
+def test_an_unreachable_dask_scheduler_fails_fast(tmp_path, capsys, monkeypatch):
     pytest.importorskip("dask.distributed")
+    monkeypatch.setattr("loadersim.experiments.sweep.DASK_CONNECT_TIMEOUT", 1.0)  # the refusal, not the wait
     path = _sweep_file(tmp_path, 'base = "group2"\n[grid]\n"trajectory.s1" = [1.0]\n')
     start = time.monotonic()
     code, _, err = _main(capsys, "sweep", path, "--out", tmp_path / "o", "--executor", "dask",
                          "--scheduler", "tcp://127.0.0.1:9")
     assert code == 2 and "cannot reach the Dask scheduler" in err
-    assert time.monotonic() - start < 15
+    assert time.monotonic() - start < 8  # the connect timeout, not a hang
     code, _, err = _main(capsys, "sweep", path, "--out", tmp_path / "o2", "--executor", "dask",
                          "--scheduler", "not an address")
     assert code == 2 and "cannot reach the Dask scheduler" in err

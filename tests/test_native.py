@@ -65,8 +65,10 @@ def test_the_native_measurement_is_the_python_one_at_the_stops_too(drives):
     seen = set()
     for u in [[0.2, 0.2, 0.2]] * 60 + [[0.0, -0.2, -0.2]] * 120:  # out to the lift and tilt ends and back
         fast = plant.step(u)
+        fast_axles = plant.axle_loads
         slow = plant._measured_in_python()
         assert fast.t == slow.t and fast.stops == slow.stops and fast.loop_opening == slow.loop_opening
+        assert fast.pin_loads == slow.pin_loads and fast_axles == plant.axle_loads
         np.testing.assert_array_equal(fast.xi, slow.xi)
         np.testing.assert_array_equal(fast.q, slow.q)
         np.testing.assert_array_equal(fast.cylinder_force, slow.cylinder_force)

@@ -456,15 +456,21 @@ class Plant:
         return Measurement(true.t, true.xi + noise[:3], true.q + noise[3:], true.loop_opening,
                            true.cylinder_force, true.stops, true.drive_signals, true.pin_loads)
 
-    def pin_loads(self) -> dict[str, tuple[float, float]]:
+    def pin_loads(self, native: bool = True) -> dict[str, tuple[float, float]]:
         """Each pin's load (F_x, F_y) [N] at the current state (`loadersim.plant.pins`), the pile's
-        force at the edge included."""
+        force at the edge included; the axle loads updated. ``native=False``: read in Python
+        (the reference of the C measurement)."""
         loads = []
         if self.digging is not None and (any(self.digging.force) or self.digging.moment):
             fx, fy = self.digging.force
             torque = np.array([0.0, -self.digging.moment, 0.0])  # the curl moment, counter-clockwise in x–z
             loads.append((self._bucket_body, np.array([fx, 0.0, fy]), self.data.site_xpos[self._site["P"]].copy(),
                           torque))
+        if native and not loads and self._kernel is not None:  # the same reads, from C
+            pins, axles = self._kernel.pin_loads()
+            if self.axles is not None:
+                self.axle_loads = axles
+            return pins
         pins = self._pins.read(loads)
         if self.axles is not None:  # the ground's reaction, from the same mj_rnePostConstraint
             self.axle_loads = axle_loads(self.data, self.chassis_body, self.axles)
@@ -477,7 +483,7 @@ class Plant:
         (tip_x, _, tip_y), (hinge_x, _, hinge_y) = xpos[s["P"]], xpos[s["O3"]]
         theta_P = math.atan2(tip_y - hinge_y, tip_x - hinge_x) + self.geometry.pins.beta
         q = self._q()
-        pins = self.pin_loads()  # first: the axle loads read the same ground reaction
+        pins = self.pin_loads(native=False)  # first: the axle loads read the same ground reaction
         return Measurement(
             t=float(d.time), xi=np.array([tip_x, tip_y, theta_P]), q=q,
             loop_opening=self._loop_opening(xpos), cylinder_force=self._axial_forces(xpos),

@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from loadersim.exceptions import LoaderSimError
+from loadersim.plant.pins import PINS
 from loadersim.plant.soil import FORWARD_SPEED_SCALE, balovnev_a
 
 CYL_STATE = ("x", "p_cap", "p_rod", "delivered", "supplied", "returned", "relieved", "made_up")
@@ -61,10 +62,13 @@ has 3, a model with more is measured in Python."""
 MEASURE = (("site_P", 1), ("site_O3", 1), ("beta", 1), ("qpos", 3), ("bucket_qpos", 1), ("th3_ref", 1),
            ("bucket_ref", 1), ("bucket_sign", 1), ("lift_lo", 1), ("lift_hi", 1), ("tilt_lo", 1), ("tilt_hi", 1),
            ("bucket_lo", 1), ("bucket_hi", 1), ("tol_m", 1), ("tol_r", 1), ("n_loops", 1), ("loops", 2 * MAX_LOOPS),
-           ("cylinders", 8))
-"""The measurement's constants (`loadersim_measure`): sites, drive addresses, the bucket's
-angle reference, the stops' limits and tolerances, the loop closures' site pairs, and per
-cylinder (equality, base site, pin site, sign)."""
+           ("cylinders", 8), ("n_pins", 1), ("pins", 3 * len(PINS)), ("has_axles", 1), ("chassis", 1),
+           ("front_axle_x", 1), ("rear_axle_x", 1))
+"""The measurement's constants (`loadersim_measure`, `loadersim_pin_loads`): sites, drive
+addresses, the bucket's angle reference, the stops' limits and tolerances, the loop closures'
+site pairs, per cylinder (equality, base site, pin site, sign), per pin (0 for a tree pin or 1
+for a loop pin, its body or equality, sign), and the axles (whether any, the chassis body, the
+axles' x [m])."""
 
 
 def _offsets(blocks) -> dict[str, int]:
@@ -125,6 +129,8 @@ def _library():
     library.loadersim_period.argtypes = [ctypes.c_void_p] * 9 + [ctypes.c_int]
     library.loadersim_measure.restype = ctypes.c_int
     library.loadersim_measure.argtypes = [ctypes.c_void_p] * 4
+    library.loadersim_pin_loads.restype = None
+    library.loadersim_pin_loads.argtypes = [ctypes.c_void_p] * 4
     library.loadersim_kinematic_period.restype = None
     library.loadersim_kinematic_period.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
     return library
@@ -308,9 +314,10 @@ def native_period(plant) -> NativePeriod | None:
 
 
 class NativeMeasurement:
-    """`Plant.measure`'s numbers and the kinematic plant's period in C (`loadersim_measure`,
-    `loadersim_kinematic_period`): the same operations as the Python, one call instead of a few
-    dozen NumPy and MuJoCo-binding reads per control period."""
+    """`Plant.measure`'s numbers, the pins' and axles' loads and the kinematic plant's period in
+    C (`loadersim_measure`, `loadersim_pin_loads`, `loadersim_kinematic_period`): the same
+    operations as the Python, one call instead of a few dozen NumPy and MuJoCo-binding reads
+    per control period."""
 
     def __init__(self, plant):
         from loadersim.plant.core import STOP_TOLERANCE_M, STOP_TOLERANCE_RAD
@@ -329,9 +336,20 @@ class NativeMeasurement:
         c[M["n_loops"]] = len(plant._loop_pairs)
         c[M["loops"]:M["loops"] + 2 * len(plant._loop_pairs)] = np.ravel(plant._loop_pairs)
         c[M["cylinders"]:M["cylinders"] + 8] = np.ravel(plant._cylinders)
+        order = plant._pins.order
+        self._pin_names = [pin for pin, *_ in order]
+        c[M["n_pins"]] = len(order)
+        c[M["pins"]:M["pins"] + 3 * len(order)] = [v for _, kind, index, sign in order
+                                                   for v in (kind == "loop", index, sign)]
+        if plant.axles is not None:
+            c[M["has_axles"]], c[M["chassis"]] = 1.0, plant.chassis_body
+            c[M["front_axle_x"]], c[M["rear_axle_x"]] = plant.axles.front_axle_x, plant.axles.rear_axle_x
         self.out = np.zeros(16)
+        self.loads = np.zeros(2 * len(order) + 2)
         self._pointers = (ctypes.c_void_p(self.model._address), ctypes.c_void_p(self.data._address),
                           ctypes.c_void_p(c.ctypes.data), ctypes.c_void_p(self.out.ctypes.data))
+        self._load_pointers = self._pointers[:3] + (ctypes.c_void_p(self.loads.ctypes.data),)
+        self._pin_loads = library.loadersim_pin_loads
         self._u = np.zeros(3)
 
     def references(self, th3: float, bucket_qpos: float) -> None:
@@ -342,6 +360,13 @@ class NativeMeasurement:
         """(t, x_P, y_P, θ_P, s_v, l_l, l_t, loop opening, lift force, tilt force, 6 stop flags)."""
         self._measure(*self._pointers)
         return self.out.tolist()
+
+    def pin_loads(self) -> tuple[dict[str, tuple[float, float]], tuple[float, float]]:
+        """`PinLoads.read()` with no load to add and the axle loads (front, rear) [N] (NaN
+        without axles): each pin's (F_x, F_y) [N]."""
+        self._pin_loads(*self._load_pointers)
+        v = self.loads.tolist()
+        return {pin: (v[2 * i], v[2 * i + 1]) for i, pin in enumerate(self._pin_names)}, (v[-2], v[-1])
 
     def kinematic_period(self, u, external: np.ndarray, nstep: int) -> None:
         """`Plant.step`'s kinematic period: u [m/s] held for nstep physics steps, then mj_forward."""

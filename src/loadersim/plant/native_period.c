@@ -365,6 +365,42 @@ int loadersim_measure(const mjModel *m, const mjData *d, const double *c, double
   return warnings;
 }
 
+/* PinLoads.read and axle_loads (plant/pins.py, plant/axles.py) without a load to add to
+ * xfrc_applied: the interaction forces after mj_rnePostConstraint, each tree pin's (F_x, F_z) on
+ * its body, each loop pin's first and third rows of its connect's force times its sign, then
+ * the axle loads (front, rear) from the chassis's interaction with the world. */
+void loadersim_pin_loads(const mjModel *m, mjData *d, const double *c, double *out) {
+  mj_rnePostConstraint(m, d);
+  int n = (int)c[M_n_pins];
+  for (int i = 0; i < n; i++) {
+    const double *pin = c + M_pins + 3 * i;  /* kind (0 tree, 1 loop), body or equality, sign */
+    int index = (int)pin[1];
+    if (pin[0] == 0.0) {
+      out[2 * i] = d->cfrc_int[6 * index + 3];
+      out[2 * i + 1] = d->cfrc_int[6 * index + 5];
+      continue;
+    }
+    double f[3];
+    int found = 0;
+    for (int r = 0; r < d->nefc && found < 3; r++)
+      if (d->efc_type[r] == mjCNSTR_EQUALITY && d->efc_id[r] == index) f[found++] = d->efc_force[r];
+    out[2 * i] = found == 3 ? pin[2] * f[0] : 0.0;  /* a disabled connect carries nothing */
+    out[2 * i + 1] = found == 3 ? pin[2] * f[2] : 0.0;
+  }
+  out[2 * n] = out[2 * n + 1] = NAN;
+  if (c[M_has_axles] != 0.0) {
+    int b = (int)c[M_chassis];
+    const double *torque = d->cfrc_int + 6 * b, *force = torque + 3, *com = d->subtree_com + 3 * b;
+    double base = d->xpos[3 * b];
+    double xf = base + c[M_front_axle_x] - com[0], xr = base + c[M_rear_axle_x] - com[0];
+    double f_z = force[2];
+    double moment = -torque[1] - com[2] * force[0];
+    double rear = (moment - f_z * xf) / (xr - xf);
+    out[2 * n] = f_z - rear;
+    out[2 * n + 1] = rear;
+  }
+}
+
 /* The kinematic plant's period (Plant.step): the command held by MuJoCo's servos for nstep
  * physics steps, the external loads applied, then the forward pass the measurement reads. */
 void loadersim_kinematic_period(const mjModel *m, mjData *d, const double *u, const double *external, int nstep) {

@@ -63,7 +63,8 @@ class PinLoads:
                                  f"hinge ({len(bodies)} hinges there)")
             self.tree.append((pin, bodies[0]))
         where = {p: ("tree", b, 0.0) for p, b in self.tree} | {p: ("loop", eq, s) for p, eq, s in self.loops}
-        self._order = [(p, *where[p]) for p in PINS]  # the columns' order
+        self.order = [(p, *where[p]) for p in PINS]
+        """(pin, "tree" or "loop", its body or connect equality, sign), in the columns' order."""
         self._rows = 3 * (max((eq for _, eq, _ in self.loops), default=-1) + 1)  # connect rows come first
 
     def read(self, body_loads: list[tuple] = ()) -> dict[str, tuple[float, float]]:
@@ -87,7 +88,7 @@ class PinLoads:
         n = min(self._rows, d.nefc)
         ids, types, forces = d.efc_id[:n].tolist(), d.efc_type[:n].tolist(), d.efc_force[:n].tolist()
         out: dict[str, tuple[float, float]] = {}
-        for pin, kind, index, sign in self._order:
+        for pin, kind, index, sign in self.order:
             if kind == "tree":
                 f = cfrc[index]
                 out[pin] = (f[3], f[5])
