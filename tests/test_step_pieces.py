@@ -5,12 +5,15 @@ path lookups and measurement against NumPy, each to 1e-12 (measured: 4e-14 and l
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
 from loadersim.controllers.feedforward import path_inputs
 from loadersim.controllers.nmpc import NMPCSettings, predicted_drive
 from loadersim.exceptions import WorkspaceError
+from loadersim.kinematics import Kinematics, compiled_pose_inverse
 from loadersim.scenario import load_scenario
 from loadersim.simulation import build_controller, build_plant, build_trajectory, run_controller
 
@@ -106,6 +109,31 @@ def test_one_pose_in_floats_is_the_vectorised_kinematics(plant, kin):
         assert np.abs(kin.inverse(poses[:, i]) - drives[:, i]).max() <= 1e-12
         assert np.abs(kin.forward(drives[:, i]) - poses[:, i]).max() <= 1e-9  # a round trip
         assert np.abs(kin.forward(drives[:, i]) - kin.forward(drives[:, i:i + 1])[:, 0]).max() <= 1e-12
+
+
+def test_the_compiled_inverse_of_one_pose_is_the_float_and_the_numpy_one(plant, kin):
+    if compiled_pose_inverse() is None:
+        pytest.skip("no C compiler: one pose is inverted in Python")
+    floats = Kinematics(kin.geometry)
+    floats.__dict__["_pose_inverse"] = None  # the plain-float path it replaces
+    trajectory = build_trajectory(load_scenario("group2"), plant)
+    rng = np.random.default_rng(3)
+    poses = trajectory.at_arc(rng.uniform(0.0, trajectory.length, 400)) + rng.normal(0.0, 0.05, (3, 400))
+    beyond = [[0.0, 5.0, 0.3], [3.0, 0.5, 2.5], [3.0, 0.5, -2.0], [2.0, 4.0, 0.0]]  # out of reach, past the stops
+    inside = refused = 0
+    for xi in [*poses.T, *map(np.array, beyond)]:
+        try:
+            expected = floats.inverse(xi)
+        except WorkspaceError as exc:  # refused alike, with the Python's message
+            with pytest.raises(WorkspaceError, match=re.escape(str(exc))):
+                kin.inverse(xi)
+            refused += 1
+            continue
+        np.testing.assert_array_equal(kin.inverse(xi), expected)  # bit for bit (measured: 3000 of 3000)
+        np.testing.assert_array_equal(kin.inverse(xi[:, None])[:, 0], expected)
+        inside += 1
+    assert inside > 300 and refused >= len(beyond)  # both branches exercised
+    np.testing.assert_array_equal(kin.inverse([0.0, 5.0, 0.3], check=False), floats.inverse([0.0, 5.0, 0.3], check=False))
 
 
 @pytest.mark.parametrize("q", [[0.0, 0.5, 1.2], [0.0, 5.0, 1.2], [0.0, 1.6, 5.0]])

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
+from types import SimpleNamespace
 from typing import Any, Callable
 
 import casadi as ca
@@ -70,7 +71,9 @@ def _sub(a: Point, b: Point) -> Point:
 
 
 def _norm(ops: Ops, a: Point):
-    return ops.sqrt(a[0] ** 2 + a[1] ** 2)
+    # products, not ** 2: Python's float ** 2 calls libm's pow, which rounds unlike x * x about
+    # once in a thousand; NumPy and the compiled inverse square by a product
+    return ops.sqrt(a[0] * a[0] + a[1] * a[1])
 
 
 def _angle_from(ops: Ops, local: Point, world: Point):
@@ -186,6 +189,51 @@ def joint_to_task(geometry: Geometry, joint, ops: Ops = NUMPY):
             g.l1 + g.l2 * ops.sin(th2) + g.l3 * ops.sin(th_abs), th_abs + g.beta)
 
 
+POSE_PINS = ("P", "O6", "O2", "A0", "B0", "A1", "O4", "O5", "B1")
+"""The pins `task_to_points` reads, in the compiled inverse's parameter vector."""
+POSE_LIMITS = (("lift", "l_l"), ("tilt", "l_t"), ("bucket", "th3"), ("rocker", "rocker"))
+"""Each limit the inverse checks, (the `Limits` field, the assembled value it bounds)."""
+INSIDE_TOLERANCE = 1e-9  # [m or rad] a limit met within round-off is kept (`Kinematics._inside`)
+
+
+def pose_parameters(geometry: Geometry) -> np.ndarray:
+    """One geometry as the compiled inverse's parameter vector: `POSE_PINS` (x, y) [m], l2 [m],
+    the link length [m], β [rad], the link's inverse branch (±1), then each of `POSE_LIMITS`
+    (lo, hi) [m or rad]."""
+    g, lim = geometry.pins, geometry.limits
+    values = [v for name in POSE_PINS for v in getattr(g, name)]
+    values += [g.l2, g.link_length, g.beta, geometry.branches.link_inverse]
+    values += [v for name, _ in POSE_LIMITS for v in (getattr(lim, name).lo, getattr(lim, name).hi)]
+    return np.array(values, dtype=float)
+
+
+@lru_cache(maxsize=1)
+def compiled_pose_inverse():
+    """Φk⁻¹ of one pose for any geometry, compiled C (`controllers.codegen`): (ξ, `pose_parameters`)
+    → (s_v, l_l, l_t [m], 1 if every limit holds else 0); None without a C compiler. The same
+    operations as `task_to_points` on floats (`CASADI_AS_NUMPY`), so the same numbers (tested);
+    one call costs a quarter of the Python's."""
+    from loadersim.controllers.codegen import compiled
+
+    xi = ca.SX.sym("xi", 3)
+    p = ca.SX.sym("geometry", 2 * len(POSE_PINS) + 4 + 2 * len(POSE_LIMITS))
+    at = 2 * len(POSE_PINS)
+    pins = SimpleNamespace(**{name: (p[2 * i], p[2 * i + 1]) for i, name in enumerate(POSE_PINS)},
+                           l2=p[at], link_length=p[at + 1], beta=p[at + 2])
+    geometry = SimpleNamespace(pins=pins, branches=SimpleNamespace(link_inverse=p[at + 3]))
+    log: list = []
+    points = task_to_points(geometry, [xi[0], xi[1], xi[2]], CASADI_AS_NUMPY, log)
+    inside = 1
+    for i, (_, key) in enumerate(POSE_LIMITS):  # `Kinematics._inside`'s tests
+        lo, hi, value = p[at + 4 + 2 * i], p[at + 5 + 2 * i], points[key]
+        inside = ca.logic_and(inside, ca.logic_and(value >= lo - INSIDE_TOLERANCE, value <= hi + INSIDE_TOLERANCE))
+    for entry in log:
+        inside = ca.logic_and(inside, entry.h2 >= 0 if isinstance(entry, _Triangle) else ca.fabs(entry.ratio) <= 1.0)
+    fn = ca.Function("loadersim_pose_inverse", [xi, p],
+                     [ca.vertcat(points["s_v"], points["l_l"], points["l_t"], inside)])
+    return compiled(fn)
+
+
 class Kinematics:
     """Φk and Φk⁻¹ of one loader, numeric with workspace checks, and symbolic for CasADi.
 
@@ -236,8 +284,20 @@ class Kinematics:
 
     def inverse(self, xi, check: bool = True) -> np.ndarray:
         """Drive coordinates q = Φk⁻¹(ξ) [m]; ξ may be (3,) or (3, n)."""
+        if np.shape(xi) == (3,) and self._pose_inverse is not None:  # one pose: compiled, same numbers
+            out = self._pose_inverse(xi, self._pose_parameters)
+            if out[3] == 1.0:  # finite and inside: else the Python below says which limit (or continues past it)
+                return out[:3]
         p = self.task_points(xi, check)
         return np.array([p["s_v"], p["l_l"], p["l_t"]], dtype=float)
+
+    @cached_property
+    def _pose_inverse(self):
+        return compiled_pose_inverse()
+
+    @cached_property
+    def _pose_parameters(self) -> np.ndarray:
+        return pose_parameters(self.geometry)
 
     def joint_to_drive(self, joint, check: bool = True) -> np.ndarray:
         """Drive coordinates [m] of joint coordinates (s_v [m], θ2 [rad], θ3 [rad])."""
@@ -270,7 +330,7 @@ class Kinematics:
 
     def _inside(self, p: dict, log: list) -> bool:
         """Whether one assembled pose (floats) breaks no limit: `_check`'s test, quickly."""
-        lim, tol = self.geometry.limits, 1e-9
+        lim, tol = self.geometry.limits, INSIDE_TOLERANCE
         for value, interval in ((p["l_l"], lim.lift), (p["l_t"], lim.tilt), (p["th3"], lim.bucket),
                                 (p["rocker"], lim.rocker)):
             if not interval.lo - tol <= value <= interval.hi + tol:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.metadata
 import json
 import os
 import platform
@@ -124,11 +125,9 @@ def library_versions() -> dict[str, str]:
 
     out = {"loadersim": __version__, "python": platform.python_version(), "mujoco": mujoco.__version__,
            "casadi": casadi.__version__, "numpy": numpy.__version__}
-    try:
-        import rerun
-
-        out["rerun-sdk"] = rerun.__version__
-    except ImportError:  # pragma: no cover - a required dependency, but a report should not fail
+    try:  # the installed distribution's version: importing rerun costs 0.6 s a study
+        out["rerun-sdk"] = importlib.metadata.version("rerun-sdk")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a required dependency, but a report should not fail
         out["rerun-sdk"] = "not installed"
     return out
 
