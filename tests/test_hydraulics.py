@@ -256,6 +256,27 @@ def test_model_check_json_has_the_hydraulics(capsys):
         assert f["simulated"] == pytest.approx(f["analytic"], rel=0.01)
 
 
+@pytest.mark.slow
+def test_the_class_machine_is_in_its_class_but_for_the_dump_and_the_full_turn():
+    from loadersim.hydraulic_check import (BREAKOUT_BAND_KN, OPERATING_MASS_BAND_T, RAISE_TIME_BAND_S,
+                                           RELIEF_BAND_MPA, TIPPING_LOAD_BAND_KN, check_hydraulics)
+    from loadersim.paths import models_dir
+
+    r = check_hydraulics(models_dir() / "loader_class.xml")
+    assert r.hydraulic_class == "load_sensing" and not r.failures
+    assert r.pump_flow_lpm == pytest.approx(255.0)
+    for value, (lo, hi) in ((r.relief_pressure_MPa, RELIEF_BAND_MPA["load_sensing"]),
+                            (r.operating_mass_t, OPERATING_MASS_BAND_T), (r.breakout_force_kN, BREAKOUT_BAND_KN),
+                            (r.raise_time_s, RAISE_TIME_BAND_S), (r.tipping_load_straight_kN, TIPPING_LOAD_BAND_KN)):
+        assert lo <= value <= hi
+    assert r.lift_capacity_kN >= r.tipping_load_straight_kN  # it tips before the lift stalls
+    # what stays outside, each said (measured: dump 0.65 s, full turn 87 kN): the paper's u_max
+    # opens the symmetric spool fully, so the rod side empties at u_max·A_A/A_B; the long boom
+    # puts the load centre far ahead of the front axle
+    assert [entry.split(" outside ")[0].rsplit(" ", 2)[0] for entry in r.outside_class] == \
+        ["dump time", "static tipping load, full turn"]
+
+
 def test_nmpc_plans_within_the_pump_where_the_path_asks_for_more():
     from loadersim.simulation import build_plant
 

@@ -9,17 +9,39 @@ import mujoco
 import numpy as np
 import pytest
 
-from loadersim.geometry import PIN_NAMES, Geometry
+from loadersim.exceptions import ModelError
+from loadersim.geometry import PIN_NAMES, Geometry, read_machine_table
 from loadersim.model_generator import generate
 from loadersim.paths import default_model_path, models_dir
 
 TABLE = models_dir() / "loader_geometry.toml"
 
 
-def test_committed_model_is_the_generators_output():
-    assert default_model_path().read_text() == generate(TABLE), (
-        "models/loader.xml is stale: python -m loadersim.model_generator "
-        "models/loader_geometry.toml models/loader.xml")
+@pytest.mark.parametrize("stem", ["loader", "loader_class"])
+def test_committed_model_is_the_generators_output(stem):
+    table = TABLE if stem == "loader" else models_dir() / f"{stem}.toml"
+    assert (models_dir() / f"{stem}.xml").read_text() == generate(table), (
+        f"models/{stem}.xml is stale: python -m loadersim.model_generator models/{table.name} models/{stem}.xml")
+
+
+def test_a_machine_table_laid_over_its_base_changes_only_what_it_names(tmp_path):
+    (tmp_path / "variant.toml").write_text(f'[meta]\nbase = "{TABLE.as_posix()}"\nname = "variant"\n'
+                                           "[hydraulics]\nmain_relief = 25.0e6\n[chassis]\nmass = 14000.0\n")
+    (tmp_path / "second.toml").write_text('[meta]\nbase = "variant.toml"\n[chassis]\ncom = [-4.0, 1.0]\n')
+    reference, second = read_machine_table(TABLE), read_machine_table(tmp_path / "second.toml")
+    assert second["hydraulics"] == reference["hydraulics"] | {"main_relief": 25.0e6}
+    assert second["chassis"] == reference["chassis"] | {"mass": 14000.0, "com": [-4.0, 1.0]}
+    assert second["meta"] == reference["meta"] | {"name": "variant"}  # the bases resolved
+    assert {k: v for k, v in second.items() if k not in ("meta", "hydraulics", "chassis")} == \
+        {k: v for k, v in reference.items() if k not in ("meta", "hydraulics", "chassis")}
+    variant, ref = Geometry.from_table(tmp_path / "second.toml"), Geometry.from_table(TABLE)
+    assert (variant.pins, variant.limits, variant.name) == (ref.pins, ref.limits, "variant")
+    (tmp_path / "loop.toml").write_text('[meta]\nbase = "loop.toml"\n')
+    with pytest.raises(ModelError, match="bases form a loop"):
+        read_machine_table(tmp_path / "loop.toml")
+    (tmp_path / "orphan.toml").write_text('[meta]\nbase = "nowhere.toml"\n')
+    with pytest.raises(ModelError, match="its base 'nowhere.toml' does not exist"):
+        read_machine_table(tmp_path / "orphan.toml")
 
 
 def test_pins_match_the_reference_geometry_within_1_mm(plant):

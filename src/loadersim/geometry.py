@@ -22,6 +22,41 @@ from loadersim.exceptions import ModelError, SettingsError
 
 Vec = tuple[float, float]
 
+
+def read_machine_table(path: str | Path) -> dict:
+    """A machine table (`models/loader_geometry.toml`'s format) as one dict: a table whose
+    ``[meta] base`` names another table (relative to its own folder) is that table with this
+    one's sections laid over it, key by key (a variant of a machine says only what differs).
+
+    Raises:
+        ModelError: a base that does not exist, or a chain of bases that returns to a table.
+    """
+    path = Path(path)
+    table = tomllib.loads(path.read_text(encoding="utf-8"))
+    chain = [path.resolve()]
+    while (base := table.get("meta", {}).get("base")) is not None:
+        base_path = (chain[-1].parent / base).resolve()
+        if base_path in chain:
+            raise ModelError(f"machine table {path}: its bases form a loop through {base_path.name}")
+        if not base_path.is_file():
+            raise ModelError(f"machine table {chain[-1]}: its base {base!r} does not exist ({base_path})")
+        chain.append(base_path)
+        below = tomllib.loads(base_path.read_text(encoding="utf-8"))
+        table = _laid_over(below, table)  # a new dict at every level: `below` stays as read
+        table["meta"].pop("base")
+        if "base" in below.get("meta", {}):  # the base's own base, resolved from its folder next
+            table["meta"]["base"] = below["meta"]["base"]
+    return table
+
+
+def _laid_over(below: dict, above: dict) -> dict:
+    """`below` with `above`'s keys laid over it; tables merge key by key, any other value replaces."""
+    out = dict(below)
+    for key, value in above.items():
+        out[key] = _laid_over(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) \
+            else value
+    return out
+
 PIN_NAMES = ("O2", "A0", "B0", "A1", "O4", "O3", "O5", "B1", "O6", "P")
 """Sites every loader model must carry, named after the paper's points (Fig. 2)."""
 
@@ -143,8 +178,8 @@ class Geometry:
 
     @classmethod
     def from_table(cls, path: str | Path) -> "Geometry":
-        """Reads a geometry table in the format of `models/loader_geometry.toml`."""
-        table = tomllib.loads(Path(path).read_text())
+        """Reads a geometry table in the format of `models/loader_geometry.toml` (`read_machine_table`)."""
+        table = read_machine_table(path)
         t = lambda v: (float(v[0]), float(v[1]))  # noqa: E731
         pins = Pins(
             O2=t(table["frame"]["O2"]), A0=t(table["frame"]["A0"]), B0=t(table["frame"]["B0"]),
