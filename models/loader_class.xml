@@ -26,6 +26,8 @@
     <numeric name="loadersim_hydraulics_cushion_damping" data="2000000"/>
     <numeric name="loadersim_hydraulics_rated_payload" data="5000"/>
     <numeric name="loadersim_hydraulics_traction_coefficient" data="0.6"/>
+    <numeric name="loadersim_hydraulics_spool_overlap" data="0.15"/>
+    <numeric name="loadersim_hydraulics_spool_deadband" data="0.03"/>
     <numeric name="loadersim_cylinder_lift_count" data="2"/>
     <numeric name="loadersim_cylinder_lift_bore" data="0.12"/>
     <numeric name="loadersim_cylinder_lift_rod" data="0.07"/>

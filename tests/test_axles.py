@@ -65,3 +65,8 @@ def test_a_machine_that_tips_says_when():
     assert result.metrics.axles["tipped_at_s"] <= 0.1 and result.metrics.axles["min_rear_kN"] < 0
     light = run_controller(dataclasses.replace(scenario, plant=PlantSettings()), "pid")
     assert light.metrics.axles["tipped_at_s"] is None
+    from loadersim.results import format_table
+
+    assert "TIPPED: the rear axle was unloaded" in format_table([result, light]) and \
+        f"pid at t = {result.metrics.axles['tipped_at_s']:.2f} s" in format_table([result])
+    assert "TIPPED" not in format_table([light])

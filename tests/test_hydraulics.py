@@ -46,6 +46,51 @@ def slides(masses, timestep=1e-4, gravity=0.0, ranges=None) -> tuple:
     return model, mujoco.MjData(model)
 
 
+def test_the_spool_meters_past_its_overlap_and_the_driver_hides_it_at_rest():
+    from loadersim.plant.hydraulics import metering, spool_target
+
+    overlap, deadband = 0.15, 0.03
+    assert metering(0.1, overlap) == 0.0 and metering(-0.15, overlap) == 0.0  # inside the overlap: closed
+    assert metering(1.0, overlap) == 1.0 and metering(-1.0, overlap) == -1.0
+    assert metering(0.575, overlap) == pytest.approx(0.5, abs=1e-15)
+    assert spool_target(0.02, deadband, overlap) == 0.0 and spool_target(-0.029, deadband, overlap) == 0.0
+    for command in np.linspace(-1.0, 1.0, 41):  # the compensation: the opening is the command, once held
+        if abs(command) >= deadband:
+            assert metering(spool_target(command, deadband, overlap), overlap) == pytest.approx(command, abs=1e-15)
+    for x in np.linspace(-1.0, 1.0, 21):  # an ideal spool (the reference machine's) changes nothing
+        assert metering(x, 0.0) == x and spool_target(x, 0.0, 0.0) == x
+
+
+def test_overlap_closes_the_valve_while_the_spool_crosses_it_at_a_reversal(tmp_path):
+    """The lift reversing from +0.1 to -0.1 m/s on the class machine: the spool (τ = 80 ms)
+    crosses its ±0.15 overlap with the metering edges closed, from 0.575 to -0.430 of its
+    travel (the driver's compensated targets for spool commands 0.5 and -0.5·A_B/A_A):
+    τ·ln(1.005/0.280) − τ·ln(1.005/0.580) = 58 ms.
+    An ideal spool closes only at the instant it passes zero."""
+    from loadersim.model_generator import generate
+    from loadersim.paths import models_dir
+    from loadersim.plant.drives import PlantSettings
+
+    ideal = tmp_path / "ideal.toml"
+    ideal.write_text(f'[meta]\nbase = "{(models_dir() / "loader_class.toml").as_posix()}"\n'
+                     "[hydraulics]\nspool_overlap = 0.0\n")
+    (tmp_path / "ideal.xml").write_text(generate(ideal))
+    closed = {}
+    for name, model in (("class", models_dir() / "loader_class.xml"), ("ideal", tmp_path / "ideal.xml")):
+        plant = Plant(model, control_period=0.001, settings=PlantSettings(drives="hydraulic"), native=False)
+        assert plant.hydraulic_machine().circuit.spool_overlap == (0.15 if name == "class" else 0.0)
+        plant.reset()
+        for _ in range(500):
+            plant.step([0.0, 0.1, 0.0])
+        lift, openings = plant.drives.cylinders[0], []
+        for _ in range(300):
+            q = plant.step([0.0, -0.1, 0.0]).q[1]
+            openings.append(lift.opening)
+        closed[name] = 1e-3 * sum(o == 0.0 for o in openings)
+        assert openings[-1] < -0.3 and q < plant.step([0.0, -0.1, 0.0]).q[1] + 1e-3  # on its way down
+    assert closed["class"] == pytest.approx(0.058, abs=0.002) and closed["ideal"] <= 0.001, closed
+
+
 def simulate(model, data, cylinders, circuit, offsets, seconds, spool=None, trace=None):
     """Steps the slides with each cylinder's force; s = offset + qpos. Returns the positions."""
     h = model.opt.timestep
@@ -54,7 +99,7 @@ def simulate(model, data, cylinders, circuit, offsets, seconds, spool=None, trac
         mujoco.mj_step1(model, data)
         for c in cylinders:
             if spool is not None:
-                c.x = spool
+                c.set_spool(spool)
         share, pressure, _ = pump_state(cylinders, circuit)
         for i, c in enumerate(cylinders):
             s, v = offsets[i] + data.qpos[i], data.qvel[i]

@@ -17,6 +17,7 @@ CASES = {
     "hydraulic, digging dry sand (FEE with cohesion)": ("dig_gravel", {"soil.material": "dry_sand"}),
     "lag, Balovnev, a payload": ("group2", {"plant.drives": "lag", "soil.model": "balovnev", "plant.payload": 1000.0}),
     "hydraulic, a valve dead time": ("group2", {"plant.drives": "hydraulic", "plant.dead_time": 0.05}),
+    "hydraulic, the class machine's spool overlap and deadband, digging": ("dig_gravel_class", {}),
     "lag, latency and noise": ("group2", {"plant.drives": "lag", "plant.latency_steps": 1,
                                           "plant.measurement_noise": [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]}),
 }

@@ -218,6 +218,12 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
             ("peak pump flow [L/min]", h("peak_q_pump_lpm", ".0f")),
             ("hydraulic energy [kJ]", h("hydraulic_energy_kJ", ".1f")),
         ]
+        if any(r.metrics.axles for r in results):  # a model with axles: the ground's load under them
+            def a(key: str):
+                return lambda r: _fmt(None if not r.metrics.axles else r.metrics.axles[key], ".0f")
+
+            rows += [("axle load front peak / rear min [kN]", lambda r: a("peak_front_kN")(r) + " / "
+                      + a("min_rear_kN")(r))]
         if any(r.metrics.hydraulics and "fuel_g" in r.metrics.hydraulics for r in results):  # the driveline
             rows += [("fuel [g]", h("fuel_g", ".0f")),
                      ("engine min / peak [rpm]", lambda r: h("min_engine_rpm", ".0f")(r) + " / "
@@ -255,6 +261,11 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
     header = "".ljust(width) + "".join(r.controller.rjust(col) for r in results)
     lines = [header, "-" * len(header)]
     lines += [label.ljust(width) + "".join(c.rjust(col) for c in line) for (label, _), line in zip(rows, cells)]
+    tipped = [f"{r.controller} at t = {r.metrics.axles['tipped_at_s']:.2f} s" for r in results
+              if r.metrics.axles and r.metrics.axles.get("tipped_at_s") is not None]
+    if tipped:
+        lines.append(f"\nTIPPED: the rear axle was unloaded (the machine tipping forward on its front axle): "
+                     f"{', '.join(tipped)}; the plant's chassis is a slide, so the run went on as if it had not.")
     incomplete = [r.controller for r in results if not r.metrics.completed]
     if incomplete:
         lines.append(f"\nINCOMPLETE: {', '.join(incomplete)} did not reach position 5 before the timeout; "

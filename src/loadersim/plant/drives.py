@@ -29,7 +29,7 @@ import numpy as np
 
 from loadersim.exceptions import SettingsError
 from loadersim.plant.hydraulic_machine import HydraulicMachine
-from loadersim.plant.hydraulics import CylinderState, pump_state
+from loadersim.plant.hydraulics import CylinderState, pump_state, spool_target
 
 DRIVE_LEVELS = ("kinematic", "lag", "hydraulic")
 VEHICLES = ("servo", "driveline")
@@ -368,7 +368,7 @@ class HydraulicDrives(_Drives):
     def reset(self) -> None:
         super().reset()
         for cyl in self.cylinders:
-            cyl.x = 0.0
+            cyl.set_spool(0.0)
             cyl.clear_tallies()
 
     def hold(self, forces) -> None:
@@ -387,10 +387,10 @@ class HydraulicDrives(_Drives):
             v = u[i + 1]
             target = v * cyl.spool_gain[0 if v >= 0 else 1]  # u·A/Q_rated
             target = -1.0 if target < -1.0 else (1.0 if target > 1.0 else target)  # the spool's travel
-            cyl.x += (target - cyl.x) * alpha
+            cyl.set_spool(cyl.x + (spool_target(target, c.spool_deadband, c.spool_overlap) - cyl.x) * alpha)
         flow = None
         if self.driveline is not None:
-            flow = self.pump_flow(sum(abs(cyl.x) * cyl.rated_flow for cyl in cylinders))
+            flow = self.pump_flow(sum(abs(cyl.opening) * cyl.rated_flow for cyl in cylinders))
         share, pressure, saturated = pump_state(cylinders, c, flow)
         relief, q_pump = False, 0.0
         qpos, qvel, qfrc = d.qpos, d.qvel, d.qfrc_applied

@@ -18,6 +18,8 @@ CYLINDERS = ("lift", "tilt")
 NUMERIC_PREFIX = "loadersim_hydraulics_"
 CYLINDER_KEYS = ("count", "bore", "rod", "port_relief_cap", "port_relief_rod", "valve_flow")
 CYLINDER_PREFIX = "loadersim_cylinder_"
+OPTIONAL_CIRCUIT_KEYS = ("spool_overlap", "spool_deadband")
+"""`Hydraulics` fields a table or model may leave out (an ideal spool: 0)."""
 
 
 def _positive(obj, names) -> None:
@@ -99,6 +101,11 @@ class Hydraulics:
         cushion_length, cushion_damping: end cushion length [m] and its damping at the end [N·s/m].
         rated_payload: rated bucket load [kg] (the raise-time check carries it).
         traction_coefficient: μ of the wheels on the ground [-].
+        spool_overlap: the share of the spool's travel over which its metering edges stay
+            closed [-]; the valve driver adds it to every command (overlap compensation), so it
+            shows as the spool's travel through it at each reversal.
+        spool_deadband: spool commands below this share of full travel are not passed to the
+            valve [-] (the driver's deadband).
     """
 
     main_relief: float
@@ -119,6 +126,8 @@ class Hydraulics:
     cushion_damping: float
     rated_payload: float
     traction_coefficient: float
+    spool_overlap: float = 0.0
+    spool_deadband: float = 0.0
 
     def __post_init__(self) -> None:
         _positive(self, ("main_relief", "pump_flow", "ls_margin", "beta_oil", "beta_hose", "beta_wall",
@@ -131,6 +140,10 @@ class Hydraulics:
                 raise SettingsError(f"Hydraulics.{name} must be >= 0 and finite, got {v!r}")
         if not self.tank_pressure < self.main_relief:
             raise SettingsError("the tank pressure must be below the main relief")
+        for name in ("spool_overlap", "spool_deadband"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v < 0.5):
+                raise SettingsError(f"Hydraulics.{name} must be a share of the spool's travel in [0, 0.5), got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -159,7 +172,8 @@ class HydraulicMachine:
                 cyl[name] = Cylinder(**values | {"count": int(values["count"])},
                                      stroke_min=float(t["L_min"]), stroke_max=float(t["L_max"]))
             h = table["hydraulics"]
-            circuit = Hydraulics(**{f.name: float(h[f.name]) for f in fields(Hydraulics)})
+            circuit = Hydraulics(**{f.name: float(h[f.name]) for f in fields(Hydraulics) if f.name in h
+                                    or f.name not in OPTIONAL_CIRCUIT_KEYS})
         except KeyError as exc:
             raise SettingsError(f"geometry table lacks hydraulic value {exc}") from exc
         return cls(circuit=circuit, **cyl)
@@ -186,6 +200,9 @@ class HydraulicMachine:
         wanted += [f"{CYLINDER_PREFIX}{n}_{k}" for n in CYLINDERS
                    for k in CYLINDER_KEYS]
         values = {name: model_numeric(model, name) for name in wanted}
+        for key in OPTIONAL_CIRCUIT_KEYS:  # a model generated before they existed: an ideal spool
+            if values[f"{NUMERIC_PREFIX}{key}"] is None:
+                values.pop(f"{NUMERIC_PREFIX}{key}")
         missing = [n for n, v in values.items() if v is None]
         if missing:
             raise ModelError(f"the model carries no hydraulics for the 'lag' and 'hydraulic' drives: "
@@ -193,7 +210,8 @@ class HydraulicMachine:
                              "(generate the model from a geometry table with a [hydraulics] section, "
                              "or run with [plant] drives = \"kinematic\")")
         try:
-            circuit = Hydraulics(**{f.name: values[f"{NUMERIC_PREFIX}{f.name}"] for f in fields(Hydraulics)})
+            circuit = Hydraulics(**{f.name: values[f"{NUMERIC_PREFIX}{f.name}"] for f in fields(Hydraulics)
+                                    if f"{NUMERIC_PREFIX}{f.name}" in values})
             cyl = {}
             for name in CYLINDERS:
                 v = {k: values[f"{CYLINDER_PREFIX}{name}_{k}"] for k in CYLINDER_KEYS}

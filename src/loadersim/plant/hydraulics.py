@@ -34,6 +34,28 @@ def orifice(dp: float, laminar: float) -> tuple[float, float]:
     return dp * k, k
 
 
+def metering(x: float, overlap: float) -> float:
+    """The metering edges' opening [-] at spool position x [-]: none within the overlap, then
+    rising to full at full travel, with x's sign."""
+    if overlap == 0.0:
+        return x
+    past = abs(x) - overlap
+    if past <= 0.0:
+        return 0.0
+    return past / (1.0 - overlap) if x > 0 else -(past / (1.0 - overlap))
+
+
+def spool_target(command: float, deadband: float, overlap: float) -> float:
+    """Where the valve driver sends the spool [-] for a spool command [-] in [−1, 1]: nothing
+    inside the deadband, else the command carried past the overlap (overlap compensation)."""
+    if -deadband < command < deadband:
+        return 0.0
+    if overlap == 0.0:
+        return command
+    return overlap + (1.0 - overlap) * command if command > 0 else (
+        -overlap + (1.0 - overlap) * command if command < 0 else command)
+
+
 def effective_bulk_modulus(volume: float, hose_volume: float, circuit: Hydraulics) -> float:
     """β_e of a chamber [Pa]: oil, cylinder wall and hose in series, by volume share."""
     wall = max(volume - hose_volume, 0.0)
@@ -52,7 +74,8 @@ class CylinderState:
         self.c_v = self.rated_flow / math.sqrt(circuit.ls_margin)  # [m³/(s·√Pa)]
         self.relief_cap = cylinder.port_relief_cap
         self.relief_rod = cylinder.port_relief_rod
-        self.x = 0.0
+        self.x = 0.0  # the spool's position [-]
+        self.opening = 0.0  # its metering edges' opening, `metering(x)` [-]
         self.p_cap = self.p_rod = circuit.tank_pressure
         self.delivered = 0.0  # [m³/s] from the pump over the last step
         # V/β_e = V/β_oil + (V − V_hose)/β_wall + V_hose/β_hose (`effective_bulk_modulus`) [m³/Pa]
@@ -67,6 +90,11 @@ class CylinderState:
         self.returned = 0.0  # to tank through the valve
         self.relieved = 0.0  # out through the port reliefs
         self.made_up = 0.0  # in through the make-up valves
+
+    def set_spool(self, x: float) -> None:
+        """The spool at position x [-] (+ feeds the cap side) and its metering opening."""
+        self.x = x
+        self.opening = metering(x, self.circuit.spool_overlap)
 
     def volumes(self, s: float) -> tuple[float, float]:
         """Chamber plus hose volumes V_A, V_B [m³] at length s [m]."""
@@ -87,7 +115,7 @@ class CylinderState:
     @property
     def load_pressure(self) -> float:
         """Pressure of the side the spool feeds [Pa] (the cap side at rest)."""
-        return self.p_rod if self.x < 0 else self.p_cap
+        return self.p_rod if self.opening < 0 else self.p_cap
 
     @property
     def force(self) -> float:
@@ -105,7 +133,7 @@ class CylinderState:
         per_volume, hose = self._per_volume, self._hose
         c_a = (v_a * per_volume + hose) / h
         c_b = (v_b * per_volume + hose) / h
-        x = self.x
+        x = self.opening
         q_a = d_a = q_b = d_b = 0.0  # net inflow to each chamber [m³/s] and d/dp [m³/(s·Pa)]
         self.delivered = 0.0
         if x != 0.0:
@@ -171,8 +199,8 @@ def pump_state(cylinders, circuit: Hydraulics, flow: float | None = None) -> tup
     margin, at most the main relief."""
     demand, load = 0.0, None
     for c in cylinders:
-        if c.x != 0.0:
-            demand += abs(c.x) * c.rated_flow
+        if c.opening != 0.0:
+            demand += abs(c.opening) * c.rated_flow
             p = c.load_pressure
             load = p if load is None or p > load else load
     if load is None:

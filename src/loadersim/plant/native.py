@@ -32,7 +32,7 @@ from loadersim.exceptions import LoaderSimError
 from loadersim.plant.pins import PINS
 from loadersim.plant.soil import FORWARD_SPEED_SCALE, balovnev_a
 
-CYL_STATE = ("x", "p_cap", "p_rod", "delivered", "supplied", "returned", "relieved", "made_up")
+CYL_STATE = ("x", "p_cap", "p_rod", "delivered", "supplied", "returned", "relieved", "made_up", "opening")
 """Per cylinder, what a hydraulic step changes (`hydraulics.CylinderState`)."""
 CYL_CONST = ("area_cap", "area_rod", "c_v", "relief_cap", "relief_rod", "stroke_min", "stroke_max",
              "spool_gain_extend", "spool_gain_retract", "rated_flow")
@@ -46,7 +46,8 @@ CONSTANTS = (("level", 1), ("h", 1), ("alpha", 1), ("delay_steps", 1), ("qpos", 
              ("vehicle_kp", 1), ("vehicle_kv", 1), ("lag_kp", 1), ("lag_kv", 1), ("tank_pressure", 1),
              ("laminar_pressure", 1), ("ls_margin", 1), ("hose_volume", 1), ("dead_length", 1),
              ("per_volume", 1), ("hose", 1), ("leakage", 1), ("main_relief", 1), ("pump_flow", 1),
-             ("viscous_friction", 1), ("cushion_length", 1), ("cushion_damping", 1), ("cyl", 2 * len(CYL_CONST)),
+             ("viscous_friction", 1), ("cushion_length", 1), ("cushion_damping", 1), ("spool_overlap", 1),
+             ("spool_deadband", 1), ("cyl", 2 * len(CYL_CONST)),
              ("soil_model", 1), ("tip_site", 1), ("bucket_body", 1), ("toe_x", 1), ("toe_y", 1),
              ("pile_slope", 1), ("density", 1), ("width", 1), ("rated", 1), ("forward_speed_scale", 1),
              ("payload", 1), ("max_force", 1), ("admissible", 1), ("cohesionless", 1), ("gamma", 1),
@@ -162,7 +163,8 @@ class NativePeriod:
         k[K["vehicle_kp"]], k[K["vehicle_kv"]] = VEHICLE_SERVO_KP, VEHICLE_SERVO_KV
         k[K["lag_kp"]], k[K["lag_kv"]] = LAG_SERVO_KP, LAG_SERVO_KV
         for name in ("tank_pressure", "laminar_pressure", "ls_margin", "hose_volume", "dead_length", "leakage",
-                     "main_relief", "pump_flow", "viscous_friction", "cushion_length", "cushion_damping"):
+                     "main_relief", "pump_flow", "viscous_friction", "cushion_length", "cushion_damping",
+                     "spool_overlap", "spool_deadband"):
             k[K[name]] = getattr(c, name)
         cylinders = (drives.machine.lift, drives.machine.tilt)
         for i, cyl in enumerate(cylinders):

@@ -76,10 +76,27 @@ static void orifice(double dp, double laminar, double *r, double *dr) {
   *r = dp * g; *dr = g;
 }
 
+/* hydraulics.metering: the metering edges' opening at spool position x, past the overlap. */
+static double metering(double x, double overlap) {
+  if (overlap == 0.0) return x;
+  double past = fabs(x) - overlap;
+  if (past <= 0.0) return 0.0;
+  return x > 0 ? past / (1.0 - overlap) : -(past / (1.0 - overlap));
+}
+
+/* hydraulics.spool_target: the valve driver's deadband, then its overlap compensation. */
+static double spool_target(double command, double deadband, double overlap) {
+  if (-deadband < command && command < deadband) return 0.0;
+  if (overlap == 0.0) return command;
+  if (command > 0) return overlap + (1.0 - overlap) * command;
+  if (command < 0) return -overlap + (1.0 - overlap) * command;
+  return command;
+}
+
 /* CylinderState.update: both chamber pressures one step on; returns whether a port relief opened. */
 static int cylinder_update(double *st, const double *k, int c, double s, double s_dot, double supply,
                            double pump_pressure, double h) {
-  double *y = st + S_cyl + c * CYL_STATE;       /* x, p_cap, p_rod, delivered, supplied, returned, relieved, made_up */
+  double *y = st + S_cyl + c * CYL_STATE;       /* x, p_cap, p_rod, delivered, supplied, returned, relieved, made_up, opening */
   const double *q = k + K_cyl + c * CYL_CONST;  /* area_cap, area_rod, c_v, relief_cap, relief_rod, stroke_min, stroke_max */
   double tank = k[K_tank_pressure], lam = k[K_laminar_pressure], margin = k[K_ls_margin];
   double hose_volume = k[K_hose_volume], dead = k[K_dead_length];
@@ -89,7 +106,7 @@ static int cylinder_update(double *st, const double *k, int c, double s, double 
   double per_volume = k[K_per_volume], hose = k[K_hose];
   double c_a = (v_a * per_volume + hose) / h;
   double c_b = (v_b * per_volume + hose) / h;
-  double x = y[0];
+  double x = y[8];
   double q_a = 0.0, d_a = 0.0, q_b = 0.0, d_b = 0.0;
   y[3] = 0.0;
   if (x != 0.0) {
@@ -161,16 +178,17 @@ static void hydraulic_step(const mjModel *m, mjData *d, double *st, const double
     double v = u[i + 1];
     double target = v * (v >= 0 ? q[7] : q[8]);
     target = target < -1.0 ? -1.0 : (target > 1.0 ? 1.0 : target);
-    y[0] += (target - y[0]) * alpha;
+    y[0] += (spool_target(target, k[K_spool_deadband], k[K_spool_overlap]) - y[0]) * alpha;
+    y[8] = metering(y[0], k[K_spool_overlap]);
   }
   /* pump_state */
   double demand = 0.0, load = 0.0, share = 1.0, pressure = k[K_tank_pressure];
   int any = 0, saturated = 0;
   for (int i = 0; i < 2; i++) {
     const double *y = st + S_cyl + i * CYL_STATE;
-    if (y[0] != 0.0) {
-      demand += fabs(y[0]) * k[K_cyl + i * CYL_CONST + 9];
-      double p = y[0] < 0 ? y[2] : y[1];
+    if (y[8] != 0.0) {
+      demand += fabs(y[8]) * k[K_cyl + i * CYL_CONST + 9];
+      double p = y[8] < 0 ? y[2] : y[1];
       load = (!any || p > load) ? p : load;
       any = 1;
     }
