@@ -96,9 +96,15 @@
   <worldbody>
     <light pos="2 -8 6" dir="0 1 -0.5"/>
     <geom name="ground" class="visual" type="plane" size="20 4 0.1" pos="0 0 0" rgba="0.55 0.5 0.45 1"/>
-    <body name="chassis">
+    <body name="chassis_slide">
       <joint name="vehicle" type="slide" axis="1 0 0"/>
-      <inertial pos="-4.2 0 1" mass="14500" diaginertia="1087.5 10875 10875"/>
+      <inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+      <body name="chassis_heave">
+      <joint name="heave" type="slide" axis="0 0 1"/>
+      <inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+      <body name="chassis">
+      <joint name="pitch" type="hinge" axis="0 -1 0" pos="-1.9 0 0"/>
+      <inertial pos="-4.2 0 1" mass="14498" diaginertia="1087.35 10873.5 10873.5"/>
       <geom class="visual" type="box" size="1.6 1.0 0.45" pos="-1.6 0 0.95" rgba="0.9 0.7 0.1 1"/>
       <site name="O2" class="pin" pos="0 0 1.25"/>
       <site name="A0" class="pin" pos="0.386 0 0.4"/>
@@ -162,13 +168,19 @@
           <site name="tilt_rod_eye" class="pin"/>
         </body>
       </body>
-    </body>
+    </body></body></body>
   </worldbody>
+
+  <tendon>
+    <fixed name="tyre_front"><joint joint="heave" coef="1"/><joint joint="pitch" coef="1.6"/></fixed>
+    <fixed name="tyre_rear"><joint joint="heave" coef="1"/><joint joint="pitch" coef="-1.6"/></fixed>
+  </tendon>
 
   <equality>
     <connect name="lift_eye" site1="lift_rod_eye" site2="A1"/>
     <connect name="tilt_eye" site1="tilt_rod_eye" site2="B1"/>
     <connect name="link_pin" site1="link_O6" site2="O6"/>
+    <weld name="chassis_locked" body1="chassis" body2="chassis_slide" active="false"/>
   </equality>
 
   <actuator>
@@ -179,11 +191,14 @@
              gainprm="2000000000" biastype="affine" biasprm="0 -2000000000 -200000"/>
     <general name="tilt" joint="tilt" dyntype="integrator" actearly="true" actrange="1.5132 2.0676"
              gainprm="2000000000" biastype="affine" biasprm="0 -2000000000 -200000"/>
+    <!-- Each axle's tyres: N = max(0, k (delta_0 - L) - c dL/dt), preloaded by the static axle load. -->
+    <general name="tyre_front" tendon="tyre_front" gainprm="0" biastype="affine" biasprm="29564.7545171 -2400000 -50000" forcerange="0 1e12"/>
+    <general name="tyre_rear" tendon="tyre_rear" gainprm="0" biastype="affine" biasprm="143758.325483 -2400000 -50000" forcerange="0 1e12"/>
   </actuator>
 
   <keyframe>
     <!-- Flat dig pose; act = the drives' setpoints there, so nothing moves at t = 0. -->
-    <key name="home" qpos="0 -0.247769760093 -0.780509410184 1.77962617502 -0.101296090306 0.287142056074 1.52889795225 0.131107566637 1.69647013267"
+    <key name="home" qpos="0 0 0 -0.247769760093 -0.780509410184 1.77962617502 -0.101296090306 0.287142056074 1.52889795225 0.131107566637 1.69647013267"
          act="0 1.52889795225 1.69647013267"/>
   </keyframe>
 </mujoco>

@@ -119,3 +119,11 @@ def test_a_loader_without_its_ranges_says_what_to_add(exported, tmp_path):
     incomplete.write_text(text)
     with pytest.raises(AdamsError, match="lift range is not given: add \\[ranges\\] lift to the map"):
         import_file(incomplete, tmp_path / "out.xml")
+
+
+def test_a_machine_on_tyres_is_refused_by_the_export_saying_why():
+    from loadersim.adams.export import export_model
+    from loadersim.paths import models_dir
+
+    with pytest.raises(AdamsError, match="stands on tyres"):
+        export_model(models_dir() / "loader_class.xml", "class")

@@ -17,6 +17,16 @@ def test_reference_model_passes():
     assert report.poses_visited >= 16
 
 
+def test_the_class_machine_passes_on_its_locked_chassis():
+    """On its tyres the chassis pitches as the bucket moves (mm at the tip), which Φk does not
+    know; the check measures the linkage with the tyres locked (`[plant] chassis = "rigid"`)."""
+    from loadersim.paths import models_dir
+
+    _, report = check_model(models_dir() / "loader_class.xml")
+    assert report.ok, report.failures
+    assert report.tip_error < 1e-4  # [m] as the reference's (measured 2e-5)
+
+
 def test_soft_loop_closures_fail_the_check(tmp_path):
     soft = default_model_path().read_text().replace(
         '<equality solref="0.0005 1"', '<equality solref="0.05 1"')

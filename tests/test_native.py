@@ -55,11 +55,14 @@ def test_a_native_plant_can_be_asked_to_step_in_python():
     assert _plant(scenario, native=False)._native is None
 
 
-@pytest.mark.parametrize("drives", ["kinematic", "hydraulic"])
-def test_the_native_measurement_is_the_python_one_at_the_stops_too(drives):
+@pytest.mark.parametrize("drives,model", [("kinematic", None), ("hydraulic", None),
+                                          ("hydraulic", "loader_class.xml")])  # on tyres: their forces
+def test_the_native_measurement_is_the_python_one_at_the_stops_too(drives, model):
+    from loadersim.paths import models_dir
     from loadersim.plant.drives import PlantSettings
 
-    plant = Plant(settings=PlantSettings(drives=drives))
+    plant = Plant(model and models_dir() / model, settings=PlantSettings(drives=drives))
+    assert bool(plant.tyres) == (model is not None)
     if plant._kernel is None:
         pytest.skip("no C compiler: the plant measures in Python")
     plant.reset()

@@ -113,7 +113,7 @@ def breakout_in_pile(model_path=None) -> float:
 
     from loadersim.plant.soil import Pile, SoilSettings
 
-    plant = Plant(model_path, settings=PlantSettings(drives="hydraulic"))
+    plant = Plant(model_path, settings=PlantSettings(drives="hydraulic", chassis="rigid"))
     machine = plant.hydraulic_machine()
     home = plant.reset()
     rho = math.radians(TrajectorySettings().rho_deg)  # the pile the trajectories assume
@@ -244,7 +244,7 @@ def _move_to(plant: Plant, lift_length: float, rollback_deg: float) -> None:
 def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
     """Measures the machine's hydraulics; see the module docstring."""
     report = HydraulicReport()
-    plant = Plant(model_path, settings=PlantSettings(drives="hydraulic"))
+    plant = Plant(model_path, settings=PlantSettings(drives="hydraulic", chassis="rigid"))
     machine = plant.hydraulic_machine()
     c = machine.circuit
     report.relief_pressure_MPa = c.main_relief / 1e6
@@ -263,7 +263,8 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
         report.failures.append(f"the hydraulic plant drifts {report.hold_drift_mm:.3f} mm in 1 s at rest "
                                f"(limit {HOLD_DRIFT_LIMIT * 1e3} mm): its pressures do not hold the load")
 
-    loaded = Plant(model_path, settings=PlantSettings(drives="hydraulic", payload=c.rated_payload))
+    loaded = Plant(model_path, settings=PlantSettings(drives="hydraulic", payload=c.rated_payload,
+                                                      chassis="rigid"))
     meas = loaded.reset()
     while meas.xi[2] < math.radians(CURL_BEFORE_RAISE_DEG) and meas.t < 10:
         meas = loaded.step([0.0, 0.0, 0.2])
@@ -352,7 +353,7 @@ def full_reach_loads(model_path=None) -> tuple[float, float, float]:
 
     from loadersim.plant.axles import tipping_loads
 
-    plant = Plant(model_path)
+    plant = Plant(model_path, settings=PlantSettings(chassis="rigid"))
     if plant.axles is None:
         return math.nan, math.nan, math.nan
     load = full_reach_pose(plant)
@@ -390,7 +391,7 @@ def _dump_and_lower(loaded: Plant, model_path, machine) -> tuple[float, float]:
     """Dump: from full height with the rated load, the tilt to its dump stop. Lower: the empty
     machine at full height, the lift to its bottom end. Both times [s]."""
     dump = _lever_out(loaded, 2, machine.tilt, machine.tilt.stroke_min + RAISE_END_MARGIN, "bucket_dump")
-    empty = Plant(model_path, settings=PlantSettings(drives="hydraulic"))
+    empty = Plant(model_path, settings=PlantSettings(drives="hydraulic", chassis="rigid"))
     meas = empty.reset()
     full = machine.lift.valve_flow / machine.lift.area_cap
     while meas.q[1] < machine.lift.stroke_max - RAISE_END_MARGIN and meas.t < 30:

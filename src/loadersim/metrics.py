@@ -154,16 +154,20 @@ def pin_load_metrics(t: np.ndarray, pins: Mapping[str, np.ndarray]) -> dict[str,
     return out
 
 
-def axle_metrics(t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict[str, Any] | None:
-    """The axle loads over a run: the peak front and the least rear load [kN], and the first
-    time the rear axle was unloaded (the machine tipping forward) [s], None if it never was
-    (None without axles)."""
+def axle_metrics(t: np.ndarray, signals: Mapping[str, np.ndarray],
+                 on_tyres: bool = False) -> dict[str, Any] | None:
+    """The axle loads over a run: the peak front and the least rear load [kN], the first time
+    the rear axle was unloaded (the machine tipping forward) [s], None if it never was, and how
+    long it was [s]; ``on_tyres``: the chassis pitched on its tyres (`plant.tyres`: the rear
+    wheels lifted off), else it is a slide that held it (None without axles)."""
     if "axle_rear" not in signals or not len(t):
         return None
     front, rear = np.asarray(signals["axle_front"]), np.asarray(signals["axle_rear"])
-    tipped = np.flatnonzero(rear < 0)
+    tipped = np.flatnonzero(rear <= 0)  # on tyres a lifted wheel carries exactly 0
+    period = float(t[1] - t[0]) if len(t) > 1 else 0.0
     return {"peak_front_kN": float(front.max() / 1e3), "min_rear_kN": float(rear.min() / 1e3),
-            "tipped_at_s": float(t[tipped[0]]) if tipped.size else None}
+            "tipped_at_s": float(t[tipped[0]]) if tipped.size else None, "unloaded_s": period * tipped.size,
+            "on_tyres": bool(on_tyres)}
 
 
 DIESEL_HEATING_VALUE = 42.8e3

@@ -17,6 +17,7 @@ import numpy as np
 from loadersim.exceptions import SettingsError, WorkspaceError
 from loadersim.geometry import ACTUATOR_NAMES
 from loadersim.plant import Plant
+from loadersim.plant.drives import PlantSettings
 
 TIP_TOLERANCE_M = 0.5e-3
 ANGLE_TOLERANCE_RAD = math.radians(0.05)
@@ -128,7 +129,7 @@ def check_model(model_path: str | Path | None = None, grid: int = 5) -> tuple[Pl
     """Runs the consistency checks on a model; see the module docstring."""
     if not (isinstance(grid, int) and 2 <= grid <= 50):
         raise SettingsError(f"--grid must be an integer in [2, 50], got {grid}")
-    plant = Plant(model_path)
+    plant = Plant(model_path, settings=PlantSettings(chassis="rigid"))  # the linkage against Φk, the chassis still
     kin, T = plant.kinematics, plant.control_period
     report = CheckReport()
     report.failures += drive_checks(plant)

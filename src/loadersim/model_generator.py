@@ -25,6 +25,7 @@ from loadersim.plant.payload import OUTLINE_NUMERIC
 from loadersim.plant.axles import Axles
 from loadersim.plant.driveline import DrivelineSpec
 from loadersim.plant.soil import tool_numerics
+from loadersim.plant.tyres import DUMMY_MASS, HEAVE_JOINT, LOCK, PITCH_JOINT, TYRE_ACTUATORS, Tyres, static_axle_loads
 
 # Servo gains of the velocity-command drives [N/m] and [N s/m]: stiff enough that each drive
 # follows the integral of its command like an ADAMS motion driver (docs/platform.md: kp >= 2e9
@@ -86,8 +87,25 @@ def _bucket_outline(table: dict, geometry: Geometry) -> list[tuple[float, float]
 
 
 def generate(table_path: str | Path) -> str:
-    """Returns the MJCF text of the loader described by the geometry table."""
+    """Returns the MJCF text of the loader described by the geometry table.
+
+    A table whose `[chassis]` gives tyres (`plant.tyres`) puts the chassis on them: the tyres'
+    static deflections come from the machine's weight and centre of mass at home, so the model
+    is compiled once to find them."""
     table = read_machine_table(table_path)
+    tyres = Tyres.from_table(table)
+    if tyres is None:
+        return _mjcf(table_path, table)
+    import mujoco
+
+    axles = Axles.from_table(table)
+    rigid = mujoco.MjModel.from_xml_string(_mjcf(table_path, table, tyres, (0.0, 0.0)))
+    loads = static_axle_loads(rigid, axles.front_axle_x, axles.rear_axle_x)
+    return _mjcf(table_path, table, tyres, loads)
+
+
+def _mjcf(table_path, table: dict, tyres: Tyres | None = None, static_loads=(0.0, 0.0)) -> str:
+    """The MJCF text; with tyres, their springs preloaded by the static axle loads [N]."""
     geometry = Geometry.from_table(table_path)
     g, lim = geometry.pins, geometry.limits
     home = home_pose(geometry)
@@ -99,7 +117,7 @@ def generate(table_path: str | Path) -> str:
     l_l, l_t = float(home["l_l"]), float(home["l_t"])
     m, inertia = table["masses"], table["inertias"]
     chassis = table.get("chassis", {})
-    chassis_mass = float(chassis.get("mass", CHASSIS_MASS))
+    chassis_mass = float(chassis.get("mass", CHASSIS_MASS)) - (2 * DUMMY_MASS if tyres else 0.0)
     chassis_com = tuple(chassis.get("com", CHASSIS_COM))
     outline = _bucket_outline(table, geometry)
     outline_geoms = "\n".join(
@@ -118,6 +136,30 @@ def generate(table_path: str | Path) -> str:
                               for key, values in DrivelineSpec.from_table(table).numerics().items())
     # the bucket's outline (bucket frame, x along O3→P, y up; P first, the lip last): its capacity
     hydraulics += f'\n    <numeric name="{OUTLINE_NUMERIC}" data="{_f(*np.ravel(outline))}"/>'
+
+    chassis_open, chassis_close, tendons, lock, tyre_actuators, chassis_qpos = \
+        '<body name="chassis">\n      <joint name="vehicle" type="slide" axis="1 0 0"/>', "</body>", "", "", "", ()
+    if tyres is not None:  # the chassis heaves and pitches on its tyres (`plant.tyres`)
+        axles = Axles.from_table(table)
+        pivot = 0.5 * (axles.front_axle_x + axles.rear_axle_x)
+        dummy = f'<inertial pos="0 0 0" mass="{_f(DUMMY_MASS)}" diaginertia="1 1 1"/>'
+        chassis_open = (f'<body name="chassis_slide">\n      <joint name="vehicle" type="slide" axis="1 0 0"/>\n'
+                        f'      {dummy}\n      <body name="chassis_heave">\n'
+                        f'      <joint name="{HEAVE_JOINT}" type="slide" axis="0 0 1"/>\n      {dummy}\n'
+                        f'      <body name="chassis">\n'
+                        f'      <joint name="{PITCH_JOINT}" type="hinge" axis="0 -1 0" pos="{_f(pivot)} 0 0"/>')
+        chassis_close = "</body></body></body>"
+        tendons = "\n\n  <tendon>" + "".join(
+            f'\n    <fixed name="{name}"><joint joint="{HEAVE_JOINT}" coef="1"/>'
+            f'<joint joint="{PITCH_JOINT}" coef="{_f(x - pivot)}"/></fixed>'
+            for name, x in zip(TYRE_ACTUATORS, (axles.front_axle_x, axles.rear_axle_x))) + "\n  </tendon>"
+        lock = f'\n    <weld name="{LOCK}" body1="chassis" body2="chassis_slide" active="false"/>'
+        tyre_actuators = ("\n    <!-- Each axle's tyres: N = max(0, k (delta_0 - L) - c dL/dt), "
+                          "preloaded by the static axle load. -->") + "".join(
+            f'\n    <general name="{name}" tendon="{name}" gainprm="0" biastype="affine" '
+            f'biasprm="{_f(load, -k, -c)}" forcerange="0 1e12"/>'
+            for name, load, k, c in zip(TYRE_ACTUATORS, static_loads, tyres.stiffness, tyres.damping))
+        chassis_qpos = (0.0, 0.0)
 
     def cylinder(kind: str, base: str, angle: float, length: float, stroke) -> str:
         barrel_mass, rod_mass = CYLINDER_MASSES[kind]
@@ -161,8 +203,7 @@ def generate(table_path: str | Path) -> str:
   <worldbody>
     <light pos="2 -8 6" dir="0 1 -0.5"/>
     <geom name="ground" class="visual" type="plane" size="20 4 0.1" pos="0 0 0" rgba="0.55 0.5 0.45 1"/>
-    <body name="chassis">
-      <joint name="vehicle" type="slide" axis="1 0 0"/>
+    {chassis_open}
       {_inertial(chassis_com, chassis_mass, chassis_mass * CHASSIS_LENGTH ** 2 / 12)}
       <geom class="visual" type="box" size="1.6 1.0 0.45" pos="-1.6 0 0.95" rgba="0.9 0.7 0.1 1"/>
       <site name="O2" class="pin" pos="{_xz(g.O2)}"/>
@@ -199,13 +240,13 @@ def generate(table_path: str | Path) -> str:
       </body>
 {cylinder("lift", "A0", lift_angle, l_l, lim.lift)}
 {cylinder("tilt", "B0", tilt_angle, l_t, lim.tilt)}
-    </body>
-  </worldbody>
+    {chassis_close}
+  </worldbody>{tendons}
 
   <equality>
     <connect name="lift_eye" site1="lift_rod_eye" site2="A1"/>
     <connect name="tilt_eye" site1="tilt_rod_eye" site2="B1"/>
-    <connect name="link_pin" site1="link_O6" site2="O6"/>
+    <connect name="link_pin" site1="link_O6" site2="O6"/>{lock}
   </equality>
 
   <actuator>
@@ -215,12 +256,12 @@ def generate(table_path: str | Path) -> str:
     <general name="lift" joint="lift" dyntype="integrator" actearly="true" actrange="{_f(lim.lift.lo, lim.lift.hi)}"
              gainprm="{_f(SERVO_KP)}" biastype="affine" biasprm="0 {_f(-SERVO_KP)} {_f(-SERVO_KV)}"/>
     <general name="tilt" joint="tilt" dyntype="integrator" actearly="true" actrange="{_f(lim.tilt.lo, lim.tilt.hi)}"
-             gainprm="{_f(SERVO_KP)}" biastype="affine" biasprm="0 {_f(-SERVO_KP)} {_f(-SERVO_KV)}"/>
+             gainprm="{_f(SERVO_KP)}" biastype="affine" biasprm="0 {_f(-SERVO_KP)} {_f(-SERVO_KV)}"/>{tyre_actuators}
   </actuator>
 
   <keyframe>
     <!-- Flat dig pose; act = the drives' setpoints there, so nothing moves at t = 0. -->
-    <key name="home" qpos="{_f(0.0, th2, rocker, link_rel, th3, lift_angle, l_l, tilt_angle, l_t)}"
+    <key name="home" qpos="{_f(0.0, *chassis_qpos, th2, rocker, link_rel, th3, lift_angle, l_l, tilt_angle, l_t)}"
          act="{_f(0.0, l_l, l_t)}"/>
   </keyframe>
 </mujoco>

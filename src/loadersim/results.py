@@ -261,11 +261,16 @@ def format_table(results: Sequence[RunResult], paper: Mapping[str, Mapping] | No
     header = "".ljust(width) + "".join(r.controller.rjust(col) for r in results)
     lines = [header, "-" * len(header)]
     lines += [label.ljust(width) + "".join(c.rjust(col) for c in line) for (label, _), line in zip(rows, cells)]
-    tipped = [f"{r.controller} at t = {r.metrics.axles['tipped_at_s']:.2f} s" for r in results
-              if r.metrics.axles and r.metrics.axles.get("tipped_at_s") is not None]
+    tipped = [r for r in results if r.metrics.axles and r.metrics.axles.get("tipped_at_s") is not None]
     if tipped:
+        when = ", ".join(f"{r.controller} at t = {r.metrics.axles['tipped_at_s']:.2f} s "
+                         f"({r.metrics.axles.get('unloaded_s', 0.0):.2f} s in all)" for r in tipped)
+        how = ("its rear wheels lifted off the ground (the chassis pitches on its tyres)"
+               if all(r.metrics.axles.get("on_tyres") for r in tipped) else
+               "the plant's chassis is a slide, so the run went on as if it had not (a chassis on tyres, "
+               "[chassis] tyre_stiffness in the machine table, lets it pitch)")
         lines.append(f"\nTIPPED: the rear axle was unloaded (the machine tipping forward on its front axle): "
-                     f"{', '.join(tipped)}; the plant's chassis is a slide, so the run went on as if it had not.")
+                     f"{when}; {how}.")
     incomplete = [r.controller for r in results if not r.metrics.completed]
     if incomplete:
         lines.append(f"\nINCOMPLETE: {', '.join(incomplete)} did not reach position 5 before the timeout; "

@@ -265,7 +265,8 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, plant.true_measurement.xi, diagnostics,
         errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
         steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall,
-        pin_loads=pin_load_metrics(arr["t"], pins), axles=axle_metrics(arr["t"], signals),
+        pin_loads=pin_load_metrics(arr["t"], pins),
+        axles=axle_metrics(arr["t"], signals, on_tyres=bool(plant.tyres)),
         hydraulics=hydraulics, digging=digging_metrics(
             signals, meas.drive_signals, plant.digging.rated if plant.digging else float("inf"), hydraulics,
             lambda flags: sorted({trajectory.nearest_position(a) for a in errors[2][flags]})))

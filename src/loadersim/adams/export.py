@@ -64,6 +64,9 @@ class _Writer:
 def export_model(model_path: str | Path, title: str) -> str:
     """The ADAMS/Solver dataset text of the MJCF model at ``model_path`` (see the module docstring)."""
     model = mujoco.MjModel.from_xml_path(str(model_path))
+    if any(model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON for a in range(model.nu)):
+        raise AdamsError(f"{Path(model_path).name}: its chassis stands on tyres (tendon springs, `plant.tyres`), "
+                         "which do not export; export a machine whose table gives no [chassis] tyre_stiffness")
     data = mujoco.MjData(model)
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
     if key >= 0:

@@ -26,6 +26,7 @@ from loadersim.plant.drives import GRAVITY, HydraulicDrives, LagDrives, PlantSet
 from loadersim.plant.hydraulic_machine import HydraulicMachine
 from loadersim.plant.native import native_measurement, native_period
 from loadersim.plant.axles import Axles, axle_loads
+from loadersim.plant.tyres import LOCK, TyreLoads
 from loadersim.plant.energy import EnergyLedger
 from loadersim.plant.payload import PayloadBody, capacity_from_model
 from loadersim.plant.pile_profile import PileProfile
@@ -130,8 +131,21 @@ class Plant:
         self.axles = Axles.from_model(m)
         """The axle geometry (`plant.axles`), None if the model has none."""
         self.axle_loads = (math.nan, math.nan)  # (front, rear) [N] at the last measurement
-        self.chassis_body = int(m.jnt_bodyid[name2id(mujoco.mjtObj.mjOBJ_JOINT, ACTUATOR_NAMES[0])])
-        """The body the vehicle's slide moves (the axles' frame)."""
+        self._ground_body = int(m.jnt_bodyid[name2id(mujoco.mjtObj.mjOBJ_JOINT, ACTUATOR_NAMES[0])])
+        """The body the vehicle's slide moves: the world's reaction on the machine goes through it."""
+        chassis = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis")
+        self.chassis_body = chassis if chassis >= 0 else self._ground_body
+        """The chassis body (the axles' frame): the one the vehicle's slide moves, or on tyres the
+        one that heaves and pitches on them."""
+        self.tyres = TyreLoads(m)
+        """The tyre springs (`plant.tyres`); false for a rigid chassis."""
+        if self.tyres and self.axles is None:
+            raise ModelError(f"{self.model_path}: the chassis is on tyres but the model has no axles "
+                             "(the loadersim_chassis_* numerics)")
+        if self.tyres and (settings or PlantSettings()).chassis == "rigid":  # locked from every reset on
+            lock = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, LOCK)
+            m.eq_active0[lock] = 1
+            self.tyres = TyreLoads(None)
         self._payload_body: PayloadBody | None = None  # the second digging level's payload as a body
         self._energy: EnergyLedger | None = None  # and its energy balance
         self.drive_dofs = [int(m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)]) for n in ACTUATOR_NAMES]
@@ -472,8 +486,10 @@ class Plant:
                 self.axle_loads = axles
             return pins
         pins = self._pins.read(loads)
-        if self.axles is not None:  # the ground's reaction, from the same mj_rnePostConstraint
-            self.axle_loads = axle_loads(self.data, self.chassis_body, self.axles)
+        if self.tyres:
+            self.axle_loads = self.tyres.read(self.data)
+        elif self.axles is not None:  # the ground's reaction, from the same mj_rnePostConstraint
+            self.axle_loads = axle_loads(self.data, self._ground_body, self.axles)
         return pins
 
     def _measured_in_python(self) -> Measurement:

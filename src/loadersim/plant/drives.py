@@ -38,6 +38,7 @@ LAG_SERVO_KP = 5e7  # [N/m] the order of an oil column's stiffness β·A/L (docs
 LAG_SERVO_KV = 1e6  # [N·s/m] about half-critical with the ~20 t reflected to the lift rod
 VEHICLE_SERVO_KP = 2e6  # [N/m] with KV: ≈ 1.8 Hz, damping ratio ≈ 0.9 on the 15 t machine
 VEHICLE_SERVO_KV = 3e5  # [N·s/m]
+CHASSIS_MODES = ("model", "rigid")
 SLIP_MIN_COMMAND = 0.01  # [m/s] below this vehicle command the slip is reported as 0
 
 
@@ -61,6 +62,8 @@ class PlantSettings:
         vehicle: "servo" (default, the paper's: a velocity servo bounded by μ·N) or
             "driveline" (engine, converter, tyres and the pump on the engine, with the
             operator's speed loop: `plant.driveline`; lag and hydraulic levels).
+        chassis: "model" (default: as the model has it, on its tyres where its table gives
+            them: `plant.tyres`) or "rigid" (the tyres locked: a slide, as the paper's plant).
     """
 
     drives: str = "kinematic"
@@ -73,6 +76,7 @@ class PlantSettings:
     spool_time_scale: float = 1.0
     bulk_modulus_scale: float = 1.0
     vehicle: str = "servo"
+    chassis: str = "model"
 
     def __post_init__(self) -> None:
         if self.drives not in DRIVE_LEVELS:
@@ -90,6 +94,8 @@ class PlantSettings:
             raise SettingsError(f"[plant] noise_seed must be an integer from 0 to 2**63 - 1, got {self.noise_seed!r}")
         if not (isinstance(self.latency_steps, int) and 0 <= self.latency_steps <= 100):
             raise SettingsError(f"[plant] latency_steps must be an integer in [0, 100], got {self.latency_steps!r}")
+        if self.chassis not in CHASSIS_MODES:
+            raise SettingsError(f"[plant] chassis {self.chassis!r} unknown; choose one of {CHASSIS_MODES}")
         if self.vehicle not in VEHICLES:
             raise SettingsError(f"[plant] vehicle {self.vehicle!r} unknown; choose one of {VEHICLES}")
         if self.vehicle == "driveline" and self.drives == "kinematic":

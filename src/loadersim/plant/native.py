@@ -64,12 +64,12 @@ MEASURE = (("site_P", 1), ("site_O3", 1), ("beta", 1), ("qpos", 3), ("bucket_qpo
            ("bucket_ref", 1), ("bucket_sign", 1), ("lift_lo", 1), ("lift_hi", 1), ("tilt_lo", 1), ("tilt_hi", 1),
            ("bucket_lo", 1), ("bucket_hi", 1), ("tol_m", 1), ("tol_r", 1), ("n_loops", 1), ("loops", 2 * MAX_LOOPS),
            ("cylinders", 8), ("n_pins", 1), ("pins", 3 * len(PINS)), ("has_axles", 1), ("chassis", 1),
-           ("front_axle_x", 1), ("rear_axle_x", 1))
+           ("front_axle_x", 1), ("rear_axle_x", 1), ("tyre_actuators", 2))
 """The measurement's constants (`loadersim_measure`, `loadersim_pin_loads`): sites, drive
 addresses, the bucket's angle reference, the stops' limits and tolerances, the loop closures'
 site pairs, per cylinder (equality, base site, pin site, sign), per pin (0 for a tree pin or 1
-for a loop pin, its body or equality, sign), and the axles (whether any, the chassis body, the
-axles' x [m])."""
+for a loop pin, its body or equality, sign), and the axles (0 none, 1 through the chassis's
+slide: the chassis body and the axles' x [m]; 2 on tyres: the two tyre actuators)."""
 
 
 def _offsets(blocks) -> dict[str, int]:
@@ -343,8 +343,11 @@ class NativeMeasurement:
         c[M["n_pins"]] = len(order)
         c[M["pins"]:M["pins"] + 3 * len(order)] = [v for _, kind, index, sign in order
                                                    for v in (kind == "loop", index, sign)]
-        if plant.axles is not None:
-            c[M["has_axles"]], c[M["chassis"]] = 1.0, plant.chassis_body
+        if plant.tyres:  # the tyre springs' forces
+            c[M["has_axles"]] = 2.0
+            c[M["tyre_actuators"]:M["tyre_actuators"] + 2] = plant.tyres.actuators
+        elif plant.axles is not None:  # the ground's reaction through the slide
+            c[M["has_axles"]], c[M["chassis"]] = 1.0, plant._ground_body
             c[M["front_axle_x"]], c[M["rear_axle_x"]] = plant.axles.front_axle_x, plant.axles.rear_axle_x
         self.out = np.zeros(16)
         self.loads = np.zeros(2 * len(order) + 2)

@@ -386,7 +386,8 @@ int loadersim_measure(const mjModel *m, const mjData *d, const double *c, double
 /* PinLoads.read and axle_loads (plant/pins.py, plant/axles.py) without a load to add to
  * xfrc_applied: the interaction forces after mj_rnePostConstraint, each tree pin's (F_x, F_z) on
  * its body, each loop pin's first and third rows of its connect's force times its sign, then
- * the axle loads (front, rear) from the chassis's interaction with the world. */
+ * the axle loads (front, rear) from the chassis's interaction with the world, or on tyres their
+ * springs' forces. */
 void loadersim_pin_loads(const mjModel *m, mjData *d, const double *c, double *out) {
   mj_rnePostConstraint(m, d);
   int n = (int)c[M_n_pins];
@@ -406,7 +407,10 @@ void loadersim_pin_loads(const mjModel *m, mjData *d, const double *c, double *o
     out[2 * i + 1] = found == 3 ? pin[2] * f[2] : 0.0;
   }
   out[2 * n] = out[2 * n + 1] = NAN;
-  if (c[M_has_axles] != 0.0) {
+  if (c[M_has_axles] == 2.0) {  /* on tyres: the tyre springs' forces (TyreLoads.read) */
+    out[2 * n] = d->actuator_force[(int)c[M_tyre_actuators]];
+    out[2 * n + 1] = d->actuator_force[(int)c[M_tyre_actuators + 1]];
+  } else if (c[M_has_axles] != 0.0) {
     int b = (int)c[M_chassis];
     const double *torque = d->cfrc_int + 6 * b, *force = torque + 3, *com = d->subtree_com + 3 * b;
     double base = d->xpos[3 * b];
