@@ -127,8 +127,10 @@ def run_scenario(scenario: Scenario | str | Path, controllers: Sequence[str] | N
 
         # the model's consistency, checked on its kinematic drives without the run's delays,
         # noise or load (a late or noisy plant is not a miswired model)
-        faults = drive_checks(plant if plant.settings == PlantSettings() else
-                              Plant(scenario.simulation.model, scenario.simulation.control_period))
+        # (and on a chassis locked on its tyres, whose pitch Φk does not know)
+        plain = plant.settings in (PlantSettings(), PlantSettings(chassis="rigid")) and not plant.tyres
+        faults = drive_checks(plant if plain else Plant(scenario.simulation.model, scenario.simulation.control_period,
+                                                        PlantSettings(chassis="rigid")))
         if faults:
             raise ModelError(f"{plant.model_path} fails the model check, so its results would mean "
                              "nothing:\n  " + "\n  ".join(faults)
