@@ -28,6 +28,9 @@
     <numeric name="loadersim_hydraulics_traction_coefficient" data="0.6"/>
     <numeric name="loadersim_hydraulics_spool_overlap" data="0.15"/>
     <numeric name="loadersim_hydraulics_spool_deadband" data="0.03"/>
+    <numeric name="loadersim_hydraulics_open_centre" data="0"/>
+    <numeric name="loadersim_hydraulics_standby_pressure" data="1000000"/>
+    <numeric name="loadersim_hydraulics_centre_closed_at" data="0.5"/>
     <numeric name="loadersim_cylinder_lift_count" data="2"/>
     <numeric name="loadersim_cylinder_lift_bore" data="0.12"/>
     <numeric name="loadersim_cylinder_lift_rod" data="0.07"/>

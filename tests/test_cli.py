@@ -42,7 +42,7 @@ def test_run_writes_timeseries_and_metrics(tmp_path):
 @pytest.mark.slow
 def test_wrong_scenario_and_controller_names(tmp_path):
     bad = _cli("run", "group9", cwd=tmp_path)
-    assert bad.returncode != 0 and "group1, group2, group2_class, group2_driveline, group2_hydraulic, group3" in bad.stderr
+    assert bad.returncode != 0 and "group1, group2, group2_class, group2_class_open_centre, group2_driveline, group2_hydraulic, group3" in bad.stderr
     bad = _cli("run", "group2", "--controller", "lqr", cwd=tmp_path)
     listed = ", ".join(controllers.available())  # with any third-party controller installed
     assert bad.returncode == 2 and f"available: {listed}" in bad.stderr and "nmpc, pid, policy, smc" in listed

@@ -91,6 +91,54 @@ def test_overlap_closes_the_valve_while_the_spool_crosses_it_at_a_reversal(tmp_p
     assert closed["class"] == pytest.approx(0.058, abs=0.002) and closed["ideal"] <= 0.001, closed
 
 
+def _open_centre_machine():
+    from loadersim.paths import models_dir
+    from loadersim.plant.hydraulics import CylinderState
+
+    plant = Plant(models_dir() / "loader_class_open_centre.xml")
+    machine = plant.hydraulic_machine()
+    assert machine.circuit.circuit == "open_centre"
+    return machine.circuit, [CylinderState(machine.lift, machine.circuit), CylinderState(machine.tilt, machine.circuit)]
+
+
+def test_an_open_centre_idles_at_its_standby_pressure_and_its_flow_goes_to_the_lightest_load():
+    from loadersim.plant.hydraulics import PRESSURE_TOLERANCE, open_centre_state, orifice
+
+    c, (lift, tilt) = _open_centre_machine()
+    p, through, saturated = open_centre_state([lift, tilt], c)  # every spool at rest
+    assert p == pytest.approx(c.tank_pressure + c.standby_pressure, abs=2 * PRESSURE_TOLERANCE)
+    assert through == pytest.approx(c.pump_flow, rel=1e-6) and not saturated
+    # two functions 90 % open (the centre 10 % open), one against 12 MPa, the other against
+    # 4 MPa: the pump rises just above the lighter load, which takes most of the flow (an open
+    # centre has no compensators), and the heavier one gets none
+    lift.set_spool(0.9)
+    tilt.set_spool(0.9)
+    lift.p_cap, tilt.p_cap = 12e6, 4e6
+    p, through, saturated = open_centre_state([lift, tilt], c)
+    flows = [abs(x.opening) * x.c_v * orifice(p - x.p_cap, c.laminar_pressure)[0] if p > x.p_cap else 0.0
+             for x in (lift, tilt)]
+    assert 4e6 < p < 12e6 and flows[0] == 0.0 and flows[1] > 0.5 * c.pump_flow
+    assert sum(flows) + through == pytest.approx(c.pump_flow, rel=1e-5)  # every drop of it goes somewhere
+    lift.p_cap = tilt.p_cap = 19e6  # both loads above the main relief: the pump stalls at it
+    assert open_centre_state([lift, tilt], c)[0] == c.main_relief and open_centre_state([lift, tilt], c)[2]
+
+
+def test_an_open_centre_burns_its_standby_flow():
+    """Group 2 on the two class circuits: the open centre pumps its whole 380 L/min all the
+    time, at 1 MPa or more, so its pump's work is a multiple of the load-sensing pump's, which
+    delivers what the spools take at 2 MPa over the load."""
+    from loadersim.paths import models_dir
+
+    energy = {}
+    for name in ("loader_class.xml", "loader_class_open_centre.xml"):
+        scenario = load_scenario("group2_class", {"simulation.model": str(models_dir() / name)})
+        run = run_controller(scenario, "pid")
+        assert run.completed
+        energy[name] = run.metrics.hydraulics["hydraulic_energy_kJ"]
+    # measured: 92 kJ load-sensing, 252 kJ open centre
+    assert energy["loader_class_open_centre.xml"] > 2 * energy["loader_class.xml"], energy
+
+
 def simulate(model, data, cylinders, circuit, offsets, seconds, spool=None, trace=None):
     """Steps the slides with each cylinder's force; s = offset + qpos. Returns the positions."""
     h = model.opt.timestep
@@ -302,20 +350,22 @@ def test_model_check_json_has_the_hydraulics(capsys):
 
 
 @pytest.mark.slow
-def test_the_class_machine_is_in_its_class_but_for_the_dump_and_the_full_turn():
+@pytest.mark.parametrize("model,circuit,flow", [("loader_class.xml", "load_sensing", 255.0),
+                                                ("loader_class_open_centre.xml", "open_centre", 379.8)])
+def test_the_class_machine_is_in_its_class_but_for_the_dump_and_the_full_turn(model, circuit, flow):
     from loadersim.hydraulic_check import (BREAKOUT_BAND_KN, OPERATING_MASS_BAND_T, RAISE_TIME_BAND_S,
                                            RELIEF_BAND_MPA, TIPPING_LOAD_BAND_KN, check_hydraulics)
     from loadersim.paths import models_dir
 
-    r = check_hydraulics(models_dir() / "loader_class.xml")
-    assert r.hydraulic_class == "load_sensing" and not r.failures
-    assert r.pump_flow_lpm == pytest.approx(255.0)
-    for value, (lo, hi) in ((r.relief_pressure_MPa, RELIEF_BAND_MPA["load_sensing"]),
+    r = check_hydraulics(models_dir() / model)
+    assert r.hydraulic_class == circuit and not r.failures
+    assert r.pump_flow_lpm == pytest.approx(flow)
+    for value, (lo, hi) in ((r.relief_pressure_MPa, RELIEF_BAND_MPA[circuit]),
                             (r.operating_mass_t, OPERATING_MASS_BAND_T), (r.breakout_force_kN, BREAKOUT_BAND_KN),
                             (r.raise_time_s, RAISE_TIME_BAND_S), (r.tipping_load_straight_kN, TIPPING_LOAD_BAND_KN)):
         assert lo <= value <= hi
     assert r.lift_capacity_kN >= r.tipping_load_straight_kN  # it tips before the lift stalls
-    # what stays outside, each said (measured: dump 0.65 s, full turn 87 kN): the paper's u_max
+    # what stays outside, each said (measured: dump 0.65 / 0.75 s, full turn 87 kN): the paper's u_max
     # opens the symmetric spool fully, so the rod side empties at u_max·A_A/A_B; the long boom
     # puts the load centre far ahead of the front axle
     assert [entry.split(" outside ")[0].rsplit(" ", 2)[0] for entry in r.outside_class] == \

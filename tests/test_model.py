@@ -17,7 +17,7 @@ from loadersim.paths import default_model_path, models_dir
 TABLE = models_dir() / "loader_geometry.toml"
 
 
-@pytest.mark.parametrize("stem", ["loader", "loader_class"])
+@pytest.mark.parametrize("stem", ["loader", "loader_class", "loader_class_open_centre"])
 def test_committed_model_is_the_generators_output(stem):
     table = TABLE if stem == "loader" else models_dir() / f"{stem}.toml"
     assert (models_dir() / f"{stem}.xml").read_text() == generate(table), (

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from loadersim.paths import models_dir
 from loadersim.plant import Plant
 from loadersim.plant.native import native_period
 from loadersim.scenario import load_scenario
@@ -18,6 +19,8 @@ CASES = {
     "lag, Balovnev, a payload": ("group2", {"plant.drives": "lag", "soil.model": "balovnev", "plant.payload": 1000.0}),
     "hydraulic, a valve dead time": ("group2", {"plant.drives": "hydraulic", "plant.dead_time": 0.05}),
     "hydraulic, the class machine's spool overlap and deadband, digging": ("dig_gravel_class", {}),
+    "hydraulic, an open centre and a gear pump, digging": (
+        "dig_gravel_class", {"simulation.model": str(models_dir() / "loader_class_open_centre.xml")}),
     "lag, latency and noise": ("group2", {"plant.drives": "lag", "plant.latency_steps": 1,
                                           "plant.measurement_noise": [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]}),
 }

@@ -63,7 +63,7 @@ def test_unknown_controller_lists_the_valid_ones(tmp_path):
 
 
 def test_missing_file_lists_bundled_scenarios(tmp_path):
-    with pytest.raises(ScenarioError, match="group1, group2, group2_class, group2_driveline, group2_hydraulic, group3"):
+    with pytest.raises(ScenarioError, match="group1, group2, group2_class, group2_class_open_centre, group2_driveline, group2_hydraulic, group3"):
         load_scenario(tmp_path / "nope.toml")
 
 

@@ -283,7 +283,7 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
     report.operating_mass_t = float(plant.model.body_subtreemass[0] / 1e3)
     report.tipping_load_straight_kN, report.tipping_load_full_turn_kN, report.lift_capacity_kN = (
         v / 1e3 for v in full_reach_loads(model_path))
-    report.hydraulic_class = "load_sensing" if c.ls_margin > 0 else "open_centre"
+    report.hydraulic_class = c.circuit
 
     mid = {"lift": (machine.lift.stroke_min + machine.lift.stroke_max) / 2}
     plant.reset()

@@ -29,7 +29,7 @@ import numpy as np
 
 from loadersim.exceptions import SettingsError
 from loadersim.plant.hydraulic_machine import HydraulicMachine
-from loadersim.plant.hydraulics import CylinderState, pump_state, spool_target
+from loadersim.plant.hydraulics import CylinderState, open_centre_state, pump_state, spool_target
 
 DRIVE_LEVELS = ("kinematic", "lag", "hydraulic")
 VEHICLES = ("servo", "driveline")
@@ -397,7 +397,12 @@ class HydraulicDrives(_Drives):
         flow = None
         if self.driveline is not None:
             flow = self.pump_flow(sum(abs(cyl.opening) * cyl.rated_flow for cyl in cylinders))
-        share, pressure, saturated = pump_state(cylinders, c, flow)
+        if c.open_centre:  # the gear pump's whole flow, at the pressure the open paths make
+            pressure, _, saturated = open_centre_state(cylinders, c, flow)
+            share, delivered = 1.0, c.pump_flow if flow is None else flow
+        else:
+            share, pressure, saturated = pump_state(cylinders, c, flow)
+            delivered = None  # what the spools take
         relief, q_pump = False, 0.0
         qpos, qvel, qfrc = d.qpos, d.qvel, d.qfrc_applied
         for i, cyl in enumerate(cylinders):
@@ -410,7 +415,7 @@ class HydraulicDrives(_Drives):
             if damping != self.damping[i]:  # a write only where the cushion acts
                 m.dof_damping[dof] = self.damping[i] = damping
         mujoco.mj_step2(m, d)
-        self.q_pump = q_pump
+        self.q_pump = q_pump if delivered is None else delivered
         self._after_step(saturated, relief or pressure >= c.main_relief, pressure)
 
     def _cushion(self, cyl: CylinderState, s: float, s_dot: float) -> float:

@@ -18,8 +18,9 @@ CYLINDERS = ("lift", "tilt")
 NUMERIC_PREFIX = "loadersim_hydraulics_"
 CYLINDER_KEYS = ("count", "bore", "rod", "port_relief_cap", "port_relief_rod", "valve_flow")
 CYLINDER_PREFIX = "loadersim_cylinder_"
-OPTIONAL_CIRCUIT_KEYS = ("spool_overlap", "spool_deadband")
-"""`Hydraulics` fields a table or model may leave out (an ideal spool: 0)."""
+OPTIONAL_CIRCUIT_KEYS = ("spool_overlap", "spool_deadband", "open_centre", "standby_pressure", "centre_closed_at")
+"""`Hydraulics` fields a table or model may leave out (an ideal spool, load sensing)."""
+CIRCUITS = ("load_sensing", "open_centre")
 
 
 def _positive(obj, names) -> None:
@@ -106,6 +107,12 @@ class Hydraulics:
             shows as the spool's travel through it at each reversal.
         spool_deadband: spool commands below this share of full travel are not passed to the
             valve [-] (the driver's deadband).
+        open_centre: 1 for an open-centre circuit with a fixed-displacement (gear) pump, 0 for
+            load sensing [-] (the table says ``circuit = "open_centre"`` or ``"load_sensing"``).
+        standby_pressure: open centre: the pressure drop at which the centre gallery, every
+            spool at rest, passes the pump's flow to tank [Pa].
+        centre_closed_at: open centre: the share of a spool's travel at which it has closed the
+            centre gallery (it closes in proportion up to there) [-].
     """
 
     main_relief: float
@@ -128,6 +135,9 @@ class Hydraulics:
     traction_coefficient: float
     spool_overlap: float = 0.0
     spool_deadband: float = 0.0
+    open_centre: float = 0.0
+    standby_pressure: float = 1.0e6
+    centre_closed_at: float = 0.5
 
     def __post_init__(self) -> None:
         _positive(self, ("main_relief", "pump_flow", "ls_margin", "beta_oil", "beta_hose", "beta_wall",
@@ -140,10 +150,22 @@ class Hydraulics:
                 raise SettingsError(f"Hydraulics.{name} must be >= 0 and finite, got {v!r}")
         if not self.tank_pressure < self.main_relief:
             raise SettingsError("the tank pressure must be below the main relief")
+        if self.open_centre not in (0.0, 1.0):
+            raise SettingsError(f"Hydraulics.open_centre must be 0 (load sensing) or 1, got {self.open_centre!r}")
+        if not (math.isfinite(self.standby_pressure) and 0 < self.standby_pressure < self.main_relief):
+            raise SettingsError(f"Hydraulics.standby_pressure must be in (0, main_relief), got {self.standby_pressure!r}")
+        if not (math.isfinite(self.centre_closed_at) and 0 < self.centre_closed_at <= 1):
+            raise SettingsError(f"Hydraulics.centre_closed_at must be in (0, 1], got {self.centre_closed_at!r}")
         for name in ("spool_overlap", "spool_deadband"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v < 0.5):
                 raise SettingsError(f"Hydraulics.{name} must be a share of the spool's travel in [0, 0.5), got {v!r}")
+
+
+    @property
+    def circuit(self) -> str:
+        """"open_centre" or "load_sensing" (`CIRCUITS`)."""
+        return CIRCUITS[int(self.open_centre)]
 
 
 @dataclass(frozen=True)
@@ -171,7 +193,11 @@ class HydraulicMachine:
                 values = {k: float(t[k]) for k in CYLINDER_KEYS}
                 cyl[name] = Cylinder(**values | {"count": int(values["count"])},
                                      stroke_min=float(t["L_min"]), stroke_max=float(t["L_max"]))
-            h = table["hydraulics"]
+            h = dict(table["hydraulics"])
+            kind = h.pop("circuit", CIRCUITS[0])
+            if kind not in CIRCUITS:
+                raise SettingsError(f"[hydraulics] circuit {kind!r} unknown; choose one of {CIRCUITS}")
+            h["open_centre"] = float(CIRCUITS.index(kind))
             circuit = Hydraulics(**{f.name: float(h[f.name]) for f in fields(Hydraulics) if f.name in h
                                     or f.name not in OPTIONAL_CIRCUIT_KEYS})
         except KeyError as exc:

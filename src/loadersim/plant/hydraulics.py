@@ -1,4 +1,5 @@
-"""Valve-controlled hydraulic cylinders fed by one load-sensing pump (the "hydraulic" level).
+"""Valve-controlled hydraulic cylinders fed by one pump (the "hydraulic" level): load sensing, or
+an open centre with a gear pump (`open_centre_state`).
 
 Per cylinder: a proportional valve whose spool follows its command through a first-order lag,
 orifice flows Q = C_v·x_v·√Δp (linear below the laminar pressure), two chamber pressures
@@ -82,6 +83,7 @@ class CylinderState:
         self._per_volume = 1.0 / circuit.beta_oil + 1.0 / circuit.beta_wall
         self._hose = circuit.hose_volume * (1.0 / circuit.beta_hose - 1.0 / circuit.beta_wall)
         self.spool_gain = (self.area_cap / self.rated_flow, self.area_rod / self.rated_flow)  # [s/m]
+        self.open_centre = circuit.open_centre == 1.0  # no pressure compensator: the flow follows the load
         self.clear_tallies()
 
     def clear_tallies(self) -> None:
@@ -140,14 +142,20 @@ class CylinderState:
             opening = abs(x) * self.c_v
             feed_p = self.p_cap if x > 0 else self.p_rod
             drain_p = self.p_rod if x > 0 else self.p_cap
-            # meter in: the compensator holds the margin across the spool while the pump can
-            # (then the flow is x·Q_rated), less near the main relief, none against a higher load
-            head = min(circuit.ls_margin, pump_pressure - feed_p)
             q_in = d_in = 0.0
-            if head > 0:
-                r, dr = orifice(head, lam)
-                q_in = supply * opening * r
-                d_in = -supply * opening * dr if head < circuit.ls_margin else 0.0
+            if self.open_centre:  # meter in across the whole drop from the pump: the flow follows the load
+                head = pump_pressure - feed_p
+                if head > 0:
+                    r, dr = orifice(head, lam)
+                    q_in, d_in = opening * r, -opening * dr
+            else:
+                # meter in: the compensator holds the margin across the spool while the pump can
+                # (then the flow is x·Q_rated), less near the main relief, none against a higher load
+                head = min(circuit.ls_margin, pump_pressure - feed_p)
+                if head > 0:
+                    r, dr = orifice(head, lam)
+                    q_in = supply * opening * r
+                    d_in = -supply * opening * dr if head < circuit.ls_margin else 0.0
             r, dr = orifice(drain_p - tank, lam)  # meter out to tank
             q_out, d_out = opening * r, opening * dr
             if x > 0:
@@ -210,6 +218,46 @@ def pump_state(cylinders, circuit: Hydraulics, flow: float | None = None) -> tup
     if demand > flow:
         return flow / demand, pressure, True
     return 1.0, pressure, False
+
+
+PRESSURE_TOLERANCE = 1.0  # [Pa] the open-centre pump pressure's bisection stops this close
+
+
+def open_centre_state(cylinders, circuit: Hydraulics, flow: float | None = None) -> tuple[float, float, bool]:
+    """(pump pressure [Pa], the flow the centre gallery passes to tank [m³/s], saturated) of an
+    open-centre circuit: the gear pump's whole flow (``flow`` [m³/s], default Q_P) goes where
+    the pressure it makes lets it, through the centre gallery (open as far as the most displaced
+    spool leaves it, 1 − max|x|/x_closed, passing Q_P at the standby pressure when every spool
+    is at rest) and into each spool that meters to a side below that pressure; above the main
+    relief the rest goes over it. The pressure is found by bisection (flows rise with it) to
+    `PRESSURE_TOLERANCE`, from the chambers' pressures at the start of the step. Saturated:
+    the centre passes less than 5 % of the pump's flow (the functions take it all)."""
+    q_p = circuit.pump_flow if flow is None else flow
+    tank, lam = circuit.tank_pressure, circuit.laminar_pressure
+    centre = 1.0
+    for c in cylinders:
+        centre = min(centre, max(0.0, 1.0 - abs(c.x) / circuit.centre_closed_at))
+    bypass = circuit.pump_flow / math.sqrt(circuit.standby_pressure) * centre  # [m³/(s·√Pa)]
+    feeds = [(abs(c.opening) * c.c_v, c.p_cap if c.opening > 0 else c.p_rod) for c in cylinders if c.opening != 0.0]
+
+    def taken(p: float) -> float:
+        q = bypass * orifice(p - tank, lam)[0]
+        for opening, feed in feeds:
+            if p > feed:
+                q += opening * orifice(p - feed, lam)[0]
+        return q
+
+    lo, hi = tank, circuit.main_relief
+    if taken(hi) <= q_p:  # the open paths cannot take it all: the main relief passes the rest
+        return hi, bypass * orifice(hi - tank, lam)[0], True
+    while hi - lo > PRESSURE_TOLERANCE:
+        mid = 0.5 * (lo + hi)
+        if taken(mid) > q_p:
+            hi = mid
+        else:
+            lo = mid
+    through = bypass * orifice(hi - tank, lam)[0]
+    return hi, through, bool(feeds) and through < 0.05 * q_p
 
 
 def oil_column_frequency(cylinder: Cylinder, circuit: Hydraulics, s: float, mass: float,

@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from loadersim.exceptions import LoaderSimError
+from loadersim.plant.hydraulics import PRESSURE_TOLERANCE
 from loadersim.plant.pins import PINS
 from loadersim.plant.soil import FORWARD_SPEED_SCALE, balovnev_a
 
@@ -47,7 +48,8 @@ CONSTANTS = (("level", 1), ("h", 1), ("alpha", 1), ("delay_steps", 1), ("qpos", 
              ("laminar_pressure", 1), ("ls_margin", 1), ("hose_volume", 1), ("dead_length", 1),
              ("per_volume", 1), ("hose", 1), ("leakage", 1), ("main_relief", 1), ("pump_flow", 1),
              ("viscous_friction", 1), ("cushion_length", 1), ("cushion_damping", 1), ("spool_overlap", 1),
-             ("spool_deadband", 1), ("cyl", 2 * len(CYL_CONST)),
+             ("spool_deadband", 1), ("open_centre", 1), ("standby_pressure", 1),
+             ("centre_closed_at", 1), ("cyl", 2 * len(CYL_CONST)),
              ("soil_model", 1), ("tip_site", 1), ("bucket_body", 1), ("toe_x", 1), ("toe_y", 1),
              ("pile_slope", 1), ("density", 1), ("width", 1), ("rated", 1), ("forward_speed_scale", 1),
              ("payload", 1), ("max_force", 1), ("admissible", 1), ("cohesionless", 1), ("gamma", 1),
@@ -88,7 +90,8 @@ def _header() -> str:
     lines = [f"#define S_{n} {i}" for n, i in S.items() if n != "_size"]
     lines += [f"#define K_{n} {i}" for n, i in K.items() if n != "_size"]
     lines += [f"#define M_{n} {i}" for n, i in M.items() if n != "_size"]
-    lines += [f"#define CYL_STATE {len(CYL_STATE)}", f"#define CYL_CONST {len(CYL_CONST)}"]
+    lines += [f"#define CYL_STATE {len(CYL_STATE)}", f"#define CYL_CONST {len(CYL_CONST)}",
+              f"#define PRESSURE_TOLERANCE {PRESSURE_TOLERANCE!r}"]
     return "\n".join(lines) + "\n"
 
 
@@ -164,7 +167,7 @@ class NativePeriod:
         k[K["lag_kp"]], k[K["lag_kv"]] = LAG_SERVO_KP, LAG_SERVO_KV
         for name in ("tank_pressure", "laminar_pressure", "ls_margin", "hose_volume", "dead_length", "leakage",
                      "main_relief", "pump_flow", "viscous_friction", "cushion_length", "cushion_damping",
-                     "spool_overlap", "spool_deadband"):
+                     "spool_overlap", "spool_deadband", "open_centre", "standby_pressure", "centre_closed_at"):
             k[K[name]] = getattr(c, name)
         cylinders = (drives.machine.lift, drives.machine.tilt)
         for i, cyl in enumerate(cylinders):

@@ -113,12 +113,21 @@ static int cylinder_update(double *st, const double *k, int c, double s, double 
     double opening = fabs(x) * q[2];
     double feed_p = x > 0 ? y[1] : y[2];
     double drain_p = x > 0 ? y[2] : y[1];
-    double head = min2(margin, pump_pressure - feed_p);
     double q_in = 0.0, d_in = 0.0, r, dr;
-    if (head > 0) {
-      orifice(head, lam, &r, &dr);
-      q_in = supply * opening * r;
-      d_in = head < margin ? -supply * opening * dr : 0.0;
+    if (k[K_open_centre] == 1.0) {  /* no compensator: across the whole drop from the pump */
+      double head = pump_pressure - feed_p;
+      if (head > 0) {
+        orifice(head, lam, &r, &dr);
+        q_in = opening * r;
+        d_in = -opening * dr;
+      }
+    } else {
+      double head = min2(margin, pump_pressure - feed_p);
+      if (head > 0) {
+        orifice(head, lam, &r, &dr);
+        q_in = supply * opening * r;
+        d_in = head < margin ? -supply * opening * dr : 0.0;
+      }
     }
     orifice(drain_p - tank, lam, &r, &dr);
     double q_out = opening * r, d_out = opening * dr;
@@ -152,6 +161,50 @@ static int cylinder_update(double *st, const double *k, int c, double s, double 
   }
   y[1] = p[0]; y[2] = p[1];
   return relief;
+}
+
+/* hydraulics.open_centre_state: what the open paths take at pump pressure p. */
+static double open_centre_taken(const double *st, const double *k, double bypass, double p) {
+  double tank = k[K_tank_pressure], lam = k[K_laminar_pressure], r, dr;
+  orifice(p - tank, lam, &r, &dr);
+  double q = bypass * r;
+  for (int i = 0; i < 2; i++) {
+    const double *y = st + S_cyl + i * CYL_STATE;
+    if (y[8] != 0.0) {
+      double feed = y[8] > 0 ? y[1] : y[2];
+      if (p > feed) {
+        orifice(p - feed, lam, &r, &dr);
+        q += fabs(y[8]) * k[K_cyl + i * CYL_CONST + 2] * r;
+      }
+    }
+  }
+  return q;
+}
+
+/* hydraulics.open_centre_state: the pump pressure by bisection; sets *saturated. */
+static double open_centre_pressure(const double *st, const double *k, int *saturated) {
+  double q_p = k[K_pump_flow], tank = k[K_tank_pressure], lam = k[K_laminar_pressure], r, dr;
+  double centre = 1.0;
+  int feeds = 0;
+  for (int i = 0; i < 2; i++) {
+    const double *y = st + S_cyl + i * CYL_STATE;
+    centre = min2(centre, max2(0.0, 1.0 - fabs(y[0]) / k[K_centre_closed_at]));
+    feeds += y[8] != 0.0;
+  }
+  double bypass = k[K_pump_flow] / sqrt(k[K_standby_pressure]) * centre;
+  double lo = tank, hi = k[K_main_relief];
+  if (open_centre_taken(st, k, bypass, hi) <= q_p) {
+    *saturated = 1;
+    return hi;
+  }
+  while (hi - lo > PRESSURE_TOLERANCE) {
+    double mid = 0.5 * (lo + hi);
+    if (open_centre_taken(st, k, bypass, mid) > q_p) hi = mid;
+    else lo = mid;
+  }
+  orifice(hi - tank, lam, &r, &dr);
+  *saturated = feeds > 0 && bypass * r < 0.05 * q_p;
+  return hi;
 }
 
 /* HydraulicDrives._cushion: extra damping inside the end cushions, moving toward the end. */
@@ -193,7 +246,8 @@ static void hydraulic_step(const mjModel *m, mjData *d, double *st, const double
       any = 1;
     }
   }
-  if (any) {
+  if (k[K_open_centre] == 1.0) pressure = open_centre_pressure(st, k, &saturated);
+  else if (any) {
     pressure = min2(load + k[K_ls_margin], k[K_main_relief]);
     if (demand > k[K_pump_flow]) { share = k[K_pump_flow] / demand; saturated = 1; }
   }
@@ -214,7 +268,7 @@ static void hydraulic_step(const mjModel *m, mjData *d, double *st, const double
     }
   }
   mj_step2(m, d);
-  st[S_q_pump] = q_pump;
+  st[S_q_pump] = k[K_open_centre] == 1.0 ? k[K_pump_flow] : q_pump;  /* a gear pump delivers it all */
   after_step(st, k, saturated, relief || pressure >= k[K_main_relief], pressure);
 }
 
