@@ -179,7 +179,11 @@ class Geometry:
     @classmethod
     def from_table(cls, path: str | Path) -> "Geometry":
         """Reads a geometry table in the format of `models/loader_geometry.toml` (`read_machine_table`)."""
-        table = read_machine_table(path)
+        return cls.of_table(read_machine_table(path))
+
+    @classmethod
+    def of_table(cls, table: dict) -> "Geometry":
+        """The geometry of a parsed machine table (`read_machine_table`'s)."""
         t = lambda v: (float(v[0]), float(v[1]))  # noqa: E731
         pins = Pins(
             O2=t(table["frame"]["O2"]), A0=t(table["frame"]["A0"]), B0=t(table["frame"]["B0"]),

@@ -48,10 +48,11 @@ import numpy as np
 from loadersim import __version__
 from loadersim import controllers as registry
 from loadersim.exceptions import ScenarioError, brief, is_number
+from loadersim.geometry import read_machine_table
 from loadersim.files import dump_toml, write_atomic
 from loadersim.outputs import claim_folder, sha256, write_manifest
 from loadersim.paths import default_model_path, models_dir
-from loadersim.scenario import read_toml, scenario_from_table, set_dotted
+from loadersim.scenario import scenario_from_table, set_dotted
 from loadersim.experiments.sweep import (
     Cell,
     CellRecord,
@@ -227,7 +228,7 @@ def _nominal(mc: MonteCarlo, key: str) -> float:
 def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
     """A model of the reference machine with every pin of `PINNED` moved by N(0, pin_mm) [mm],
     generated from the machine table into `folder` (named by its seed)."""
-    from loadersim.model_generator import generate
+    from loadersim.model_generator import generate_table
 
     table_path = models_dir() / "loader_geometry.toml"
     if mc.base_table.get("simulation", {}).get("model"):
@@ -241,17 +242,17 @@ def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
             table[section][pin] = [float(v) + float(rng.normal(0.0, sigma)) for v in table[section][pin]]
     folder.mkdir(parents=True, exist_ok=True)
     toml_path = folder / f"pins_{seed}.toml"
-    toml_path.write_text(dump_toml(table), encoding="utf-8")
+    toml_path.write_text(dump_toml(table), encoding="utf-8")  # the sample's machine, for the record
     model = folder / f"pins_{seed}.xml"
-    if not model.is_file():
-        write_atomic(model, generate(toml_path))
+    if not model.is_file():  # from the table in hand: parsing what was just written cost two thirds
+        write_atomic(model, generate_table(table, toml_path.name))
     return model
 
 
 @functools.lru_cache(maxsize=4)
 def _reference_table(path: Path, mtime_ns: int) -> dict:
     """The machine table, parsed once per study (every perturbed sample starts from it)."""
-    return read_toml(path)
+    return read_machine_table(path)
 
 
 def sample_cells(mc: MonteCarlo, out: Path) -> list[Cell]:
