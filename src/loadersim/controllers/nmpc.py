@@ -419,7 +419,7 @@ class NMPC(Controller):
             return shifted
         shape = self.problem.shape
         guess = shifted.copy()
-        guess[:shape.n_u] += self._plan_tail[shape.next_knots].ravel()
+        guess[:shape.n_u] += self._plan_tail.ravel().take(shape.next_tail_index)
         return guess
 
     @staticmethod
@@ -427,9 +427,9 @@ class NMPC(Controller):
         """(whether a plan z is finite, inside every hard bound within round-off and of finite
         cost; its Eq. 27 cost; the tip (x, y) [m] it predicts at steps 1 … Np, (Np, 2)) from its
         `NMPCProblem.answer`."""
-        cost = float(answer[0])
-        ok = answer[1] <= FEASIBILITY_TOLERANCE and math.isfinite(cost) and math.isfinite(z.sum())  # NaN/inf spread
-        return bool(ok), cost, answer[2:].reshape(-1, 2)
+        cost = answer.item(0)
+        ok = answer.item(1) <= FEASIBILITY_TOLERANCE and math.isfinite(cost) and math.isfinite(z.sum())  # NaN/inf spread
+        return ok, cost, answer[2:].reshape(-1, 2)
 
     def _tail(self, z0: np.ndarray, p: np.ndarray) -> np.ndarray | None:
         """How each predicted step's input differs from the blend of the moves at that step

@@ -132,6 +132,12 @@ class ProblemShape:
         return [min(k + 1, self.n_p - 1) for k in self.knots]
 
     @cached_property
+    def next_tail_index(self) -> np.ndarray:
+        """Where `next_knots`' steps sit in a flattened (Np, 3) tail (an index array: taking it
+        costs less than indexing with the list each step)."""
+        return np.array([3 * k + d for k in self.next_knots for d in range(3)], dtype=np.intp)
+
+    @cached_property
     def shift(self) -> np.ndarray:
         """(n_z, n_z): a plan one step on is `shift @ plan` — each move (and progress speed)
         becomes the plan's blended input at its knot one step on (`next_knots`), ε kept."""
