@@ -78,3 +78,37 @@ def test_a_study_without_pins_writes_into_a_new_folder_and_runs_on_dask(tmp_path
     results = run_montecarlo(load_montecarlo(path), tmp_path / "new" / "folder", workers=2, executor="dask")
     assert [r.status for r in results["pid"]] == ["ok"] * 3
 
+
+
+def test_pins_perturb_the_base_machine_s_own_table_and_a_model_without_one_is_refused(tmp_path):
+    """A base on the class machine: each sample's model is its table (laid over the reference's)
+    with the pins moved, on its tyres, designed against the class model; a base whose model has
+    no table beside it is refused before any sample runs."""
+    import shutil
+
+    from loadersim.experiments.montecarlo import base_machine, sample_cells
+    from loadersim.geometry import read_machine_table
+    from loadersim.paths import models_dir
+    from loadersim.plant import Plant
+
+    path = tmp_path / "mc.toml"
+    path.write_text(MC.replace("group2.toml", "group2_class.toml").replace("samples = 10", "samples = 2")
+                    .replace("pin_mm = 30.0", "pin_mm = 2.0"))
+    mc = load_montecarlo(path)
+    assert base_machine(mc) == (models_dir() / "loader_class.toml", models_dir() / "loader_class.xml")
+    cells = sample_cells(mc, tmp_path / "out")
+    assert not any(c.skip for c in cells)
+    sim = cells[0].table["simulation"]
+    assert sim["controller_model"] == str(models_dir() / "loader_class.xml")
+    perturbed = read_machine_table(sim["model"].replace(".xml", ".toml"))
+    reference = read_machine_table(models_dir() / "loader_class.toml")
+    assert perturbed["hydraulics"] == reference["hydraulics"] and perturbed["frame"]["A0"] != reference["frame"]["A0"]
+    assert Plant(sim["model"]).tyres  # the class machine's chassis, moved pins and all
+    results = run_montecarlo(mc, tmp_path / "out2", workers=1)
+    assert [r.status for r in results["pid"]] == ["ok", "ok"]
+    shutil.copy(models_dir() / "loader_class.xml", tmp_path / "orphan.xml")  # a model without its table
+    (tmp_path / "base.toml").write_text('include = ["' + str(scenarios_dir() / "group2.toml") + '"]\n'
+                                        '[simulation]\nmodel = "orphan.xml"\n')
+    path.write_text(MC.replace(str(scenarios_dir() / "group2.toml"), str(tmp_path / "base.toml")))
+    with pytest.raises(ScenarioError, match="has no orphan.toml beside it"):
+        sample_cells(load_montecarlo(path), tmp_path / "out3")

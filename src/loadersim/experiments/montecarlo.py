@@ -18,8 +18,10 @@ Format::
     payload = [0.0, 2000.0]    # [kg]
     soil_density = [1500.0, 1900.0]   # [kg/m³], with a [soil] model in the base
     soil_phi_deg = [35.0, 45.0]
-    pin_mm = 2.0               # σ [mm] of every pin coordinate of the plant's model (the
-                               # controllers keep the nominal model)
+    pin_mm = 2.0               # σ [mm] of every pin coordinate of the plant's model, moved in
+                               # the machine table it was generated from (the reference's, or
+                               # <model>.toml beside the base's own model); the controllers keep
+                               # the nominal model
 
 Sample i draws from `numpy.random.default_rng([seed, i])`, so a study is reproducible and a
 sample does not change when others are added. Samples run through the sweep engine (one store
@@ -225,16 +227,31 @@ def _nominal(mc: MonteCarlo, key: str) -> float:
     return float(value)
 
 
+def base_machine(mc: MonteCarlo) -> tuple[Path, Path]:
+    """(the machine table, the model generated from it) of the study's base: the reference
+    machine's, or the base's own `[simulation] model` with the table of the same name beside it
+    (`models/loader_class.xml` ← `loader_class.toml`).
+
+    Raises:
+        ScenarioError: the base's model has no such table (pin_mm perturbs the table).
+    """
+    model = mc.nominal.simulation.model
+    if model is None or Path(model).resolve() == default_model_path().resolve():
+        return models_dir() / "loader_geometry.toml", default_model_path()
+    table = Path(model).with_suffix(".toml")
+    if not table.is_file():
+        raise ScenarioError(f"pin_mm perturbs the machine table a model was generated from; the base's "
+                            f"model {model} has no {table.name} beside it")
+    return table, Path(model)
+
+
 def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
-    """A model of the reference machine with every pin of `PINNED` moved by N(0, pin_mm) [mm],
-    generated from the machine table into `folder` (named by its seed)."""
+    """A model of the base's machine (`base_machine`) with every pin of `PINNED` moved by
+    N(0, pin_mm) [mm], generated from its machine table into `folder` (named by its seed)."""
     from loadersim.model_generator import generate_table
 
-    table_path = models_dir() / "loader_geometry.toml"
-    if mc.base_table.get("simulation", {}).get("model"):
-        raise ScenarioError("pin_mm perturbs the reference machine's table; a base with its own "
-                            "[simulation] model has none")
-    table = copy.deepcopy(_reference_table(table_path, table_path.stat().st_mtime_ns))
+    table_path, _ = base_machine(mc)
+    table = copy.deepcopy(_machine_table(table_path, table_path.stat().st_mtime_ns))
     rng = np.random.default_rng(seed)
     sigma = float(mc.perturbations["pin_mm"]) / 1e3
     for section, pins in PINNED.items():
@@ -250,15 +267,16 @@ def perturbed_model(mc: MonteCarlo, seed: int, folder: Path) -> Path:
 
 
 @functools.lru_cache(maxsize=4)
-def _reference_table(path: Path, mtime_ns: int) -> dict:
-    """The machine table, parsed once per study (every perturbed sample starts from it)."""
+def _machine_table(path: Path, mtime_ns: int) -> dict:
+    """A machine table, parsed once per study (every perturbed sample starts from it)."""
     return read_machine_table(path)
 
 
 def sample_cells(mc: MonteCarlo, out: Path) -> list[Cell]:
     """One cell per sample: the base table with the sample's perturbations applied."""
     cells = []
-    model_digest = sha256(default_model_path())
+    design = base_machine(mc)[1] if mc.perturbations.get("pin_mm") else None  # refused here, not per sample
+    model_digest = sha256(mc.nominal.simulation.model or default_model_path())
     for i in range(mc.samples):
         values = draw(mc, i)
         table = copy.deepcopy(mc.base_table)
@@ -275,7 +293,7 @@ def sample_cells(mc: MonteCarlo, out: Path) -> list[Cell]:
             try:
                 model = perturbed_model(mc, values["pin_seed"], out / "models")
                 set_dotted(table, "simulation.model", str(model), str(mc.base))
-                set_dotted(table, "simulation.controller_model", str(default_model_path()), str(mc.base))
+                set_dotted(table, "simulation.controller_model", str(design), str(mc.base))
             except Exception as exc:  # a perturbation the generator cannot assemble: that sample fails
                 skip = f"perturbed model: {type(exc).__name__}: {exc}"
         identity = {"settings": {k: v for k, v in table.items() if k != "name"}, "model": model_digest,
