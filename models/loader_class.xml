@@ -43,6 +43,7 @@
     <numeric name="loadersim_cylinder_tilt_port_relief_cap" data="31000000"/>
     <numeric name="loadersim_cylinder_tilt_port_relief_rod" data="18000000"/>
     <numeric name="loadersim_cylinder_tilt_valve_flow" data="0.005089"/>
+    <numeric name="loadersim_cylinder_tilt_valve_flow_retract" data="0.0023"/>
     <numeric name="loadersim_bucket_width" data="2.2"/>
     <numeric name="loadersim_bucket_rake_deg" data="70"/>
     <numeric name="loadersim_bucket_blade_length" data="0.93"/>

@@ -43,6 +43,7 @@
     <numeric name="loadersim_cylinder_tilt_port_relief_cap" data="20500000"/>
     <numeric name="loadersim_cylinder_tilt_port_relief_rod" data="12000000"/>
     <numeric name="loadersim_cylinder_tilt_valve_flow" data="0.00831"/>
+    <numeric name="loadersim_cylinder_tilt_valve_flow_retract" data="0.0026"/>
     <numeric name="loadersim_bucket_width" data="2.2"/>
     <numeric name="loadersim_bucket_rake_deg" data="70"/>
     <numeric name="loadersim_bucket_blade_length" data="0.93"/>

@@ -91,6 +91,28 @@ def test_overlap_closes_the_valve_while_the_spool_crosses_it_at_a_reversal(tmp_p
     assert closed["class"] == pytest.approx(0.058, abs=0.002) and closed["ideal"] <= 0.001, closed
 
 
+def test_a_spool_metered_down_on_its_retracting_side_retracts_at_that_flow():
+    """The class tilt valve: Q_rated 5.089 L/s extending, 2.3 L/s retracting; a full spool
+    (load-sensing margin across it) meters Q_retract to the rod side, and Q_rated to the cap
+    side as before (there the 4.25 L/s pump is the limit)."""
+    from loadersim.paths import models_dir
+    from loadersim.plant.hydraulics import CylinderState, pump_state
+
+    machine = Plant(models_dir() / "loader_class.xml").hydraulic_machine()
+    tilt = machine.tilt
+    assert tilt.valve_flow == pytest.approx(5.089e-3) and tilt.retract_flow == pytest.approx(2.3e-3)
+    state = CylinderState(tilt, machine.circuit)
+    assert state.spool_gain == pytest.approx((tilt.area_cap / 5.089e-3, tilt.area_rod / 2.3e-3))
+    for x, rated in ((1.0, tilt.valve_flow), (-1.0, tilt.retract_flow)):
+        state.set_spool(x)
+        state.p_cap = state.p_rod = 5e6
+        share, pressure, _ = pump_state([state], machine.circuit)
+        state.update(1.8, 0.0, share, pressure, 1e-3)  # one step held still: the inflow the spool meters
+        assert state.delivered == pytest.approx(min(rated, machine.circuit.pump_flow), rel=0.02)  # or the pump's
+    reference = Plant().hydraulic_machine().tilt
+    assert reference.valve_flow_retract is None and reference.retract_flow == reference.valve_flow  # symmetric
+
+
 def _open_centre_machine():
     from loadersim.paths import models_dir
     from loadersim.plant.hydraulics import CylinderState
@@ -352,9 +374,10 @@ def test_model_check_json_has_the_hydraulics(capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("model,circuit,flow", [("loader_class.xml", "load_sensing", 255.0),
                                                 ("loader_class_open_centre.xml", "open_centre", 379.8)])
-def test_the_class_machine_is_in_its_class_but_for_the_dump_and_the_full_turn(model, circuit, flow):
-    from loadersim.hydraulic_check import (BREAKOUT_BAND_KN, OPERATING_MASS_BAND_T, RAISE_TIME_BAND_S,
-                                           RELIEF_BAND_MPA, TIPPING_LOAD_BAND_KN, check_hydraulics)
+def test_the_class_machine_is_in_its_class_but_for_the_full_turn_tipping_load(model, circuit, flow):
+    from loadersim.hydraulic_check import (BREAKOUT_BAND_KN, DUMP_TIME_BAND_S, OPERATING_MASS_BAND_T,
+                                           RAISE_TIME_BAND_S, RELIEF_BAND_MPA, TIPPING_LOAD_BAND_KN,
+                                           check_hydraulics)
     from loadersim.paths import models_dir
 
     r = check_hydraulics(models_dir() / model)
@@ -365,11 +388,11 @@ def test_the_class_machine_is_in_its_class_but_for_the_dump_and_the_full_turn(mo
                             (r.raise_time_s, RAISE_TIME_BAND_S), (r.tipping_load_straight_kN, TIPPING_LOAD_BAND_KN)):
         assert lo <= value <= hi
     assert r.lift_capacity_kN >= r.tipping_load_straight_kN  # it tips before the lift stalls
-    # what stays outside, each said (measured: dump 0.65 / 0.75 s, full turn 87 kN): the paper's u_max
-    # opens the symmetric spool fully, so the rod side empties at u_max·A_A/A_B; the long boom
-    # puts the load centre far ahead of the front axle
+    assert DUMP_TIME_BAND_S[0] <= r.dump_time_s <= DUMP_TIME_BAND_S[1]  # the dump side metered down
+    # what stays outside, said (measured: full turn 87 kN): the long boom puts the load centre
+    # far ahead of the front axle
     assert [entry.split(" outside ")[0].rsplit(" ", 2)[0] for entry in r.outside_class] == \
-        ["dump time", "static tipping load, full turn"]
+        ["static tipping load, full turn"]
 
 
 def test_nmpc_plans_within_the_pump_where_the_path_asks_for_more():

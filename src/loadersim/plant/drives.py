@@ -396,7 +396,7 @@ class HydraulicDrives(_Drives):
             cyl.set_spool(cyl.x + (spool_target(target, c.spool_deadband, c.spool_overlap) - cyl.x) * alpha)
         flow = None
         if self.driveline is not None:
-            flow = self.pump_flow(sum(abs(cyl.opening) * cyl.rated_flow for cyl in cylinders))
+            flow = self.pump_flow(sum(cyl.demand for cyl in cylinders))
         if c.open_centre:  # the gear pump's whole flow, at the pressure the open paths make
             pressure, _, saturated = open_centre_state(cylinders, c, flow)
             share, delivered = 1.0, c.pump_flow if flow is None else flow

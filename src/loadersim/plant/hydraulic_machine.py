@@ -17,6 +17,8 @@ from loadersim.exceptions import ModelError, SettingsError
 CYLINDERS = ("lift", "tilt")
 NUMERIC_PREFIX = "loadersim_hydraulics_"
 CYLINDER_KEYS = ("count", "bore", "rod", "port_relief_cap", "port_relief_rod", "valve_flow")
+RETRACT_KEY = "valve_flow_retract"
+"""A cylinder's optional key: the retracting side's rated flow (`Cylinder.valve_flow_retract`)."""
 CYLINDER_PREFIX = "loadersim_cylinder_"
 OPTIONAL_CIRCUIT_KEYS = ("spool_overlap", "spool_deadband", "open_centre", "standby_pressure", "centre_closed_at")
 """`Hydraulics` fields a table or model may leave out (an ideal spool, load sensing)."""
@@ -41,6 +43,8 @@ class Cylinder:
         valve_flow: Q_rated, the valve's flow at full spool with the load-sensing margin across
             it [m³/s]; a velocity command u opens the spool by u·A/Q_rated.
         stroke_min, stroke_max: cylinder length at the stroke ends [m] (the model's slide range).
+        valve_flow_retract: the same for the retracting side (the spool's notches to the rod
+            side and from the cap side) [m³/s]; None: valve_flow (a symmetric spool).
     """
 
     count: int
@@ -51,9 +55,12 @@ class Cylinder:
     valve_flow: float
     stroke_min: float
     stroke_max: float
+    valve_flow_retract: float | None = None
 
     def __post_init__(self) -> None:
         _positive(self, CYLINDER_KEYS)
+        if self.valve_flow_retract is not None:
+            _positive(self, ("valve_flow_retract",))
         if not self.rod < self.bore:
             raise SettingsError(f"cylinder rod {self.rod} m must be thinner than its bore {self.bore} m")
         if not self.stroke_min < self.stroke_max:
@@ -68,6 +75,11 @@ class Cylinder:
     def area_rod(self) -> float:
         """A_B = A_A − n·πd²/4 [m²]."""
         return self.area_cap - self.count * math.pi * self.rod ** 2 / 4
+
+    @property
+    def retract_flow(self) -> float:
+        """Q_rated of the retracting side [m³/s]."""
+        return self.valve_flow if self.valve_flow_retract is None else self.valve_flow_retract
 
     @property
     def stroke(self) -> float:
@@ -153,7 +165,8 @@ class Hydraulics:
         if self.open_centre not in (0.0, 1.0):
             raise SettingsError(f"Hydraulics.open_centre must be 0 (load sensing) or 1, got {self.open_centre!r}")
         if not (math.isfinite(self.standby_pressure) and 0 < self.standby_pressure < self.main_relief):
-            raise SettingsError(f"Hydraulics.standby_pressure must be in (0, main_relief), got {self.standby_pressure!r}")
+            raise SettingsError(f"Hydraulics.standby_pressure must be in (0, main_relief), "
+                                f"got {self.standby_pressure!r}")
         if not (math.isfinite(self.centre_closed_at) and 0 < self.centre_closed_at <= 1):
             raise SettingsError(f"Hydraulics.centre_closed_at must be in (0, 1], got {self.centre_closed_at!r}")
         for name in ("spool_overlap", "spool_deadband"):
@@ -191,8 +204,9 @@ class HydraulicMachine:
             for name in CYLINDERS:
                 t = table["cylinders"][name]
                 values = {k: float(t[k]) for k in CYLINDER_KEYS}
-                cyl[name] = Cylinder(**values | {"count": int(values["count"])},
-                                     stroke_min=float(t["L_min"]), stroke_max=float(t["L_max"]))
+                retract = float(t[RETRACT_KEY]) if RETRACT_KEY in t else None
+                cyl[name] = Cylinder(**values | {"count": int(values["count"])}, stroke_min=float(t["L_min"]),
+                                     stroke_max=float(t["L_max"]), valve_flow_retract=retract)
             h = dict(table["hydraulics"])
             kind = h.pop("circuit", CIRCUITS[0])
             if kind not in CIRCUITS:
@@ -211,6 +225,8 @@ class HydraulicMachine:
             c = self.cylinder(name)
             for key in CYLINDER_KEYS:
                 out[f"{CYLINDER_PREFIX}{name}_{key}"] = float(getattr(c, key))
+            if c.valve_flow_retract is not None:  # only where the spool is not symmetric
+                out[f"{CYLINDER_PREFIX}{name}_{RETRACT_KEY}"] = float(c.valve_flow_retract)
         return out
 
     @classmethod
@@ -242,7 +258,8 @@ class HydraulicMachine:
             for name in CYLINDERS:
                 v = {k: values[f"{CYLINDER_PREFIX}{name}_{k}"] for k in CYLINDER_KEYS}
                 cyl[name] = Cylinder(count=int(round(v.pop("count"))), **v, stroke_min=strokes[name][0],
-                                     stroke_max=strokes[name][1])
+                                     stroke_max=strokes[name][1],
+                                     valve_flow_retract=model_numeric(model, f"{CYLINDER_PREFIX}{name}_{RETRACT_KEY}"))
         except SettingsError as exc:
             raise ModelError(f"the model's hydraulics are invalid: {exc}") from exc
         return cls(circuit=circuit, **cyl)

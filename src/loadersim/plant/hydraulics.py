@@ -72,7 +72,9 @@ class CylinderState:
         self.cylinder, self.circuit = cylinder, circuit
         self.area_cap, self.area_rod = cylinder.area_cap, cylinder.area_rod
         self.rated_flow = cylinder.valve_flow  # [m³/s] at full spool with the margin across it
+        self.rated_flow_retract = cylinder.retract_flow  # [m³/s] the same, retracting
         self.c_v = self.rated_flow / math.sqrt(circuit.ls_margin)  # [m³/(s·√Pa)]
+        self.c_v_retract = self.rated_flow_retract / math.sqrt(circuit.ls_margin)
         self.relief_cap = cylinder.port_relief_cap
         self.relief_rod = cylinder.port_relief_rod
         self.x = 0.0  # the spool's position [-]
@@ -82,7 +84,7 @@ class CylinderState:
         # V/β_e = V/β_oil + (V − V_hose)/β_wall + V_hose/β_hose (`effective_bulk_modulus`) [m³/Pa]
         self._per_volume = 1.0 / circuit.beta_oil + 1.0 / circuit.beta_wall
         self._hose = circuit.hose_volume * (1.0 / circuit.beta_hose - 1.0 / circuit.beta_wall)
-        self.spool_gain = (self.area_cap / self.rated_flow, self.area_rod / self.rated_flow)  # [s/m]
+        self.spool_gain = (self.area_cap / self.rated_flow, self.area_rod / self.rated_flow_retract)  # [s/m]
         self.open_centre = circuit.open_centre == 1.0  # no pressure compensator: the flow follows the load
         self.clear_tallies()
 
@@ -97,6 +99,11 @@ class CylinderState:
         """The spool at position x [-] (+ feeds the cap side) and its metering opening."""
         self.x = x
         self.opening = metering(x, self.circuit.spool_overlap)
+
+    @property
+    def demand(self) -> float:
+        """The flow the spool asks of the pump [m³/s]: its opening times its side's rated flow."""
+        return abs(self.opening) * (self.rated_flow if self.opening > 0 else self.rated_flow_retract)
 
     def volumes(self, s: float) -> tuple[float, float]:
         """Chamber plus hose volumes V_A, V_B [m³] at length s [m]."""
@@ -139,7 +146,7 @@ class CylinderState:
         q_a = d_a = q_b = d_b = 0.0  # net inflow to each chamber [m³/s] and d/dp [m³/(s·Pa)]
         self.delivered = 0.0
         if x != 0.0:
-            opening = abs(x) * self.c_v
+            opening = abs(x) * (self.c_v if x > 0 else self.c_v_retract)
             feed_p = self.p_cap if x > 0 else self.p_rod
             drain_p = self.p_rod if x > 0 else self.p_cap
             q_in = d_in = 0.0
@@ -208,7 +215,7 @@ def pump_state(cylinders, circuit: Hydraulics, flow: float | None = None) -> tup
     demand, load = 0.0, None
     for c in cylinders:
         if c.opening != 0.0:
-            demand += abs(c.opening) * c.rated_flow
+            demand += c.demand
             p = c.load_pressure
             load = p if load is None or p > load else load
     if load is None:
@@ -238,7 +245,8 @@ def open_centre_state(cylinders, circuit: Hydraulics, flow: float | None = None)
     for c in cylinders:
         centre = min(centre, max(0.0, 1.0 - abs(c.x) / circuit.centre_closed_at))
     bypass = circuit.pump_flow / math.sqrt(circuit.standby_pressure) * centre  # [m³/(s·√Pa)]
-    feeds = [(abs(c.opening) * c.c_v, c.p_cap if c.opening > 0 else c.p_rod) for c in cylinders if c.opening != 0.0]
+    feeds = [(abs(c.opening) * (c.c_v if c.opening > 0 else c.c_v_retract), c.p_cap if c.opening > 0 else c.p_rod)
+             for c in cylinders if c.opening != 0.0]
 
     def taken(p: float) -> float:
         q = bypass * orifice(p - tank, lam)[0]

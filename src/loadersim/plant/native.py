@@ -36,7 +36,7 @@ from loadersim.plant.soil import FORWARD_SPEED_SCALE, balovnev_a
 CYL_STATE = ("x", "p_cap", "p_rod", "delivered", "supplied", "returned", "relieved", "made_up", "opening")
 """Per cylinder, what a hydraulic step changes (`hydraulics.CylinderState`)."""
 CYL_CONST = ("area_cap", "area_rod", "c_v", "relief_cap", "relief_rod", "stroke_min", "stroke_max",
-             "spool_gain_extend", "spool_gain_retract", "rated_flow")
+             "spool_gain_extend", "spool_gain_retract", "rated_flow", "c_v_retract", "rated_flow_retract")
 STATE = (("held", 3), ("command", 3), ("ring_head", 1), ("traction_limit", 1), ("vehicle", 3),
          ("traction_work", 1), ("relief", 1), ("pump_saturated", 1), ("traction_limited", 1), ("energy", 1),
          ("q_pump", 1), ("cyl", 2 * len(CYL_STATE)), ("damping", 2), ("w", 2), ("servo", 6),
@@ -179,7 +179,8 @@ class NativePeriod:
                 values |= dict(area_cap=state.area_cap, area_rod=state.area_rod, c_v=state.c_v,
                                relief_cap=state.relief_cap, relief_rod=state.relief_rod,
                                spool_gain_extend=state.spool_gain[0], spool_gain_retract=state.spool_gain[1],
-                               rated_flow=state.rated_flow)
+                               rated_flow=state.rated_flow, c_v_retract=state.c_v_retract,
+                               rated_flow_retract=state.rated_flow_retract)
                 k[K["per_volume"]], k[K["hose"]] = state._per_volume, state._hose
             for j, name in enumerate(CYL_CONST):
                 k[at + j] = values.get(name, 0.0)

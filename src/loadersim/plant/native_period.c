@@ -97,7 +97,7 @@ static double spool_target(double command, double deadband, double overlap) {
 static int cylinder_update(double *st, const double *k, int c, double s, double s_dot, double supply,
                            double pump_pressure, double h) {
   double *y = st + S_cyl + c * CYL_STATE;       /* x, p_cap, p_rod, delivered, supplied, returned, relieved, made_up, opening */
-  const double *q = k + K_cyl + c * CYL_CONST;  /* area_cap, area_rod, c_v, relief_cap, relief_rod, stroke_min, stroke_max */
+  const double *q = k + K_cyl + c * CYL_CONST;  /* native.CYL_CONST: area_cap, area_rod, c_v, relief_cap, relief_rod, ... */
   double tank = k[K_tank_pressure], lam = k[K_laminar_pressure], margin = k[K_ls_margin];
   double hose_volume = k[K_hose_volume], dead = k[K_dead_length];
   double area_cap = q[0], area_rod = q[1];
@@ -110,7 +110,7 @@ static int cylinder_update(double *st, const double *k, int c, double s, double 
   double q_a = 0.0, d_a = 0.0, q_b = 0.0, d_b = 0.0;
   y[3] = 0.0;
   if (x != 0.0) {
-    double opening = fabs(x) * q[2];
+    double opening = fabs(x) * (x > 0 ? q[2] : q[10]);  /* c_v, extending or retracting */
     double feed_p = x > 0 ? y[1] : y[2];
     double drain_p = x > 0 ? y[2] : y[1];
     double q_in = 0.0, d_in = 0.0, r, dr;
@@ -174,7 +174,7 @@ static double open_centre_taken(const double *st, const double *k, double bypass
       double feed = y[8] > 0 ? y[1] : y[2];
       if (p > feed) {
         orifice(p - feed, lam, &r, &dr);
-        q += fabs(y[8]) * k[K_cyl + i * CYL_CONST + 2] * r;
+        q += fabs(y[8]) * k[K_cyl + i * CYL_CONST + (y[8] > 0 ? 2 : 10)] * r;
       }
     }
   }
@@ -240,7 +240,7 @@ static void hydraulic_step(const mjModel *m, mjData *d, double *st, const double
   for (int i = 0; i < 2; i++) {
     const double *y = st + S_cyl + i * CYL_STATE;
     if (y[8] != 0.0) {
-      demand += fabs(y[8]) * k[K_cyl + i * CYL_CONST + 9];
+      demand += fabs(y[8]) * k[K_cyl + i * CYL_CONST + (y[8] > 0 ? 9 : 11)];
       double p = y[8] < 0 ? y[2] : y[1];
       load = (!any || p > load) ? p : load;
       any = 1;
