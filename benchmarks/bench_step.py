@@ -4,7 +4,8 @@
 
 Group 2 with NMPC and PID, and the hydraulic plant digging gravel (dig_gravel) with PID and
 NMPC: a run (`run_controller`, everything from build to metrics) against bare MuJoCo of the same
-motion. Bare MuJoCo: on the kinematic plant the run's commands replayed open loop
+motion. The loop floor: Group 2 with a controller that only hands back PID's recorded commands
+(what stepping, measuring and recording cost without any control law). Bare MuJoCo: on the kinematic plant the run's commands replayed open loop
 (`Plant.replay`, one `mj_step(m, d, nstep)` per period); on the hydraulic plant the run's applied
 joint forces replayed physics step by physics step (one `mj_step` each: the least any plant that
 computes a force every step pays). The hydraulic plant steps in C (`plant.native`) and, for
@@ -18,14 +19,31 @@ import time
 
 from common import Row, bare_commands, bare_forces, parser, print_rows, recorded_forces
 
+from loadersim.interface import Command
 from loadersim.scenario import load_scenario
-from loadersim.simulation import build_plant, run_controller
+from loadersim.simulation import build_controller, build_plant, run_controller
 
 
-def _whole(scenario, name, plant):
+def _whole(scenario, name, plant, controller=None):
     start = time.perf_counter()
-    run = run_controller(scenario, name, plant)
+    run = run_controller(scenario, name, plant, controller=controller)
     return run, time.perf_counter() - start
+
+
+class _Replay:
+    """A controller that costs nothing: it hands back a recorded run's commands, so a run with
+    it measures the loop's own floor (stepping, measuring, recording) against bare MuJoCo."""
+
+    def __init__(self, like, commands):
+        self.context, self.commands = like.context, commands
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def compute(self, measurement, reference, previous):
+        u = self.commands[min(self.k, len(self.commands) - 1)]
+        self.k += 1
+        return Command(u, {})
 
 
 def rows(repeats: int) -> list[Row]:
@@ -34,9 +52,11 @@ def rows(repeats: int) -> list[Row]:
     plant = build_plant(group2)
     for name in ("nmpc", "pid"):
         run_controller(group2, name, plant)  # warm-up: builds and compiles
+    pid = build_controller(group2, "pid", plant)
+    floor = _Replay(pid, run_controller(group2, "pid", plant, controller=pid).u)
     for _ in range(repeats):
-        for name in ("nmpc", "pid"):
-            run, whole = _whole(group2, name, plant)
+        for name, controller in (("nmpc", None), ("pid", None), ("loop floor (PID's commands replayed)", floor)):
+            run, whole = _whole(group2, "pid" if controller else name, plant, controller)
             measured.setdefault(f"group2 {name}", []).append(
                 (whole, bare_commands(plant, run.u), run.t[-1] + plant.control_period))
     dig = load_scenario("dig_gravel")
