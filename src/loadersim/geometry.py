@@ -267,12 +267,21 @@ class Geometry:
         return cls(pins=pins, branches=branches, limits=limits)
 
 
-def model_numeric(model, name: str) -> float | None:
-    """The first value of a compiled model's custom numeric `name`, or None if it has none."""
+def model_numerics(model, name: str) -> np.ndarray | None:
+    """All values of a compiled model's custom numeric `name` (a view), or None if it has none."""
     import mujoco
 
     i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
-    return None if i < 0 else float(model.numeric_data[model.numeric_adr[i]])
+    if i < 0:
+        return None
+    start = int(model.numeric_adr[i])
+    return model.numeric_data[start:start + int(model.numeric_size[i])]
+
+
+def model_numeric(model, name: str) -> float | None:
+    """The first value of a compiled model's custom numeric `name`, or None if it has none."""
+    values = model_numerics(model, name)
+    return None if values is None else float(values[0])
 
 
 def side_of(point, start, end) -> int:

@@ -16,7 +16,7 @@ import numpy as np
 from loadersim.exceptions import ModelError
 from loadersim.plant import Plant
 from loadersim.plant.drives import PlantSettings
-from loadersim.plant.hydraulics import oil_column_frequency
+from loadersim.plant.hydraulics import oil_column_frequency, oil_column_stiffness
 from loadersim.trajectory import TrajectorySettings
 
 BREAKOUT_BAND_KN = (127.0, 164.0)
@@ -151,16 +151,17 @@ def _unit_stroke(plant: Plant, drive: int) -> np.ndarray:
     return np.linalg.lstsq(np.vstack([loops, fix]), rhs, rcond=None)[0]
 
 
-def _reflected_mass(plant: Plant, drive: int) -> float:
-    """Mass reflected to one drive's rod [kg] with the other drives locked: vᵀMv, v the joint
-    velocities per unit rod speed that keep every loop closed."""
+def _drive_mass(plant: Plant) -> np.ndarray:
+    """The mass matrix reflected to the three drives [kg], M_r = Vᵀ·M·V, V's columns the joint
+    velocities per unit rod speed of each drive, the others locked, that keep every loop closed
+    (`_unit_stroke`): its diagonal is the mass each drive moves alone."""
     import mujoco
 
     m, d = plant.model, plant.data
-    v = _unit_stroke(plant, drive)
+    v = np.column_stack([_unit_stroke(plant, i) for i in range(3)])
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)  # MuJoCo 4: mj_fullM(m, d, dst)
-    return float(v @ full @ v)
+    return v.T @ full @ v
 
 
 def oil_column_modes(plant: Plant, machine) -> dict[str, float]:
@@ -169,24 +170,13 @@ def oil_column_modes(plant: Plant, machine) -> dict[str, float]:
     velocities per unit rod speed, M_r = Vᵀ·M·V) against their stiffnesses (the vehicle's servo,
     each cylinder's β_e·(A_A²/V_A + A_B²/V_B)) and viscous damping; for each cylinder the mode it
     moves most in, ω_d = ω·√(1 − ζ²)."""
-    import mujoco
-
     from loadersim.plant.drives import VEHICLE_SERVO_KP, VEHICLE_SERVO_KV
-    from loadersim.plant.hydraulics import CylinderState, effective_bulk_modulus
 
-    m, d = plant.model, plant.data
-    mujoco.mj_forward(m, d)
-    v = np.column_stack([_unit_stroke(plant, i) for i in range(3)])
-    full = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, full)
-    mass = v.T @ full @ v
+    mass = _drive_mass(plant)
     c, q = machine.circuit, plant.measure().q
     stiffness, damping = [VEHICLE_SERVO_KP], [VEHICLE_SERVO_KV]
     for drive, name in ((1, "lift"), (2, "tilt")):
-        cyl = machine.cylinder(name)
-        v_a, v_b = CylinderState(cyl, c).volumes(float(q[drive]))
-        stiffness.append(effective_bulk_modulus(v_a, c.hose_volume, c) * cyl.area_cap ** 2 / v_a
-                         + effective_bulk_modulus(v_b, c.hose_volume, c) * cyl.area_rod ** 2 / v_b)
+        stiffness.append(oil_column_stiffness(machine.cylinder(name), c, float(q[drive])))
         damping.append(c.viscous_friction)
     lower = np.linalg.cholesky(mass)
     inverse = np.linalg.inv(lower)
@@ -270,7 +260,7 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
         meas = loaded.step([0.0, 0.0, 0.2])
     t0, l0 = meas.t, meas.q[1]
     top = machine.lift.stroke_max - RAISE_END_MARGIN
-    full = machine.lift.valve_flow / machine.lift.area_cap  # the command that opens the spool fully
+    full = machine.lift.full_spool_speed(extend=True)  # the command that opens the spool fully
     hold = math.radians(CURL_BEFORE_RAISE_DEG)
     while meas.q[1] < top and meas.t - t0 < 30:
         # full lever on the lift; the tilt keeps the roll-back (this linkage does not self-level,
@@ -288,11 +278,11 @@ def check_hydraulics(model_path: str | Path | None = None) -> HydraulicReport:
     mid = {"lift": (machine.lift.stroke_min + machine.lift.stroke_max) / 2}
     plant.reset()
     _move_to(plant, mid["lift"], 25.0)
-    modes = oil_column_modes(plant, machine)
+    modes, reflected = oil_column_modes(plant, machine), np.diag(_drive_mass(plant))
     for drive, name in ((1, "lift"), (2, "tilt")):
         cyl = machine.cylinder(name)
         s = float(plant.measure().q[drive])
-        alone = oil_column_frequency(cyl, c, s, _reflected_mass(plant, drive))
+        alone = oil_column_frequency(cyl, c, s, float(reflected[drive]))
         analytic = modes[name]
         simulated = _ring_down(plant, drive)
         report.oil_column_hz[name] = {"analytic": analytic, "alone": alone, "simulated": simulated, "at_length_m": s}
@@ -381,7 +371,7 @@ def _lever_out(plant: Plant, drive: int, cylinder, end: float, stop: str) -> flo
     meas = plant.measure()
     start = meas.t
     command = [0.0, 0.0, 0.0]
-    command[drive] = -cylinder.valve_flow / cylinder.area_rod  # retracting: the rod side takes the flow
+    command[drive] = -cylinder.full_spool_speed(extend=False)  # retracting: the rod side takes the flow
     while meas.q[drive] > end and stop not in meas.stops and meas.t - start < 10.0:
         meas = plant.step(command)
     return float(meas.t - start) if meas.q[drive] <= end or stop in meas.stops else float("nan")
@@ -393,7 +383,7 @@ def _dump_and_lower(loaded: Plant, model_path, machine) -> tuple[float, float]:
     dump = _lever_out(loaded, 2, machine.tilt, machine.tilt.stroke_min + RAISE_END_MARGIN, "bucket_dump")
     empty = Plant(model_path, settings=PlantSettings(drives="hydraulic", chassis="rigid"))
     meas = empty.reset()
-    full = machine.lift.valve_flow / machine.lift.area_cap
+    full = machine.lift.full_spool_speed(extend=True)
     while meas.q[1] < machine.lift.stroke_max - RAISE_END_MARGIN and meas.t < 30:
         meas = empty.step([0.0, full, 0.0])
     for _ in range(10):  # 0.5 s at rest: the spools close

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,7 @@ from loadersim.exceptions import ControllerError, SettingsError
 from loadersim.metrics import path_errors
 from loadersim.paths import models_dir
 
-OBSERVATION_VERSION = 1
+OBSERVATION_VERSION = 1  # stored in an exported policy, checked on loading: raise it when `observation` changes
 PRESSURES = ("p_lift_cap", "p_lift_rod", "p_tilt_cap", "p_tilt_rod")
 DEFAULT_POLICY = "policies/group2_ppo.npz"  # under models/
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
@@ -54,10 +55,15 @@ def observation_layout(preview: int, pressures: bool, payload: bool) -> list[tup
     return out
 
 
+@lru_cache(maxsize=16)
 def observation_bounds(preview: int, pressures: bool, payload: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of `observation_layout`, float32, read-only: built once per layout (the
+    observation clips to them every step)."""
     layout = observation_layout(preview, pressures, payload)
-    return (np.array([lo for _, lo, _ in layout], dtype=np.float32),
-            np.array([hi for _, _, hi in layout], dtype=np.float32))
+    low = np.array([lo for _, lo, _ in layout], dtype=np.float32)
+    high = np.array([hi for _, _, hi in layout], dtype=np.float32)
+    low.flags.writeable = high.flags.writeable = False
+    return low, high
 
 
 def observation(measurement, reference, previous, period: float, preview: int, pressures: bool,

@@ -110,7 +110,7 @@ class LoaderDigEnv(gymnasium.Env):
         self.pressures = PRESSURES[0] in first.drive_signals
         self.payload = "payload" in first.drive_signals
         low, high = observation_bounds(preview, self.pressures, self.payload)
-        self.observation_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
+        self.observation_space = gymnasium.spaces.Box(low.copy(), high.copy(), dtype=np.float32)
         self.measurement = first
         self.previous = np.zeros(3)
         self._trail: list[np.ndarray] = []

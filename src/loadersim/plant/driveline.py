@@ -41,6 +41,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from loadersim.exceptions import ModelError, SettingsError
+from loadersim.geometry import model_numerics
 
 RPM = math.pi / 30.0  # [rad/s per rpm]
 V_EPS = 0.3  # [m/s] the slip's denominator at standstill (regularises κ; a tyre's relaxation length does it physically)
@@ -156,15 +157,12 @@ class DrivelineSpec:
         Raises:
             ModelError: the model does not carry them (names what is missing).
         """
-        import mujoco
-
         values, missing = {}, []
         for f in fields(cls):
-            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, f"{NUMERIC_PREFIX}{f.name}")
-            if i < 0:
+            data = model_numerics(model, f"{NUMERIC_PREFIX}{f.name}")
+            if data is None:
                 missing.append(f"{NUMERIC_PREFIX}{f.name}")
                 continue
-            data = model.numeric_data[model.numeric_adr[i]:model.numeric_adr[i] + model.numeric_size[i]]
             values[f.name] = tuple(float(x) for x in data) if f.name in CURVES else float(data[0])
         if missing:
             raise ModelError(f"the model carries no driveline for [plant] vehicle = \"driveline\": missing custom "

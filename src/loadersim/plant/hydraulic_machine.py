@@ -81,6 +81,11 @@ class Cylinder:
         """Q_rated of the retracting side [m³/s]."""
         return self.valve_flow if self.valve_flow_retract is None else self.valve_flow_retract
 
+    def full_spool_speed(self, extend: bool) -> float:
+        """The rod speed [m/s] whose command opens the spool fully: Q_rated/A_A extending,
+        Q_retract/A_B retracting (the pump's margin across the spool)."""
+        return self.valve_flow / self.area_cap if extend else self.retract_flow / self.area_rod
+
     @property
     def stroke(self) -> float:
         return self.stroke_max - self.stroke_min

@@ -228,6 +228,7 @@ def pump_state(cylinders, circuit: Hydraulics, flow: float | None = None) -> tup
 
 
 PRESSURE_TOLERANCE = 1.0  # [Pa] the open-centre pump pressure's bisection stops this close
+CENTRE_SATURATED_SHARE = 0.05  # [-] an open centre passing less than this share of the pump's flow: saturated
 
 
 def open_centre_state(cylinders, circuit: Hydraulics, flow: float | None = None) -> tuple[float, float, bool]:
@@ -265,16 +266,20 @@ def open_centre_state(cylinders, circuit: Hydraulics, flow: float | None = None)
         else:
             lo = mid
     through = bypass * orifice(hi - tank, lam)[0]
-    return hi, through, bool(feeds) and through < 0.05 * q_p
+    return hi, through, bool(feeds) and through < CENTRE_SATURATED_SHARE * q_p
+
+
+def oil_column_stiffness(cylinder: Cylinder, circuit: Hydraulics, s: float, beta: float | None = None) -> float:
+    """The oil column's stiffness at the rod [N/m] at length s [m]: β_A·A_A²/V_A + β_B·A_B²/V_B,
+    β_e per chamber (`effective_bulk_modulus`) unless `beta` [Pa] is given."""
+    v_a, v_b = CylinderState(cylinder, circuit).volumes(s)
+    b_a = beta or effective_bulk_modulus(v_a, circuit.hose_volume, circuit)
+    b_b = beta or effective_bulk_modulus(v_b, circuit.hose_volume, circuit)
+    return b_a * cylinder.area_cap ** 2 / v_a + b_b * cylinder.area_rod ** 2 / v_b
 
 
 def oil_column_frequency(cylinder: Cylinder, circuit: Hydraulics, s: float, mass: float,
                          beta: float | None = None) -> float:
     """Oil-column natural frequency f = ω_h/2π [Hz] at length s [m] for a mass [kg] reflected
-    to the rod: ω_h² = β_e/M·(A_A²/V_A + A_B²/V_B), β_e per chamber unless `beta` [Pa] is given."""
-    state = CylinderState(cylinder, circuit)
-    v_a, v_b = state.volumes(s)
-    b_a = beta or effective_bulk_modulus(v_a, circuit.hose_volume, circuit)
-    b_b = beta or effective_bulk_modulus(v_b, circuit.hose_volume, circuit)
-    k = b_a * cylinder.area_cap ** 2 / v_a + b_b * cylinder.area_rod ** 2 / v_b
-    return math.sqrt(k / mass) / (2 * math.pi)
+    to the rod: ω_h² = k/M (`oil_column_stiffness`)."""
+    return math.sqrt(oil_column_stiffness(cylinder, circuit, s, beta) / mass) / (2 * math.pi)

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from loadersim.exceptions import LoaderSimError
-from loadersim.plant.hydraulics import PRESSURE_TOLERANCE
+from loadersim.plant.hydraulics import CENTRE_SATURATED_SHARE, PRESSURE_TOLERANCE
 from loadersim.plant.pins import PINS
 from loadersim.plant.soil import FORWARD_SPEED_SCALE, balovnev_a
 
@@ -91,7 +91,8 @@ def _header() -> str:
     lines += [f"#define K_{n} {i}" for n, i in K.items() if n != "_size"]
     lines += [f"#define M_{n} {i}" for n, i in M.items() if n != "_size"]
     lines += [f"#define CYL_STATE {len(CYL_STATE)}", f"#define CYL_CONST {len(CYL_CONST)}",
-              f"#define PRESSURE_TOLERANCE {PRESSURE_TOLERANCE!r}"]
+              f"#define PRESSURE_TOLERANCE {PRESSURE_TOLERANCE!r}",
+              f"#define CENTRE_SATURATED_SHARE {CENTRE_SATURATED_SHARE!r}"]
     return "\n".join(lines) + "\n"
 
 

@@ -203,7 +203,7 @@ static double open_centre_pressure(const double *st, const double *k, int *satur
     else lo = mid;
   }
   orifice(hi - tank, lam, &r, &dr);
-  *saturated = feeds > 0 && bypass * r < 0.05 * q_p;
+  *saturated = feeds > 0 && bypass * r < CENTRE_SATURATED_SHARE * q_p;
   return hi;
 }
 

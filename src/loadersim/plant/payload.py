@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from loadersim.exceptions import ModelError
+from loadersim.geometry import model_numerics
 
 OUTLINE_NUMERIC = "loadersim_bucket_outline"
 """MJCF custom numeric: the bucket's outline x0 y0 x1 y1 … [m] in its body frame (x, z), P first."""
@@ -44,7 +45,8 @@ class Capacity:
     def holds(self, repose: float) -> float:
         """The volume [m³] of a material heaping at ``repose`` [rad] above the strike line
         (tan ρ = 1/2 gives the rated heaped capacity)."""
-        return self.struck + self.strike ** 2 * math.tan(repose) / 4 * (self.struck / self.area)
+        width = self.struck / self.area  # [m] (struck = area × width)
+        return self.struck + self.strike ** 2 * math.tan(repose) / 4 * width
 
 
 def polygon(points: np.ndarray) -> tuple[float, np.ndarray, float]:
@@ -83,12 +85,11 @@ def capacity_from_model(model, width: float) -> Capacity:
     Raises:
         ModelError: the model has no outline (names the numeric).
     """
-    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, OUTLINE_NUMERIC)
-    if i < 0:
+    outline = model_numerics(model, OUTLINE_NUMERIC)
+    if outline is None:
         raise ModelError(f"the model carries no bucket outline for the payload as a body: custom numeric "
                          f"'{OUTLINE_NUMERIC}' (x0 y0 x1 y1 … in the bucket frame, the edge P first, the lip last)")
-    start, size = int(model.numeric_adr[i]), int(model.numeric_size[i])
-    return capacity_from_outline(model.numeric_data[start:start + size], width)
+    return capacity_from_outline(outline, width)
 
 
 class PayloadBody:
