@@ -81,3 +81,27 @@ def test_the_native_measurement_is_the_python_one_at_the_stops_too(drives, model
         np.testing.assert_array_equal(fast.cylinder_force, slow.cylinder_force)
         seen.update(fast.stops)
     assert len(seen) >= 2  # the flags were exercised (measured: tilt_max and bucket_dump, or lift_max)
+
+
+@pytest.mark.parametrize("model", [None, "loader_class.xml"])  # on tyres: their springs are actuators too
+def test_the_kinematic_period_reusing_its_forward_pass_steps_as_mujoco_does(model):
+    """`loadersim_kinematic_step` runs a period's first physics step as mj_step2 on the last
+    period's closing forward pass: the run must be MuJoCo's own mj_step, bit for bit, and a
+    state changed between periods (here its velocities) must not reuse a stale pass."""
+    fast = Plant(model and models_dir() / model)
+    if fast._kernel is None:
+        pytest.skip("no C compiler: the plant steps in Python")
+    slow = Plant(model and models_dir() / model, native=False)
+    commands = [[0.2, 0.1, 0.05]] * 40 + [[0.0, -0.1, 0.1]] * 40
+    for plant in (fast, slow):
+        plant.reset()
+    for k, u in enumerate(commands):
+        if k == 50:  # a nudge from outside the plant, no forward pass: the snapshot no longer holds
+            for plant in (fast, slow):
+                plant.data.qvel[0] += 0.01
+        a, b = fast.step(u), slow.step(u)
+        np.testing.assert_array_equal(fast.data.qpos, slow.data.qpos)
+        np.testing.assert_array_equal(fast.data.qvel, slow.data.qvel)
+        np.testing.assert_array_equal(a.xi, b.xi)
+        np.testing.assert_array_equal(a.cylinder_force, b.cylinder_force)
+        assert a.pin_loads == b.pin_loads and fast.axle_loads == slow.axle_loads

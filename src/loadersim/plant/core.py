@@ -348,10 +348,10 @@ class Plant:
             self._latency.append(u)
             u = self._latency.popleft()
         if self.drives is None and self.digging is None:
-            if self._kernel is not None:  # the same steps and forward pass, from C
-                self._kernel.kinematic_period(u, self._external, self._nstep)
-                self._check_warnings()
-                return self.measure()
+            if self._kernel is not None:  # the same steps, forward pass and measurement, from C
+                if self._kernel.kinematic_step(u, self._external, self._nstep):
+                    self._check_warnings()
+                return self._noisy_reading(self._native_measurement(self._native_pins()))
             self.data.ctrl[:3] = u
             self.data.qfrc_applied[:] = self._external
             mujoco.mj_step(self.model, self.data, self._nstep)
@@ -456,19 +456,35 @@ class Plant:
     def measure(self) -> Measurement:
         """Reads the measurement of the current state (no stepping)."""
         if self._kernel is not None:  # the numbers `_measured_in_python` computes, from C
-            t, tip_x, tip_y, theta_P, s_v, l_l, l_t, loop, f_lift, f_tilt, *flags = self._kernel.measure()
-            pins = self.pin_loads()  # first: the axle loads read the same ground reaction
-            true = Measurement(t, np.array([tip_x, tip_y, theta_P]), np.array([s_v, l_l, l_t]), loop,
-                               np.array([f_lift, f_tilt]), tuple(n for n, f in zip(STOP_NAMES, flags) if f),
-                               self._signals(), pins)
+            self._kernel.measure()
+            true = self._native_measurement(self.pin_loads())  # pins first: the axle loads read the same ground reaction
         else:
             true = self._measured_in_python()
+        return self._noisy_reading(true)
+
+    def _noisy_reading(self, true: Measurement) -> Measurement:
+        """Keeps the measurement without noise (`true_measurement`) and returns it as read:
+        with the settings' noise, if any."""
         self.true_measurement = true
         if not self._noisy:
             return true
         noise = self._rng.normal(0.0, 1.0, 6) * self._noise_sigma
         return Measurement(true.t, true.xi + noise[:3], true.q + noise[3:], true.loop_opening,
                            true.cylinder_force, true.stops, true.drive_signals, true.pin_loads)
+
+    def _native_measurement(self, pins: dict[str, tuple[float, float]]) -> Measurement:
+        """The measurement from the C kernel's last numbers (`NativeMeasurement.out`)."""
+        t, tip_x, tip_y, theta_P, s_v, l_l, l_t, loop, f_lift, f_tilt, *flags = self._kernel.out.tolist()
+        stops = tuple(n for n, f in zip(STOP_NAMES, flags) if f) if any(flags) else ()
+        return Measurement(t, np.array([tip_x, tip_y, theta_P]), np.array([s_v, l_l, l_t]), loop,
+                           np.array([f_lift, f_tilt]), stops, self._signals(), pins)
+
+    def _native_pins(self) -> dict[str, tuple[float, float]]:
+        """The pins' loads from the C kernel's last numbers, the axle loads updated."""
+        pins, axles = self._kernel.pins()
+        if self.axles is not None:
+            self.axle_loads = axles
+        return pins
 
     def pin_loads(self, native: bool = True) -> dict[str, tuple[float, float]]:
         """Each pin's load (F_x, F_y) [N] at the current state (`loadersim.plant.pins`), the pile's
@@ -481,10 +497,8 @@ class Plant:
             loads.append((self._bucket_body, np.array([fx, 0.0, fy]), self.data.site_xpos[self._site["P"]].copy(),
                           torque))
         if native and not loads and self._kernel is not None:  # the same reads, from C
-            pins, axles = self._kernel.pin_loads()
-            if self.axles is not None:
-                self.axle_loads = axles
-            return pins
+            self._kernel.pin_loads()
+            return self._native_pins()
         pins = self._pins.read(loads)
         if self.tyres:
             self.axle_loads = self.tyres.read(self.data)

@@ -136,8 +136,10 @@ def _library():
     library.loadersim_measure.argtypes = [ctypes.c_void_p] * 4
     library.loadersim_pin_loads.restype = None
     library.loadersim_pin_loads.argtypes = [ctypes.c_void_p] * 4
-    library.loadersim_kinematic_period.restype = None
-    library.loadersim_kinematic_period.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
+    library.loadersim_kinematic_step.restype = ctypes.c_int
+    library.loadersim_kinematic_step.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int] + [ctypes.c_void_p] * 4
+    library.loadersim_snapshot_size.restype = ctypes.c_size_t
+    library.loadersim_snapshot_size.argtypes = [ctypes.c_void_p]
     return library
 
 
@@ -322,15 +324,15 @@ def native_period(plant) -> NativePeriod | None:
 
 class NativeMeasurement:
     """`Plant.measure`'s numbers, the pins' and axles' loads and the kinematic plant's period in
-    C (`loadersim_measure`, `loadersim_pin_loads`, `loadersim_kinematic_period`): the same
+    C (`loadersim_measure`, `loadersim_pin_loads`, `loadersim_kinematic_step`): the same
     operations as the Python, one call instead of a few dozen NumPy and MuJoCo-binding reads
-    per control period."""
+    per control period. Each call leaves its numbers in `out` and `loads`."""
 
     def __init__(self, plant):
         from loadersim.plant.core import STOP_TOLERANCE_M, STOP_TOLERANCE_RAD
 
         library = _library()
-        self._measure, self._period = library.loadersim_measure, library.loadersim_kinematic_period
+        self._measure, self._step = library.loadersim_measure, library.loadersim_kinematic_step
         self.model, self.data = plant.model, plant.data
         c = self.constants = np.zeros(M["_size"])
         lim = plant.geometry.limits
@@ -361,27 +363,36 @@ class NativeMeasurement:
         self._load_pointers = self._pointers[:3] + (ctypes.c_void_p(self.loads.ctypes.data),)
         self._pin_loads = library.loadersim_pin_loads
         self._u = np.zeros(3)
+        # the state the last period's closing forward pass saw (loadersim_kinematic_step)
+        self._snapshot = np.zeros(library.loadersim_snapshot_size(self._pointers[0]), dtype=np.uint8)
+        self._step_pointers = (self._pointers[2], self._pointers[3], self._load_pointers[3],
+                               ctypes.c_void_p(self._snapshot.ctypes.data))
 
     def references(self, th3: float, bucket_qpos: float) -> None:
         """The bucket angle th3 [rad] at the bucket joint's position [rad] (set at each reset)."""
         self.constants[M["th3_ref"]], self.constants[M["bucket_ref"]] = th3, bucket_qpos
 
-    def measure(self) -> list[float]:
-        """(t, x_P, y_P, θ_P, s_v, l_l, l_t, loop opening, lift force, tilt force, 6 stop flags)."""
+    def measure(self) -> None:
+        """Measures into `out`: (t, x_P, y_P, θ_P, s_v, l_l, l_t, loop opening, lift force, tilt
+        force, 6 stop flags)."""
         self._measure(*self._pointers)
-        return self.out.tolist()
 
-    def pin_loads(self) -> tuple[dict[str, tuple[float, float]], tuple[float, float]]:
-        """`PinLoads.read()` with no load to add and the axle loads (front, rear) [N] (NaN
-        without axles): each pin's (F_x, F_y) [N]."""
+    def pin_loads(self) -> None:
+        """`PinLoads.read()` with no load to add, into `loads`: each pin's (F_x, F_y) [N], then
+        the axle loads (front, rear) [N] (NaN without axles)."""
         self._pin_loads(*self._load_pointers)
+
+    def pins(self) -> tuple[dict[str, tuple[float, float]], tuple[float, float]]:
+        """`loads` by pin name, and the axle loads (front, rear) [N]."""
         v = self.loads.tolist()
         return {pin: (v[2 * i], v[2 * i + 1]) for i, pin in enumerate(self._pin_names)}, (v[-2], v[-1])
 
-    def kinematic_period(self, u, external: np.ndarray, nstep: int) -> None:
-        """`Plant.step`'s kinematic period: u [m/s] held for nstep physics steps, then mj_forward."""
+    def kinematic_step(self, u, external: np.ndarray, nstep: int) -> int:
+        """`Plant.step`'s kinematic period: u [m/s] held for nstep physics steps, mj_forward, then
+        `measure` and `pin_loads`; returns the sum of MuJoCo's warning counters."""
         self._u[:] = u
-        self._period(self._pointers[0], self._pointers[1], self._u.ctypes.data, external.ctypes.data, nstep)
+        return self._step(self._pointers[0], self._pointers[1], self._u.ctypes.data, external.ctypes.data, nstep,
+                          *self._step_pointers)
 
 
 def native_measurement(plant) -> NativeMeasurement | None:

@@ -477,11 +477,69 @@ void loadersim_pin_loads(const mjModel *m, mjData *d, const double *c, double *o
   }
 }
 
+/* The state a forward pass depends on before its acceleration stage: time, qpos, qvel, act,
+ * the mocap bodies and which equalities are active. The snapshot is these bytes after the
+ * period's closing mj_forward, behind a byte that says it was taken. */
+static size_t snapshot_size(const mjModel *m) {
+  return 1 + sizeof(mjtNum) * (1 + m->nq + m->nv + m->na + 7 * m->nmocap) + m->neq;
+}
+
+static unsigned char *snapshot_field(unsigned char *at, const void *field, size_t size, int keep, int *same) {
+  if (keep) memcpy(at, field, size);
+  else if (*same && memcmp(at, field, size) != 0) *same = 0;
+  return at + size;
+}
+
+/* keep = 1: take the snapshot; keep = 0: whether the state still equals it. */
+static int snapshot(const mjModel *m, const mjData *d, unsigned char *snap, int keep) {
+  int same = keep || snap[0] == 1;
+  unsigned char *at = snap + 1;
+  at = snapshot_field(at, &d->time, sizeof(mjtNum), keep, &same);
+  at = snapshot_field(at, d->qpos, sizeof(mjtNum) * m->nq, keep, &same);
+  at = snapshot_field(at, d->qvel, sizeof(mjtNum) * m->nv, keep, &same);
+  at = snapshot_field(at, d->act, sizeof(mjtNum) * m->na, keep, &same);
+  at = snapshot_field(at, d->mocap_pos, sizeof(mjtNum) * 3 * m->nmocap, keep, &same);
+  at = snapshot_field(at, d->mocap_quat, sizeof(mjtNum) * 4 * m->nmocap, keep, &same);
+  snapshot_field(at, d->eq_active, m->neq, keep, &same);
+  if (keep) snap[0] = 1;
+  return same;
+}
+
+size_t loadersim_snapshot_size(const mjModel *m) { return snapshot_size(m); }
+
+static int warning_count(const mjData *d) {
+  int warnings = 0;
+  for (int i = 0; i < mjNWARNING; i++) warnings += d->warning[i].number;
+  return warnings;
+}
+
 /* The kinematic plant's period (Plant.step): the command held by MuJoCo's servos for nstep
- * physics steps, the external loads applied, then the forward pass the measurement reads. */
-void loadersim_kinematic_period(const mjModel *m, mjData *d, const double *u, const double *external, int nstep) {
+ * physics steps, the external loads applied, then the forward pass the measurement reads, and
+ * the measurement (loadersim_measure into out, loadersim_pin_loads into loads).
+ *
+ * The period's first step reuses the last period's closing forward pass: mj_step is mj_step1
+ * (the position and velocity stages, which the command and the applied forces do not enter)
+ * then mj_step2, so where the state is still the one that pass saw (the snapshot), mj_step2
+ * alone gives the same step, bit for bit, one forward pass cheaper. mj_step1's checks of the
+ * position and velocity run all the same; a check that warns (and resets the state) falls
+ * back to the whole step. Returns the sum of MuJoCo's warning counters. */
+int loadersim_kinematic_step(const mjModel *m, mjData *d, const double *u, const double *external, int nstep,
+                             const double *c, double *out, double *loads, unsigned char *snap) {
   for (int i = 0; i < 3; i++) d->ctrl[i] = u[i];
   memcpy(d->qfrc_applied, external, sizeof(double) * m->nv);
-  for (int n = 0; n < nstep; n++) mj_step(m, d);
+  int n = 0;
+  if (nstep > 0 && snapshot(m, d, snap, 0)) {
+    int before = warning_count(d);
+    mj_checkPos(m, d);
+    mj_checkVel(m, d);
+    if (warning_count(d) == before) {
+      mj_step2(m, d);
+      n = 1;
+    }
+  }
+  for (; n < nstep; n++) mj_step(m, d);
   mj_forward(m, d);
+  snapshot(m, d, snap, 1);
+  loadersim_pin_loads(m, d, c, loads);
+  return loadersim_measure(m, d, c, out);
 }
