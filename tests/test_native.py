@@ -105,3 +105,89 @@ def test_the_kinematic_period_reusing_its_forward_pass_steps_as_mujoco_does(mode
         np.testing.assert_array_equal(a.xi, b.xi)
         np.testing.assert_array_equal(a.cylinder_force, b.cylinder_force)
         assert a.pin_loads == b.pin_loads and fast.axle_loads == slow.axle_loads
+
+
+NOISY = {"plant.latency_steps": 2, "plant.payload": 1500.0,
+         "plant.measurement_noise": [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]}
+
+
+def _in_python(monkeypatch, scenario, name, plant, **kwargs):
+    from loadersim import native_run
+
+    with monkeypatch.context() as patch:
+        patch.setattr(native_run, "kernel_for", lambda *args: None)
+        return run_controller(scenario, name, plant, **kwargs)
+
+
+def _same_runs(a, b) -> None:
+    assert len(a.t) == len(b.t) and a.stops == b.stops
+    for field in ("t", "xi", "q", "u", "loop_opening", "cylinder_force", "body_xpos", "body_xquat", "final_xi"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    for series in ("diagnostics", "pin_loads", "drive_signals"):
+        x, y = getattr(a, series), getattr(b, series)
+        assert x.keys() == y.keys(), series
+        for key in y:
+            np.testing.assert_array_equal(x[key], y[key], err_msg=f"{series}[{key}]")
+    assert a.metrics.max_e_d == b.metrics.max_e_d and a.metrics.completed == b.metrics.completed
+
+
+@pytest.mark.parametrize("name,overrides", [("pid", {}), ("smc", {}), ("pid", NOISY), ("smc", NOISY),
+                                            ("pid", {**NOISY, "controllers.pid.anti_windup": True})])
+def test_a_run_in_c_is_the_python_run(monkeypatch, name, overrides):
+    """`native_run`: PID's and SMC's whole run on the kinematic plant in C, against the Python
+    loop bit for bit, with latency, noise and a payload; the plant (its noise generator, its
+    latency queue) and the controller are left as the Python leaves them."""
+    from loadersim import native_run
+    from loadersim.simulation import build_controller, build_plant
+
+    scenario = load_scenario("group2", overrides=overrides)
+    plant = build_plant(scenario)
+    controller = build_controller(scenario, name, plant)
+    if native_run.kernel_for(plant, controller, None) is None:
+        pytest.skip("no C compiler: the run is Python's")
+    fast = run_controller(scenario, name, plant, controller=controller)
+    fast_state = (plant._rng.bit_generator.state, [u.tolist() for u in plant._latency], dict(vars(controller)))
+    slow = _in_python(monkeypatch, scenario, name, plant, controller=controller)
+    _same_runs(fast, slow)
+    assert fast_state == (plant._rng.bit_generator.state, [u.tolist() for u in plant._latency], dict(vars(controller)))
+    assert fast.metrics.completed  # a whole dig, to position 5 and the settle time
+
+
+def test_a_run_the_c_cannot_take_is_run_in_python(monkeypatch):
+    """Where the compiled Φk⁻¹ says a pose is outside its limits, the Python goes on in NumPy:
+    the C hands the whole run back (here at once: every limit of its copy of the geometry shut)."""
+    from loadersim import native_run
+    from loadersim.kinematics import POSE_LIMITS, POSE_PINS
+    from loadersim.simulation import build_controller, build_plant
+
+    scenario = load_scenario("group2")
+    plant = build_plant(scenario)
+    controller = build_controller(scenario, "pid", plant)
+    kinematics = controller.context.kinematics
+    shut = kinematics._pose_parameters.copy()
+    at = 2 * len(POSE_PINS) + 4
+    shut[at:at + 2 * len(POSE_LIMITS):2] = 1e9  # every lower limit beyond reach
+    monkeypatch.setattr(kinematics, "_pose_parameters", shut, raising=False)
+    answers = []
+    run_in_c = native_run.run
+    monkeypatch.setattr(native_run, "run", lambda *args: answers.append(run_in_c(*args)) or answers[-1])
+    fast = run_controller(scenario, "pid", plant, controller=controller)
+    assert answers == [None]  # the C handed the run back
+    _same_runs(fast, _in_python(monkeypatch, scenario, "pid", plant, controller=controller))
+
+
+def test_a_controller_that_changes_compute_runs_in_python(plant):
+    from loadersim import native_run
+    from loadersim.controllers.pid import PID
+    from loadersim.simulation import build_controller
+
+    class Tweaked(PID):
+        def compute(self, measurement, reference, previous):
+            return super().compute(measurement, reference, previous)
+
+    scenario = load_scenario("group2")
+    pid = build_controller(scenario, "pid", plant)
+    assert native_run.kernel_for(plant, pid, None) is not None or pid.context.kinematics._pose_inverse is None
+    tweaked = Tweaked(pid.settings, pid.context)
+    assert tweaked.native_kernel() is None and native_run.kernel_for(plant, tweaked, None) is None
+    assert native_run.kernel_for(plant, pid, observer=print) is None  # an observer sees every step: Python

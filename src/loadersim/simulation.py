@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from loadersim import controllers
+from loadersim import controllers, native_run
 from loadersim.controllers import Command, ControlContext, Reference
 from loadersim.interface import Measurement
 from loadersim.exceptions import ControllerError, LoaderSimError, PluginError, SettingsError, brief
@@ -210,15 +210,56 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     reference = Reference(trajectory, controller.context.kinematics)  # what the controller knows
     n = run_steps(scenario, trajectory, T)  # at most
     settle_steps = int(math.ceil(sim.settle_time / T - 1e-9))
-    reached_at: int | None = None  # the step after which the tip was at position 5
     meas = plant.reset(keep_pile=keep_pile)
     profile = plant.digging.profile if plant.digging is not None else None  # the second level's dug pile
     pile = {"x": profile.x.copy(), "before": profile.height.copy(), "times": [], "snapshots": []} if profile is not None \
         else None
+    start = time.perf_counter()
+    kernel = native_run.kernel_for(plant, controller, observer)
+    record = native_run.run(plant, controller, kernel, trajectory, n, settle_steps, meas) if kernel else None
+    if record is None:
+        if kernel:  # the C could not go on as the Python would: the whole run again, in Python
+            meas = plant.reset(keep_pile=keep_pile)
+            controller.reset()
+        record = _python_loop(plant, controller, name, reference, trajectory, n, settle_steps, meas, observer,
+                              pile, profile)
+    wall = time.perf_counter() - start
+    meas = record.last
+    arr = {"t": record.t, "xi": record.xi, "q": record.q, "u": record.u, "loop": record.loop, "force": record.force,
+           "xpos": record.xpos, "xquat": record.xquat}
+    signals, pins, diagnostics = record.signals, record.pins, record.diagnostics
+    arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
+    arr["q_ref"] = plant.kinematics.inverse(arr["xi_ref"].T).T
+    errors = path_errors(trajectory, arr["xi"])
+    e_d, e_th, _ = errors
+    hydraulics = drive_metrics(signals, meas.drive_signals, float(meas.t))
+    metrics = compute_metrics(
+        trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, plant.true_measurement.xi, diagnostics,
+        errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
+        steps_at_a_stop=int(sum(bool(s) for s in record.stops)), wall_time_s=wall,
+        pin_loads=pin_load_metrics(arr["t"], pins),
+        axles=axle_metrics(arr["t"], signals, on_tyres=bool(plant.tyres)),
+        hydraulics=hydraulics, digging=digging_metrics(
+            signals, meas.drive_signals, plant.digging.rated if plant.digging else float("inf"), hydraulics,
+            lambda flags: sorted({trajectory.nearest_position(a) for a in errors[2][flags]})))
+    return RunResult(
+        scenario=scenario.name, controller=label or name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
+        q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,
+        loop_opening=arr["loop"], cylinder_force=arr["force"], stops=record.stops,
+        diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=plant.true_measurement.xi,
+        body_xpos=arr["xpos"], body_xquat=arr["xquat"], drive_signals=signals, pin_loads=pins,
+        pile=None if pile is None else {"x": pile["x"], "before": pile["before"], "after": profile.height.copy(),
+                                        "times": np.array(pile["times"]), "snapshots": np.array(pile["snapshots"])})
+
+
+def _python_loop(plant: Plant, controller, name: str, reference: Reference, trajectory: Trajectory, n: int,
+                 settle_steps: int, meas, observer, pile: dict | None, profile) -> native_run.LoopRecord:
+    """The loop of `run_controller` in Python: at most n steps from the reading `meas`, until
+    position 5 plus `settle_steps` (every controller, plant level and observer)."""
+    reached_at: int | None = None  # the step after which the tip was at position 5
     rows = {k: [] for k in ("t", "xi", "q", "u", "loop", "force", "stops", "xpos", "xquat", "signals", "pins")}
     diag: dict[str, list] = {}
     previous = np.zeros(3)
-    start = time.perf_counter()
     for k in range(n):
         cmd = _command(controller, name, meas, reference, previous)
         u = cmd.u
@@ -251,33 +292,12 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
             reached_at = k + 1
         if reached_at is not None and k + 1 >= reached_at + settle_steps:
             break  # the task is done and the machine has settled
-    wall = time.perf_counter() - start
     arr = {k: np.array(v) for k, v in rows.items() if k not in ("stops", "signals", "pins")}
-    signals = {k: np.array([s[k] for s in rows["signals"]]) for k in meas.drive_signals}
-    pins = {k: np.array([p[k] for p in rows["pins"]]) for k in rows["pins"][0]} if rows["pins"] else {}
-    arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
-    arr["q_ref"] = plant.kinematics.inverse(arr["xi_ref"].T).T
-    diagnostics = {k: _as_array(v) for k, v in diag.items()}
-    errors = path_errors(trajectory, arr["xi"])
-    e_d, e_th, _ = errors
-    hydraulics = drive_metrics(signals, meas.drive_signals, float(meas.t))
-    metrics = compute_metrics(
-        trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, plant.true_measurement.xi, diagnostics,
-        errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
-        steps_at_a_stop=int(sum(bool(s) for s in rows["stops"])), wall_time_s=wall,
-        pin_loads=pin_load_metrics(arr["t"], pins),
-        axles=axle_metrics(arr["t"], signals, on_tyres=bool(plant.tyres)),
-        hydraulics=hydraulics, digging=digging_metrics(
-            signals, meas.drive_signals, plant.digging.rated if plant.digging else float("inf"), hydraulics,
-            lambda flags: sorted({trajectory.nearest_position(a) for a in errors[2][flags]})))
-    return RunResult(
-        scenario=scenario.name, controller=label or name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
-        q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,
-        loop_opening=arr["loop"], cylinder_force=arr["force"], stops=rows["stops"],
-        diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=plant.true_measurement.xi,
-        body_xpos=arr["xpos"], body_xquat=arr["xquat"], drive_signals=signals, pin_loads=pins,
-        pile=None if pile is None else {"x": pile["x"], "before": pile["before"], "after": profile.height.copy(),
-                                        "times": np.array(pile["times"]), "snapshots": np.array(pile["snapshots"])})
+    return native_run.LoopRecord(
+        arr["t"], arr["xi"], arr["q"], arr["u"], arr["loop"], arr["force"], rows["stops"], arr["xpos"], arr["xquat"],
+        pins={k: np.array([p[k] for p in rows["pins"]]) for k in rows["pins"][0]} if rows["pins"] else {},
+        signals={k: np.array([s[k] for s in rows["signals"]]) for k in meas.drive_signals},
+        diagnostics={k: _as_array(v) for k, v in diag.items()}, last=meas)
 
 
 def _command(controller, name: str, meas, reference, previous) -> Command:

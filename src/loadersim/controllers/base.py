@@ -63,6 +63,12 @@ class Controller(ABC):
     def reset(self) -> None:
         """Forgets every internal state before a run."""
 
+    def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
+        """The C kernel that computes exactly this controller's commands in a run on the
+        kinematic plant (`loadersim.native_run`), as (its name, its gains), or None: the loop
+        calls `compute` (every plugin, and a subclass that changes `compute` or `reset`)."""
+        return None
+
     @abstractmethod
     def compute(self, measurement: Measurement, reference: Reference, previous: np.ndarray) -> Command:
         """Maps the measurement at time t to the command held over [t, t + T).

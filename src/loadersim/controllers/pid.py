@@ -41,6 +41,12 @@ class PID(Controller):
         self._sum = [0.0, 0.0, 0.0]
         self._last_error: list[float] | None = None
 
+    def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
+        if type(self).compute is not PID.compute or type(self).reset is not PID.reset:
+            return None
+        s = self.settings
+        return "pid", (s.kp, s.ti, s.td, float(s.anti_windup))
+
     def compute(self, measurement, reference, previous) -> Command:
         # per drive in plain floats: three numbers cost less than NumPy's calls (same arithmetic)
         s, T = self.settings, self.context.period

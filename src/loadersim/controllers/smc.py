@@ -40,6 +40,12 @@ class SMC(Controller):
     def reset(self) -> None:
         pass
 
+    def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
+        if type(self).compute is not SMC.compute or type(self).reset is not SMC.reset:
+            return None
+        s = self.settings
+        return "smc", (s.c, s.mu, s.k, 0.0)
+
     def compute(self, measurement, reference, previous) -> Command:
         # per drive in plain floats: three numbers cost less than NumPy's calls (same arithmetic)
         st, T, t = self.settings, self.context.period, measurement.t

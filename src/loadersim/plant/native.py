@@ -73,6 +73,23 @@ site pairs, per cylinder (equality, base site, pin site, sign), per pin (0 for a
 for a loop pin, its body or equality, sign), and the axles (0 none, 1 through the chassis's
 slide: the chassis body and the axles' x [m]; 2 on tyres: the two tyre actuators)."""
 
+MAX_KNOTS = 8
+"""Path knots (positions) a run in C takes at most; the dig path has 6."""
+RUN = (("n_arc", 1), ("arc", MAX_KNOTS), ("knots", 3 * MAX_KNOTS), ("length", 1), ("speed", 1), ("end_arc", 1),
+       ("n_segments", 1), ("segments", 6 * (MAX_KNOTS - 1)), ("controller", 1), ("gain", 4), ("period", 1),
+       ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3), ("inverse_mem", 1), ("nstep", 1),
+       ("latency", 1), ("n_loads", 1), ("settle_steps", 1), ("steps", 1), ("noisy", 1))
+"""A run's constants in C (`loadersim_kinematic_run`, `loadersim.native_run`): the path (its
+knots' arc lengths and poses, its segments for the nearest point, the arc length that counts as
+position 5), the controller (kind, gains, period, the bounds of Eq. 19), the compiled Φk⁻¹'s
+memory, and the run's physics steps per period, latency, loads per row, settle steps and most
+steps."""
+RUN_STATE = (("step", 1), ("done", 1), ("reached_at", 1), ("previous", 3), ("sum", 3), ("last", 3),
+             ("has_last", 1), ("ring_head", 1))
+"""What a run in C carries from one chunk of steps to the next: the next step, whether the run
+has ended, the step after which the tip was at position 5 (−1: not yet), the last command
+[m/s], PID's error sum and last error [m], and the latency ring's head."""
+
 
 def _offsets(blocks) -> dict[str, int]:
     out, at = {}, 0
@@ -83,13 +100,15 @@ def _offsets(blocks) -> dict[str, int]:
     return out
 
 
-S, K, M = _offsets(STATE), _offsets(CONSTANTS), _offsets(MEASURE)
+S, K, M, R, X = _offsets(STATE), _offsets(CONSTANTS), _offsets(MEASURE), _offsets(RUN), _offsets(RUN_STATE)
 
 
 def _header() -> str:
     lines = [f"#define S_{n} {i}" for n, i in S.items() if n != "_size"]
     lines += [f"#define K_{n} {i}" for n, i in K.items() if n != "_size"]
     lines += [f"#define M_{n} {i}" for n, i in M.items() if n != "_size"]
+    lines += [f"#define R_{n} {i}" for n, i in R.items() if n != "_size"]
+    lines += [f"#define X_{n} {i}" for n, i in X.items() if n != "_size"]
     lines += [f"#define CYL_STATE {len(CYL_STATE)}", f"#define CYL_CONST {len(CYL_CONST)}",
               f"#define PRESSURE_TOLERANCE {PRESSURE_TOLERANCE!r}",
               f"#define CENTRE_SATURATED_SHARE {CENTRE_SATURATED_SHARE!r}"]
@@ -113,7 +132,8 @@ def _library():
     libs = sorted(package.glob("libmujoco.so*")) + sorted(package.glob("libmujoco*.dylib"))
     if not libs or not (package / "include").is_dir():
         return None
-    source = _header() + (Path(__file__).with_name("native_period.c")).read_text()
+    source = _header() + "".join(Path(__file__).with_name(name).read_text()
+                                 for name in ("native_period.c", "native_run.c"))
     key = hashlib.sha256((source + mujoco.__version__).encode()).hexdigest()[:16]
     lib = cache_dir() / f"native_period-{key}.so"
     if not lib.exists():
@@ -139,6 +159,8 @@ def _library():
     library.loadersim_kinematic_step.restype = ctypes.c_int
     library.loadersim_kinematic_step.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int] + [ctypes.c_void_p] * 4
     library.loadersim_snapshot_size.restype = ctypes.c_size_t
+    library.loadersim_kinematic_run.restype = ctypes.c_int
+    library.loadersim_kinematic_run.argtypes = [ctypes.c_void_p] * 14 + [ctypes.c_int]
     library.loadersim_snapshot_size.argtypes = [ctypes.c_void_p]
     return library
 
