@@ -7,8 +7,11 @@ Variants: compiled (the default), interpreted, tuned IPOPT; the tip error whole 
 40; the default at Np 40 and with 6 instead of 2 Gauss–Newton steps. For each: the solve time
 the controller reports (`solve_time`: the compiled Gauss–Newton/DAQP call) and compute() timed
 around every call (the tail, the answer check and the Python around them included), median /
-p95 / max, and their ratio. Run / bare: the whole run against the same commands replayed open
-loop (MuJoCo's share), in interleaved pairs so that the shared machine's drift hits both sides.
+p95 / max, and their ratio (compute() timed is the Python's: the timer replaces a method, so
+those runs take the Python loop). Run / bare: the whole run against the same commands replayed
+open loop (MuJoCo's share), in interleaved pairs so that the shared machine's drift hits both
+sides, with the loop in C (the compiled NMPC's whole step in C, `loadersim.native_run`) and in
+Python; the C loop's cost beyond MuJoCo per step, in solves, bounds its compute() / solve.
 All figures from one process, so ratios are comparable.
 """
 
@@ -58,11 +61,17 @@ def rows(repeats: int, variants=VARIANTS) -> list[Row]:
         if name not in variants:
             continue
         s = scenario.replace(controller_settings={"nmpc": NMPCSettings(**variants[name])})
-        ratios = []
+        ratios, beyond = {True: [], False: []}, []
         for _ in range(repeats):
-            run = run_controller(s, "nmpc", plant)
-            ratios.append(run.wall_time / bare_commands(plant, run.u))
-        out.append((name, "run loop / bare MuJoCo", statistics.median(ratios), "x"))
+            for native in (True, False):
+                run = run_controller(s, "nmpc", plant, native=native)
+                bare = bare_commands(plant, run.u)
+                ratios[native].append(run.wall_time / bare)
+                if native:  # what a step costs beyond MuJoCo's, in solves: compute() in C at most
+                    beyond.append((run.wall_time - bare) / len(run.t) / np.median(run.diagnostics["solve_time"]))
+        out.append((name, "run loop / bare MuJoCo", statistics.median(ratios[True]), "x"))
+        out.append((name, "run loop / bare MuJoCo, Python loop", statistics.median(ratios[False]), "x"))
+        out.append((name, "(run loop - bare) per step / solve", statistics.median(beyond), "x"))
     return out
 
 

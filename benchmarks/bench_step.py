@@ -4,8 +4,10 @@
 
 Group 2 with NMPC and PID, and the hydraulic plant digging gravel (dig_gravel) with PID and
 NMPC: a run (`run_controller`, everything from build to metrics) against bare MuJoCo of the same
-motion. The loop floor: Group 2 with a controller that only hands back PID's recorded commands
-(what stepping, measuring and recording cost without any control law). Bare MuJoCo: on the kinematic plant the run's commands replayed open loop
+motion. On the kinematic plant the whole loop runs in C (`loadersim.native_run`); the same runs
+with the Python loop (`native=False`) beside them. The Python loop's floor: Group 2 with a
+controller that only hands back PID's recorded commands (what stepping, measuring and recording
+cost in Python without any control law). Bare MuJoCo: on the kinematic plant the run's commands replayed open loop
 (`Plant.replay`, one `mj_step(m, d, nstep)` per period); on the hydraulic plant the run's applied
 joint forces replayed physics step by physics step (one `mj_step` each: the least any plant that
 computes a force every step pays). The hydraulic plant steps in C (`plant.native`) and, for
@@ -24,9 +26,9 @@ from loadersim.scenario import load_scenario
 from loadersim.simulation import build_controller, build_plant, run_controller
 
 
-def _whole(scenario, name, plant, controller=None):
+def _whole(scenario, name, plant, controller=None, native=True):
     start = time.perf_counter()
-    run = run_controller(scenario, name, plant, controller=controller)
+    run = run_controller(scenario, name, plant, controller=controller, native=native)
     return run, time.perf_counter() - start
 
 
@@ -54,10 +56,12 @@ def rows(repeats: int) -> list[Row]:
         run_controller(group2, name, plant)  # warm-up: builds and compiles
     pid = build_controller(group2, "pid", plant)
     floor = _Replay(pid, run_controller(group2, "pid", plant, controller=pid).u)
+    cases = (("nmpc", "nmpc", None, True), ("pid", "pid", None, True), ("nmpc (Python loop)", "nmpc", None, False),
+             ("pid (Python loop)", "pid", None, False), ("Python loop floor (PID's commands replayed)", "pid", floor, False))
     for _ in range(repeats):
-        for name, controller in (("nmpc", None), ("pid", None), ("loop floor (PID's commands replayed)", floor)):
-            run, whole = _whole(group2, "pid" if controller else name, plant, controller)
-            measured.setdefault(f"group2 {name}", []).append(
+        for case, name, controller, native in cases:
+            run, whole = _whole(group2, name, plant, controller, native)
+            measured.setdefault(f"group2 {case}", []).append(
                 (whole, bare_commands(plant, run.u), run.t[-1] + plant.control_period))
     dig = load_scenario("dig_gravel")
     dig_plant = build_plant(dig)

@@ -111,12 +111,8 @@ NOISY = {"plant.latency_steps": 2, "plant.payload": 1500.0,
          "plant.measurement_noise": [0.002, 0.002, 0.0017, 0.001, 0.0005, 0.0005]}
 
 
-def _in_python(monkeypatch, scenario, name, plant, **kwargs):
-    from loadersim import native_run
-
-    with monkeypatch.context() as patch:
-        patch.setattr(native_run, "kernel_for", lambda *args: None)
-        return run_controller(scenario, name, plant, **kwargs)
+def _in_python(scenario, name, plant, **kwargs):
+    return run_controller(scenario, name, plant, native=False, **kwargs)
 
 
 def _same_runs(a, b) -> None:
@@ -127,16 +123,41 @@ def _same_runs(a, b) -> None:
         x, y = getattr(a, series), getattr(b, series)
         assert x.keys() == y.keys(), series
         for key in y:
-            np.testing.assert_array_equal(x[key], y[key], err_msg=f"{series}[{key}]")
+            if key != "solve_time":  # a wall-clock time
+                np.testing.assert_array_equal(x[key], y[key], err_msg=f"{series}[{key}]")
     assert a.metrics.max_e_d == b.metrics.max_e_d and a.metrics.completed == b.metrics.completed
 
 
-@pytest.mark.parametrize("name,overrides", [("pid", {}), ("smc", {}), ("pid", NOISY), ("smc", NOISY),
-                                            ("pid", {**NOISY, "controllers.pid.anti_windup": True})])
-def test_a_run_in_c_is_the_python_run(monkeypatch, name, overrides):
-    """`native_run`: PID's and SMC's whole run on the kinematic plant in C, against the Python
-    loop bit for bit, with latency, noise and a payload; the plant (its noise generator, its
-    latency queue) and the controller are left as the Python leaves them."""
+def _state(plant, controller) -> list:
+    """What a run leaves behind in the plant (its noise generator, latency queue, last
+    measurement) and in the controller (every attribute), as comparable plain values (other
+    objects by their type: the trajectory, the compiled functions)."""
+    def plain(value):
+        if isinstance(value, np.ndarray):  # exact values, NaN equal to NaN
+            return ("array", value.shape, [repr(v) for v in value.ravel().tolist()])
+        if isinstance(value, float):
+            return repr(value)
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)) or type(value).__name__ == "deque":
+            return [plain(v) for v in value]
+        if hasattr(value, "_sent"):  # the NMPC's command pipeline
+            return plain(value._sent)
+        return value if isinstance(value, (int, float, str, bool, type(None))) else type(value).__name__
+
+    last = plant.true_measurement
+    return [plain(plant._rng.bit_generator.state["state"]), plain(plant._latency), plain(last.xi), plain(last.q),
+            {k: plain(v) for k, v in vars(controller).items()}]
+
+
+@pytest.mark.parametrize("name,overrides", [
+    ("pid", {}), ("smc", {}), ("nmpc", {}), ("pid", NOISY), ("smc", NOISY), ("nmpc", NOISY),
+    ("pid", {**NOISY, "controllers.pid.anti_windup": True}), ("nmpc", {"controllers.nmpc.tracking": "paper"})])
+def test_a_run_in_c_is_the_python_run(name, overrides):
+    """`native_run`: PID's, SMC's and the compiled NMPC's whole run on the kinematic plant in
+    C, against the Python loop bit for bit (the NMPC's solve time aside), with latency, noise
+    and a payload; the plant (its noise generator, latency queue, last measurement) and the
+    controller (its plan, tail, progress, pipeline, ...) are left as the Python leaves them."""
     from loadersim import native_run
     from loadersim.simulation import build_controller, build_plant
 
@@ -146,10 +167,10 @@ def test_a_run_in_c_is_the_python_run(monkeypatch, name, overrides):
     if native_run.kernel_for(plant, controller, None) is None:
         pytest.skip("no C compiler: the run is Python's")
     fast = run_controller(scenario, name, plant, controller=controller)
-    fast_state = (plant._rng.bit_generator.state, [u.tolist() for u in plant._latency], dict(vars(controller)))
-    slow = _in_python(monkeypatch, scenario, name, plant, controller=controller)
+    fast_state = _state(plant, controller)
+    slow = _in_python(scenario, name, plant, controller=controller)
     _same_runs(fast, slow)
-    assert fast_state == (plant._rng.bit_generator.state, [u.tolist() for u in plant._latency], dict(vars(controller)))
+    assert fast_state == _state(plant, controller)
     assert fast.metrics.completed  # a whole dig, to position 5 and the settle time
 
 
@@ -173,7 +194,7 @@ def test_a_run_the_c_cannot_take_is_run_in_python(monkeypatch):
     monkeypatch.setattr(native_run, "run", lambda *args: answers.append(run_in_c(*args)) or answers[-1])
     fast = run_controller(scenario, "pid", plant, controller=controller)
     assert answers == [None]  # the C handed the run back
-    _same_runs(fast, _in_python(monkeypatch, scenario, "pid", plant, controller=controller))
+    _same_runs(fast, _in_python(scenario, "pid", plant, controller=controller))
 
 
 def test_a_controller_that_changes_compute_runs_in_python(plant):
@@ -191,3 +212,44 @@ def test_a_controller_that_changes_compute_runs_in_python(plant):
     tweaked = Tweaked(pid.settings, pid.context)
     assert tweaked.native_kernel() is None and native_run.kernel_for(plant, tweaked, None) is None
     assert native_run.kernel_for(plant, pid, observer=print) is None  # an observer sees every step: Python
+
+
+def test_an_nmpc_whose_methods_were_replaced_runs_in_python(plant, monkeypatch):
+    from loadersim.controllers.nmpc import NMPC
+    from loadersim.simulation import build_controller
+
+    nmpc = build_controller(load_scenario("group2"), "nmpc", plant)
+    if nmpc.native_kernel() is None:
+        pytest.skip("no C compiler: the NMPC is interpreted")
+    monkeypatch.setattr(NMPC, "_guess", lambda self, shifted: shifted)  # as tests/test_horizons.py does
+    assert nmpc.native_kernel() is None
+    monkeypatch.undo()
+    nmpc._tail_fn = lambda z0, p: nmpc.problem.tail(z0, p)  # a wrapped function: not the compiled one
+    assert nmpc.native_kernel() is None
+
+
+def test_an_nmpc_run_in_c_falls_back_and_brakes_as_the_python_does(monkeypatch):
+    """A parameter the cost cannot use (the path speed NaN; the contouring tail never reads it)
+    fails every solve: the C applies the shifted plan, then brakes, exactly as `NMPC.compute`
+    does."""
+    from loadersim.simulation import build_controller, build_plant
+
+    scenario = load_scenario("group2", overrides={"simulation.timeout": 4.0})
+    plant = build_plant(scenario)
+    nmpc = build_controller(scenario, "nmpc", plant)
+    if nmpc.native_kernel() is None:
+        pytest.skip("no C compiler: the NMPC is interpreted")
+    packed = nmpc.problem.params
+
+    def unusable_speed(*args, **kwargs):
+        p = packed(*args, **kwargs)
+        p[nmpc.problem.slices["v_ref"]] = np.nan
+        return p
+
+    monkeypatch.setattr(nmpc.problem, "params", unusable_speed)
+    fast = run_controller(scenario, "nmpc", plant, controller=nmpc)
+    status = list(fast.diagnostics["status"])
+    assert status[:5] == ["fallback"] * 5 and set(status[5:]) == {"braking"}
+    fast_state = _state(plant, nmpc)
+    _same_runs(fast, _in_python(scenario, "nmpc", plant, controller=nmpc))
+    assert fast_state == _state(plant, nmpc)

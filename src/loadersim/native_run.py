@@ -24,10 +24,8 @@ import numpy as np
 
 from loadersim.metrics import COMPLETION_TOLERANCE
 from loadersim.plant.core import STOP_NAMES
-from loadersim.plant.native import MAX_KNOTS, RUN, RUN_STATE, _library, _offsets
-
-R, X = _offsets(RUN), _offsets(RUN_STATE)
-CONTROLLERS = {"pid": 1, "smc": 2}
+from loadersim.plant.native import MAX_KNOTS, N, NS, R, X, _library
+CONTROLLERS = {"pid": 1, "smc": 2, "nmpc": 3}
 """The controller kernels of `native_run.c`, by the name `Controller.native_kernel` gives."""
 DIAGNOSTIC = {"pid": "saturated", "smc": "sliding_norm"}
 """Each kernel's one diagnostic, as its controller names it in `Command.diagnostics`."""
@@ -66,7 +64,7 @@ def kernel_for(plant, controller, observer) -> tuple[str, tuple[float, ...]] | N
     if kernel is None or kernel[0] not in CONTROLLERS:
         return None
     inverse = controller.context.kinematics._pose_inverse
-    return kernel if inverse is not None and hasattr(inverse, "_f") else None
+    return kernel if kernel[0] == "nmpc" or (inverse is not None and hasattr(inverse, "_f")) else None
 
 
 def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, measured) -> LoopRecord | None:
@@ -78,19 +76,18 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
         SimulationError: MuJoCo warned.
     """
     library, native = _library(), plant._kernel
-    m, d = plant.model, plant.data
+    m = plant.model
     name, gains = kernel
-    kinematics = controller.context.kinematics
-    inverse = kinematics._pose_inverse
-    inverse._inputs[1][:] = kinematics._pose_parameters  # C writes only ξ (arg 0)
-    r = _constants(plant, controller, name, gains, trajectory, steps, settle_steps, inverse)
+    functions = _functions(controller, name)
+    nmpc = _nmpc_vectors(controller, trajectory) if name == "nmpc" else (np.zeros(1), np.zeros(1))
+    n_diag = _diagnostics_width(controller) if name == "nmpc" else 1
+    r = _constants(plant, controller, name, gains, trajectory, steps, settle_steps, functions, n_diag)
     x = np.zeros(X["_size"])
     x[X["reached_at"]] = -1.0
     latency = plant.settings.latency_steps
     ring = np.zeros(3 * max(latency, 1))
     reading = np.array([measured.t, *measured.xi, *measured.q], dtype=float)
-    fn = (ctypes.c_void_p * 5)(ctypes.cast(inverse._f, ctypes.c_void_p).value, ctypes.addressof(inverse._args),
-                               ctypes.addressof(inverse._res), inverse._iw.ctypes.data, inverse._w.ctypes.data)
+    fn = (ctypes.c_void_p * 20)(*[pointer for f in functions for pointer in _pointers(f)])
     n_loads, nbody = len(native.loads), m.nbody
     chunks, rng, noisy = [], plant._rng, plant._noisy
     while not x[X["done"]]:
@@ -101,12 +98,13 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
         noise = rng.normal(0.0, 1.0, (rows, 6)) * plant._noise_sigma if noisy else np.zeros((1, 6))
         buffers = [np.empty(rows), np.empty((rows, 3)), np.empty((rows, 3)), np.empty((rows, 3)), np.empty(rows),
                    np.empty((rows, 2)), np.empty((rows, 6)), np.empty((rows, n_loads)), np.empty((rows, nbody, 3)),
-                   np.empty((rows, nbody, 4)), np.empty(rows)]
+                   np.empty((rows, nbody, 4)), np.empty((rows, n_diag))]
         record = (ctypes.c_void_p * len(buffers))(*(b.ctypes.data for b in buffers))
         done = library.loadersim_kinematic_run(
             native._pointers[0], native._pointers[1], native._pointers[2], native._snapshot.ctypes.data,
-            plant._external.ctypes.data, r.ctypes.data, x.ctypes.data, fn, noise.ctypes.data, ring.ctypes.data,
-            reading.ctypes.data, native.out.ctypes.data, native.loads.ctypes.data, record, rows)
+            plant._external.ctypes.data, r.ctypes.data, x.ctypes.data, fn, nmpc[0].ctypes.data, nmpc[1].ctypes.data,
+            noise.ctypes.data, ring.ctypes.data, reading.ctypes.data, native.out.ctypes.data, native.loads.ctypes.data,
+            record, rows)
         if done == WARNED:
             plant._check_warnings()  # raises, naming the warning
         if done == FALLBACK:
@@ -115,10 +113,55 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
             rng.bit_generator.state = drawn_from
             rng.normal(0.0, 1.0, (done, 6))
         chunks.append([b[:done] for b in buffers])
-    return _record(plant, controller, name, chunks, x, ring, latency)
+    return _record(plant, controller, name, chunks, x, ring, latency, nmpc[1], functions)
 
 
-def _constants(plant, controller, name, gains, trajectory, steps, settle_steps, inverse) -> np.ndarray:
+def _functions(controller, name: str) -> list:
+    """The compiled functions the kernel calls, in `native_run.c`'s order (None: not called):
+    Φk⁻¹ (its parameters written into its buffer: the C writes only ξ), then the NMPC's step,
+    tail and answer."""
+    if name == "nmpc":
+        return [None, controller._step, controller._tail_fn, controller._answer]
+    kinematics = controller.context.kinematics
+    inverse = kinematics._pose_inverse
+    inverse._inputs[1][:] = kinematics._pose_parameters
+    return [inverse, None, None, None]
+
+
+def _pointers(f) -> tuple:
+    """A CompiledFunction's function, argument and result arrays and work buffers, as addresses."""
+    if f is None:
+        return (None,) * 5
+    return (ctypes.cast(f._f, ctypes.c_void_p).value, ctypes.addressof(f._args), ctypes.addressof(f._res),
+            f._iw.ctypes.data, f._w.ctypes.data)
+
+
+def _nmpc_vectors(controller, trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """The NMPC's constants (N_ layout, then its shift, tail index and parameter template) and
+    its state (NS_ layout, then the plan and its tail), from its reset state."""
+    shape, slices = controller.problem.shape, controller.problem.slices
+    controller._parameters(trajectory, np.zeros(3), np.zeros(3), 0.0, None, None, None)  # the run's template
+    template = controller._path[1]
+    head = N["_size"]
+    nc = np.concatenate([np.zeros(head), shape.shift.ravel(), shape.next_tail_index.astype(float), template])
+    values = dict(n_z=shape.n_z, n_u=shape.n_u, n_v=shape.n_v, n_c=shape.n_c, n_p=shape.n_p, n_param=len(template),
+                  at_q0=slices["q0"].start, at_u_prev=slices["u_prev"].start, at_s0=slices["s0"].start,
+                  at_tail=slices["tail"].start, v_ref=trajectory.settings.speed,
+                  paper=float(controller.settings.tracking == "paper"), shift=head,
+                  tail_index=head + shape.n_z ** 2, template=head + shape.n_z ** 2 + shape.n_u)
+    for key, value in values.items():
+        nc[N[key]] = value
+    return nc, np.zeros(NS["_size"] + shape.n_z + 3 * shape.n_p)
+
+
+def _diagnostics_width(controller) -> int:
+    """The NMPC's diagnostics per row: solve time, status, slack, cost, progress, the plan,
+    the predicted tip, and with contouring the progress speed."""
+    shape = controller.problem.shape
+    return 5 + shape.n_z + 2 * shape.n_p + (1 if shape.contouring else 0)
+
+
+def _constants(plant, controller, name, gains, trajectory, steps, settle_steps, functions, n_diag) -> np.ndarray:
     r = np.zeros(R["_size"])
     n = len(trajectory.arc)
     if n > MAX_KNOTS:
@@ -133,18 +176,19 @@ def _constants(plant, controller, name, gains, trajectory, steps, settle_steps, 
     r[R["segments"]:R["segments"] + 6 * len(segments)] = [v for (sx, sy), (dx, dy), start, length in segments
                                                           for v in (sx, sy, dx, dy, start, length)]
     r[R["controller"]] = CONTROLLERS[name]
-    r[R["gain"]:R["gain"] + 4] = gains
+    r[R["gain"]:R["gain"] + len(gains)] = gains
     T = controller.context.period
     r[R["period"]] = T
     for key, values in zip(("u_min", "u_max", "du_min", "du_max"), controller.context.constraints.arrays(T)):
         r[R[key]:R[key] + 3] = values
-    r[R["inverse_mem"]] = inverse._call_args[4].value
+    r[R["mem"]:R["mem"] + 4] = [0 if f is None else f._call_args[4].value for f in functions]
+    r[R["n_diag"]] = n_diag
     r[R["nstep"]], r[R["latency"]], r[R["n_loads"]] = plant._nstep, plant.settings.latency_steps, len(plant._kernel.loads)
     r[R["settle_steps"]], r[R["steps"]], r[R["noisy"]] = settle_steps, steps, float(plant._noisy)
     return r
 
 
-def _record(plant, controller, name, chunks, x, ring, latency) -> LoopRecord:
+def _record(plant, controller, name, chunks, x, ring, latency, state, functions) -> LoopRecord:
     """The chunks as one record; the plant and the controller left as the Python leaves them."""
     columns = [np.concatenate(parts) if len(parts) > 1 else parts[0].copy() for parts in zip(*chunks)]
     t, xi, q, u, loop, force, flags, loads, xpos, xquat, diagnostic = columns
@@ -161,5 +205,37 @@ def _record(plant, controller, name, chunks, x, ring, latency) -> LoopRecord:
     if name == "pid":
         controller._sum = x[X["sum"]:X["sum"] + 3].tolist()
         controller._last_error = x[X["last"]:X["last"] + 3].tolist() if x[X["has_last"]] else None
+    if name == "nmpc":
+        return LoopRecord(t, xi, q, u, loop, force, stops, xpos, xquat, pins, signals,
+                          _nmpc_left(controller, state, functions, u, diagnostic), last)
     return LoopRecord(t, xi, q, u, loop, force, stops, xpos, xquat, pins, signals,
-                        {DIAGNOSTIC[name]: diagnostic}, last)
+                      {DIAGNOSTIC[name]: diagnostic[:, 0].copy()}, last)
+
+
+STATUS = ("ok", "fallback", "braking")
+"""The NMPC's `status` diagnostic by the C's code."""
+
+
+def _nmpc_left(controller, state, functions, u, diagnostic) -> dict[str, np.ndarray]:
+    """The NMPC as `NMPC.compute` leaves it after the run's steps (plan, tail, progress,
+    fallbacks, last parameters, the command pipeline), and its diagnostics by name."""
+    shape = controller.problem.shape
+    n_z, n_p, at = shape.n_z, shape.n_p, NS["plan"]
+    if state[NS["has_plan"]]:
+        controller._plan = state[at:at + n_z].copy()
+        controller._plan_tail = state[at + n_z:at + n_z + 3 * n_p].reshape(n_p, 3).copy() \
+            if state[NS["has_tail"]] else None
+        controller.last_params = functions[1]._inputs[1].copy()  # the step's last parameter vector
+    controller._progress = float(state[NS["progress"]]) if state[NS["has_progress"]] else None
+    controller.fallbacks, controller._failed_in_a_row = int(state[NS["fallbacks"]]), int(state[NS["failed"]])
+    pipeline = controller._pipeline
+    for previous in [np.zeros(3)] + list(u[:-1])[-pipeline._sent.maxlen:]:  # what each compute pushed
+        pipeline.push(previous)
+    controller._rates = pipeline._sent[-1]
+    d = diagnostic
+    out = {"solve_time": d[:, 0].copy(), "status": np.array([STATUS[int(v)] for v in d[:, 1]], dtype=object),
+           "slack": d[:, 2].copy(), "cost": d[:, 3].copy(), "progress": d[:, 4].copy(),
+           "plan": d[:, 5:5 + n_z].copy(), "predicted_tip": d[:, 5 + n_z:5 + n_z + 2 * n_p].reshape(-1, n_p, 2).copy()}
+    if shape.contouring:
+        out["progress_speed"] = d[:, -1].copy()
+    return out

@@ -177,8 +177,8 @@ def run_steps(scenario: Scenario, trajectory: Trajectory, period: float) -> int:
 
 def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
                    observer: Callable[[StepRecord], None] | None = None, controller=None,
-                   trajectory: Trajectory | None = None, keep_pile: bool = False, label: str | None = None
-                   ) -> RunResult:
+                   trajectory: Trajectory | None = None, keep_pile: bool = False, label: str | None = None,
+                   native: bool = True) -> RunResult:
     """Runs one controller on the scenario and returns the whole record.
 
     Args:
@@ -190,6 +190,9 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         keep_pile: dig into the pile as the plant's last run left it (second digging level: a
             further pass); otherwise a fresh pile.
         label: the result's name (default: the controller's).
+        native: run the whole loop in C where everything in it has a C twin (`native_run`: the
+            kinematic plant, PID, SMC, the compiled NMPC; the same numbers); False: the Python
+            loop always.
     Raises:
         UnreachableTrajectoryError: the trajectory leaves the workspace (before any step).
         SimulationError: MuJoCo warned, or the controller gave a non-finite command.
@@ -215,7 +218,7 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
     pile = {"x": profile.x.copy(), "before": profile.height.copy(), "times": [], "snapshots": []} if profile is not None \
         else None
     start = time.perf_counter()
-    kernel = native_run.kernel_for(plant, controller, observer)
+    kernel = native_run.kernel_for(plant, controller, observer) if native else None
     record = native_run.run(plant, controller, kernel, trajectory, n, settle_steps, meas) if kernel else None
     if record is None:
         if kernel:  # the C could not go on as the Python would: the whole run again, in Python

@@ -7,6 +7,7 @@ It never sees the plant.
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
@@ -66,8 +67,17 @@ class Controller(ABC):
     def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
         """The C kernel that computes exactly this controller's commands in a run on the
         kinematic plant (`loadersim.native_run`), as (its name, its gains), or None: the loop
-        calls `compute` (every plugin, and a subclass that changes `compute` or `reset`)."""
+        calls `compute` (every plugin, and wherever a method the kernel stands for was replaced,
+        `methods_unchanged`)."""
         return None
+
+
+def methods_unchanged(controller, originals: dict) -> bool:
+    """Whether the controller's class still has each of `originals` (name → what its module
+    defined, as the class holds it: a staticmethod is compared as one): a subclass that overrides one, or a test that patches one, changes what
+    the controller computes, and a C kernel would not follow."""
+    cls = type(controller)
+    return all(inspect.getattr_static(cls, name, None) is function for name, function in originals.items())
 
     @abstractmethod
     def compute(self, measurement: Measurement, reference: Reference, previous: np.ndarray) -> Command:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from loadersim.controllers.base import Command, Controller
+from loadersim.controllers.base import Command, Controller, methods_unchanged
 from loadersim.controllers.delay import CommandPipeline
 from loadersim.controllers.nmpc_problem import TAILS, TRACKING_MODES, NMPCProblem, ProblemShape, lag_step
 from loadersim.exceptions import SettingsError, brief, is_number
@@ -388,6 +388,21 @@ class NMPC(Controller):
         self._failed_in_a_row = 0
         self.last_params: np.ndarray | None = None
 
+    def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
+        """("nmpc", ()) where a run on the kinematic plant can compute this controller in C
+        (`loadersim.native_run`): the NMPC's own methods (`methods_unchanged`), compiled, with the
+        feed-forward tail and without a delay, a disturbance estimate, a tip offset or a drive
+        lag, and a shift that only moves values (so the C's product is NumPy's, bit for bit)."""
+        from loadersim.controllers.codegen import CompiledFunction
+
+        shape, shift = self.problem.shape, self.problem.shape.shift
+        if (not methods_unchanged(self, _KERNEL_METHODS) or self._pipeline.delay > 0 or self.settings.disturbance != "none"
+                or shape.tip_offset or shape.lag_time is not None
+                or not all(isinstance(f, CompiledFunction) for f in (getattr(self, "_step", None), self._tail_fn, self._answer))
+                or not np.all(np.isin(shift, (0.0, 1.0))) or not np.all(np.count_nonzero(shift, axis=1) == 1)):
+            return None
+        return "nmpc", ()
+
     def _solve_fast(self, z0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out = self._step(z0, p)
         n_z = self.problem.shape.n_z
@@ -549,3 +564,8 @@ class NMPC(Controller):
             diagnostics["disturbance_lift"], diagnostics["disturbance_tilt"] = self._disturbance[1:]
         return Command(u, diagnostics)
 
+
+_KERNEL_METHODS = {name: NMPC.__dict__[name] for name in (
+    "compute", "reset", "_solve_fast", "_shifted", "_guess", "_read", "_tail", "_parameters", "_start_of_horizon",
+    "_offset", "_estimate")}
+"""What `native_kernel` stands for (`methods_unchanged`)."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from loadersim.controllers.base import Command, Controller
+from loadersim.controllers.base import Command, Controller, methods_unchanged
 from loadersim.exceptions import SettingsError
 
 
@@ -42,7 +42,7 @@ class PID(Controller):
         self._last_error: list[float] | None = None
 
     def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
-        if type(self).compute is not PID.compute or type(self).reset is not PID.reset:
+        if not methods_unchanged(self, _KERNEL_METHODS):
             return None
         s = self.settings
         return "pid", (s.kp, s.ti, s.td, float(s.anti_windup))
@@ -62,6 +62,10 @@ class PID(Controller):
                      for old, new, sat, r, a, ei in zip(self._sum, total, saturated, raw, limited, e)]
         self._sum, self._last_error = total, e
         return Command(u, {"saturated": sum(saturated)})
+
+
+_KERNEL_METHODS = {name: PID.__dict__[name] for name in ("compute", "reset")}
+"""What `native_kernel` stands for (`methods_unchanged`)."""
 
 
 def _sign(x: float) -> int:

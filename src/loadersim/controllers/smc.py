@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import math
 
-from loadersim.controllers.base import Command, Controller
+from loadersim.controllers.base import Command, Controller, methods_unchanged
 from loadersim.exceptions import SettingsError
 
 
@@ -41,7 +41,7 @@ class SMC(Controller):
         pass
 
     def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
-        if type(self).compute is not SMC.compute or type(self).reset is not SMC.reset:
+        if not methods_unchanged(self, _KERNEL_METHODS):
             return None
         s = self.settings
         return "smc", (s.c, s.mu, s.k, 0.0)
@@ -56,3 +56,7 @@ class SMC(Controller):
         raw = [(st.mu * ((si > 0) - (si < 0)) + st.k * si) / st.c + fi for si, fi in zip(s, feedforward)]  # Eq. 39
         u = self.context.constraints.apply(raw, previous, T)
         return Command(u, {"sliding_norm": math.sqrt(sum(si * si for si in s))})
+
+
+_KERNEL_METHODS = {name: SMC.__dict__[name] for name in ("compute", "reset")}
+"""What `native_kernel` stands for (`methods_unchanged`)."""

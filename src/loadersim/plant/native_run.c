@@ -1,11 +1,12 @@
 /* A whole closed-loop run on the kinematic plant in C, for the controllers that have a C kernel
- * (PID, SMC): the loop of `simulation.run_controller`, the controller's `compute`, the
- * reference ξr(t) and its drive-space image, `Plant.step` and the record, with the same
- * floating-point operations in the same order as the Python (controllers/pid.py,
- * controllers/smc.py, constraints.py, trajectory.py, metrics.reached_end), so a run gives the
- * same numbers (tests/test_native.py). Φk⁻¹ is the compiled CasADi function the Python calls
- * (`kinematics.compiled_pose_inverse`), called here through its pointer. `native_run.py` packs
- * the R_ and X_ vectors (their indices are prepended with the others) and runs a chunk of
+ * (PID, SMC, the compiled NMPC): the loop of `simulation.run_controller`, the controller's
+ * `compute`, the reference ξr(t) and its drive-space image, `Plant.step` and the record, with
+ * the same floating-point operations in the same order as the Python (controllers/pid.py,
+ * controllers/smc.py, controllers/nmpc.py, constraints.py, trajectory.py,
+ * metrics.reached_end), so a run gives the same numbers (tests/test_native.py). The compiled
+ * CasADi functions the Python calls (Φk⁻¹, `kinematics.compiled_pose_inverse`; the NMPC's
+ * step, tail and answer) are called here through their pointers. `native_run.py` packs the
+ * R_, X_, N_ and NS_ vectors (their indices are prepended with the others) and runs a chunk of
  * steps per call, so the record is written into buffers of a bounded size.
  *
  * Where the C cannot go on as the Python would (the reference outside the workspace, a
@@ -14,11 +15,12 @@
 
 #define NATIVE_RUN_FALLBACK (-1)
 #define NATIVE_RUN_WARNED (-2)
+#include <time.h>
 
 typedef int (*casadi_function)(const double **arg, double **res, long long *iw, double *w, int mem);
 
-/* The compiled Φk⁻¹ as `codegen.CompiledFunction` set it up: its argument and result pointer
- * arrays, work buffers and memory, and the buffers behind arg[0] (ξ) and res[0]. */
+/* A compiled CasADi function as `codegen.CompiledFunction` set it up: its argument and result
+ * pointer arrays (arg[i] and res[0] are its input and output buffers), work buffers, memory. */
 typedef struct {
   casadi_function f;
   const double **arg;
@@ -26,7 +28,13 @@ typedef struct {
   long long *iw;
   double *w;
   int mem;
-} compiled_inverse;
+} compiled;
+
+/* CompiledFunction.__call__ on the inputs already in its buffers: a failed call answers NaN. */
+static void call(const compiled *c, int n_out) {
+  if (c->f(c->arg, c->res, c->iw, c->w, c->mem) != 0)
+    for (int i = 0; i < n_out; i++) c->res[0][i] = NAN;
+}
 
 /* Trajectory.at_arc of one arc length s [m]: clamped to [0, length], then `_at_one_arc`. */
 static void path_pose(const double *r, double s, double pose[3]) {
@@ -47,12 +55,12 @@ static void path_pose(const double *r, double s, double pose[3]) {
 }
 
 /* Reference.drive(t) = Φk⁻¹(ξr(t)); 0 where the Python would not take the compiled answer. */
-static int reference_drive(const double *r, const compiled_inverse *inv, double t, double q[3]) {
+static int reference_drive(const double *r, const compiled *inv, double t, double q[3]) {
   double pose[3];
   path_pose(r, t * r[R_speed], pose);
   double *xi = (double *)inv->arg[0];
   for (int c = 0; c < 3; c++) xi[c] = pose[c];
-  if (inv->f(inv->arg, inv->res, inv->iw, inv->w, inv->mem) != 0) return 0;
+  call(inv, 4);
   const double *out = inv->res[0];
   if (out[3] != 1.0) return 0;
   for (int c = 0; c < 3; c++) q[c] = out[c];
@@ -69,7 +77,7 @@ static void constrain(const double *r, const double raw[3], const double previou
 static int sign(double x) { return (x > 0) - (x < 0); }
 
 /* PID.compute (Eq. 31): updates the sum and the last error in x; diag = saturated drives. */
-static int pid_command(const double *r, double *x, const compiled_inverse *inv, double t, const double q[3],
+static int pid_command(const double *r, double *x, const compiled *inv, double t, const double q[3],
                        double u[3], double *diag) {
   double q_ref[3], e[3], total[3], raw[3];
   if (!reference_drive(r, inv, t, q_ref)) return 0;
@@ -97,7 +105,7 @@ static int pid_command(const double *r, double *x, const compiled_inverse *inv, 
 }
 
 /* SMC.compute (Eq. 39); diag = ‖s‖. */
-static int smc_command(const double *r, double *x, const compiled_inverse *inv, double t, const double q[3],
+static int smc_command(const double *r, double *x, const compiled *inv, double t, const double q[3],
                        double u[3], double *diag) {
   double q_ref[3], q_next[3], s[3], raw[3];
   double c = r[R_gain], mu = r[R_gain + 1], k = r[R_gain + 2], T = r[R_period];
@@ -131,30 +139,142 @@ static double nearest_arc(const double *r, double px, double py) {
   return arc;
 }
 
+static double seconds(void) {
+  struct timespec now;
+  clock_gettime(CLOCK_MONOTONIC, &now);
+  return now.tv_sec + 1e-9 * now.tv_nsec;
+}
+
+/* NMPC.compute (Eqs. 20-30) without a delay, a disturbance estimate, a tip offset or a drive
+ * lag, compiled: fn[1] the Gauss-Newton step, fn[2] the feed-forward tail, fn[3] the answer of
+ * a plan. nc holds the N_ sizes and offsets, the shift (n_z × n_z), the tail's next-knot index
+ * and the parameter vector's template (`NMPC._parameters`); ns the controller's state: whether
+ * it has a plan, a tail and a progress, the progress s_0 [m], the fallbacks and those in a row,
+ * then the plan (n_z) and its tail (3 n_p). diag: solve time [s], status (0 ok, 1 fallback, 2
+ * braking), slack, cost, progress [m], the plan (n_z), the predicted tip (2 n_p) [m], with
+ * contouring the progress speed [m/s]. */
+static int nmpc_command(const double *r, double *x, const double *nc, double *ns, const compiled *fn,
+                        const double *measured, double u[3], double *diag) {
+  int n_z = (int)nc[N_n_z], n_u = (int)nc[N_n_u], n_v = (int)nc[N_n_v], n_c = (int)nc[N_n_c];
+  int n_p = (int)nc[N_n_p], n_param = (int)nc[N_n_param], n_ans = 2 + 2 * n_p;
+  const compiled *step = fn + 1, *tail_fn = fn + 2, *answer_fn = fn + 3;
+  const double *shift = nc + (int)nc[N_shift], *tail_index = nc + (int)nc[N_tail_index];
+  const double *previous = x + X_previous;
+  double *plan = ns + NS_plan, *plan_tail = plan + n_z;
+  double T = r[R_period];
+  double s0;  /* _start_of_horizon: the nearest path point, or the controller's own progress */
+  if (nc[N_paper] != 0.0 || ns[NS_has_progress] == 0.0) {
+    if (!isfinite(measured[1]) || !isfinite(measured[2])) return 0;
+    s0 = nearest_arc(r, measured[1], measured[2]);
+  } else {
+    s0 = ns[NS_progress];
+  }
+  double z0[n_z];  /* _shifted */
+  if (ns[NS_has_plan] == 0.0) {
+    for (int i = 0; i < n_c; i++)
+      for (int j = 0; j < 3; j++) z0[3 * i + j] = previous[j];
+    for (int i = 0; i < n_v; i++) z0[n_u + i] = nc[N_v_ref];
+    z0[n_z - 1] = 0.0;
+  } else {
+    for (int i = 0; i < n_z; i++) {
+      double sum = 0.0;
+      for (int j = 0; j < n_z; j++) sum += shift[n_z * i + j] * plan[j];
+      z0[i] = sum;
+    }
+  }
+  double *p = (double *)step->arg[1];  /* _parameters, straight into the step's buffer */
+  memcpy(p, nc + (int)nc[N_template], sizeof(double) * n_param);
+  for (int i = 0; i < 3; i++) {
+    p[(int)nc[N_at_q0] + i] = measured[4 + i];
+    p[(int)nc[N_at_u_prev] + i] = previous[i];
+  }
+  p[(int)nc[N_at_s0]] = s0;
+  memcpy((double *)tail_fn->arg[0], z0, sizeof(double) * n_z);  /* _tail */
+  memcpy((double *)tail_fn->arg[1], p, sizeof(double) * n_param);
+  call(tail_fn, 3 * n_p + 1);
+  const double *tail = tail_fn->res[0];
+  int has_tail = tail[3 * n_p] > 0.5;
+  if (has_tail) memcpy(p + (int)nc[N_at_tail], tail, sizeof(double) * 3 * n_p);
+  double *guess = (double *)step->arg[0];  /* _guess */
+  memcpy(guess, z0, sizeof(double) * n_z);
+  if (ns[NS_has_tail] != 0.0)
+    for (int i = 0; i < n_u; i++) guess[i] += plan_tail[(int)tail_index[i]];
+  double start = seconds();
+  call(step, n_z + n_ans);
+  double solve_time = seconds() - start;
+  const double *z = step->res[0], *answer = z + n_z;
+  double sum = 0.0;  /* _read */
+  for (int i = 0; i < n_z; i++) sum += z[i];
+  int feasible = answer[1] <= FEASIBILITY_TOLERANCE && isfinite(answer[0]) && isfinite(sum);
+  double status = 0.0, plan_now[n_z];
+  if (feasible) {
+    memcpy(plan_now, z, sizeof(double) * n_z);
+    ns[NS_failed] = 0.0;
+  } else {  /* the shifted plan satisfies every hard bound */
+    memcpy(plan_now, z0, sizeof(double) * n_z);
+    status = 1.0;
+    ns[NS_fallbacks] += 1.0;
+    ns[NS_failed] += 1.0;
+    if (ns[NS_failed] > MAX_FALLBACKS_IN_A_ROW) {  /* no plan for a while: slow down */
+      double zero[3] = {0.0, 0.0, 0.0}, brake[3];
+      constrain(r, zero, previous, brake);
+      for (int i = 0; i < n_c; i++)
+        for (int j = 0; j < 3; j++) plan_now[3 * i + j] = brake[j];
+      status = 2.0;
+    }
+    memcpy((double *)answer_fn->arg[0], plan_now, sizeof(double) * n_z);
+    memcpy((double *)answer_fn->arg[1], p, sizeof(double) * n_param);
+    call(answer_fn, n_ans);
+    answer = answer_fn->res[0];
+  }
+  memcpy(plan, plan_now, sizeof(double) * n_z);
+  ns[NS_has_plan] = 1.0;
+  ns[NS_has_tail] = has_tail;
+  if (has_tail) memcpy(plan_tail, tail, sizeof(double) * 3 * n_p);
+  diag[0] = solve_time;
+  diag[1] = status;
+  diag[2] = plan_now[n_z - 1];
+  diag[3] = answer[0];
+  diag[4] = s0;
+  memcpy(diag + 5, plan_now, sizeof(double) * n_z);
+  memcpy(diag + 5 + n_z, answer + 2, sizeof(double) * 2 * n_p);
+  if (n_v > 0) {  /* contouring: the reference never moves back, nor past the path's end */
+    double v0 = plan_now[n_u];
+    ns[NS_progress] = min2(s0 + T * v0, r[R_length]);
+    ns[NS_has_progress] = 1.0;
+    diag[5 + n_z + 2 * n_p] = v0;
+  }
+  constrain(r, plan_now, previous, u);  /* the first move is applied */
+  return 1;
+}
+
 /* Up to `rows` control steps of the run from the state x (X_), each written into row k of the
  * record buffers: t (1), xi and q (3, the state's), u (3), loop opening (1), cylinder forces
  * (2), stop flags (6), the pin and axle loads (NativeMeasurement.loads), body positions
- * (nbody × 3) and quaternions (nbody × 4), the controller's diagnostic (1). `measured` holds
+ * (nbody × 3) and quaternions (nbody × 4), the controller's diagnostics (R_n_diag). `measured` holds
  * the noisy reading (t, ξ, q) the next command is computed from; noise (rows × 6, scaled) is
  * added to the state's ξ and q after each period; ring holds the latency's commands. Returns
  * the rows written (fewer than `rows` once the run has ended: X_done), or a NATIVE_RUN_ code. */
 int loadersim_kinematic_run(const mjModel *m, mjData *d, const double *c, unsigned char *snap,
                             const double *external, const double *r, double *x, const void **fn,
-                            const double *noise, double *ring, double *measured, double *out, double *loads,
-                            double **record, int rows) {
-  compiled_inverse inv = {(casadi_function)fn[0], (const double **)fn[1], (double **)fn[2], (long long *)fn[3],
-                          (double *)fn[4], (int)r[R_inverse_mem]};
+                            const double *nc, double *ns, const double *noise, double *ring, double *measured,
+                            double *out, double *loads, double **record, int rows) {
+  compiled functions[4];
+  for (int i = 0; i < 4; i++)
+    functions[i] = (compiled){(casadi_function)fn[5 * i], (const double **)fn[5 * i + 1], (double **)fn[5 * i + 2],
+                              (long long *)fn[5 * i + 3], (double *)fn[5 * i + 4], (int)r[R_mem + i]};
   int nstep = (int)r[R_nstep], latency = (int)r[R_latency], n_loads = (int)r[R_n_loads];
-  int kind = (int)r[R_controller], settle = (int)r[R_settle_steps];
+  int kind = (int)r[R_controller], settle = (int)r[R_settle_steps], n_diag = (int)r[R_n_diag];
   for (int row = 0; row < rows; row++) {
     int k = (int)x[X_step];
     if (k >= (int)r[R_steps] || x[X_done] != 0.0) {
       x[X_done] = 1.0;
       return row;
     }
-    double u[3], diag;
-    int ok = kind == 1 ? pid_command(r, x, &inv, measured[0], measured + 4, u, &diag)
-                       : smc_command(r, x, &inv, measured[0], measured + 4, u, &diag);
+    double u[3], *diag = record[10] + (size_t)n_diag * row;
+    int ok = kind == 1 ? pid_command(r, x, functions, measured[0], measured + 4, u, diag)
+           : kind == 2 ? smc_command(r, x, functions, measured[0], measured + 4, u, diag)
+                       : nmpc_command(r, x, nc, ns, functions, measured, u, diag);
     if (!ok || !isfinite(u[0]) || !isfinite(u[1]) || !isfinite(u[2])) return NATIVE_RUN_FALLBACK;
     /* the record: the state at t_k and the command held over [t_k, t_k + T) */
     record[0][row] = measured[0];
@@ -170,7 +290,6 @@ int loadersim_kinematic_run(const mjModel *m, mjData *d, const double *c, unsign
     memcpy(record[7] + (size_t)n_loads * row, loads, sizeof(double) * n_loads);
     memcpy(record[8] + (size_t)3 * m->nbody * row, d->xpos, sizeof(double) * 3 * m->nbody);
     memcpy(record[9] + (size_t)4 * m->nbody * row, d->xquat, sizeof(double) * 4 * m->nbody);
-    record[10][row] = diag;
     /* Plant.step: the command acts latency periods late */
     double applied[3];
     for (int i = 0; i < 3; i++) applied[i] = u[i];
