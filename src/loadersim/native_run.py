@@ -1,17 +1,19 @@
-"""A whole run on the kinematic plant in C, for the controllers that have a C kernel (PID, SMC).
+"""A whole run on the kinematic plant in C, for the controllers that have a C kernel: PID, SMC
+and the compiled NMPC.
 
 The loop of `simulation.run_controller`, the controller's `compute`, `Plant.step` and the record
 run in `plant/native_run.c`, with the same operations as the Python, so the run has the same
-numbers (tests/test_native.py); it costs about what MuJoCo's own steps cost, where the Python
-loop adds a third (benchmarks/bench_step.py). The C runs `CHUNK` steps per call, so a long run's
-record is written into buffers of a bounded size, and the measurement noise is drawn per chunk
-from the plant's generator in the order the Python draws it.
+numbers (tests/test_native.py); Group 2 costs 1.04× bare MuJoCo with PID and about 1.2× with the
+NMPC, where the Python loop costs 1.27× and 1.55× (benchmarks/bench_step.py). The C runs `CHUNK`
+steps per call, so a long run's record is written into buffers of a bounded size, and the
+measurement noise is drawn per chunk from the plant's generator in the order the Python draws it.
 
 A run goes to C only where everything in it has a C twin: the kinematic plant without a soil
-model, the C measurement (`plant.native`), the compiled Φk⁻¹, a controller whose
-`native_kernel` names one, no observer. Anything else, and a run the C cannot finish as the
-Python would (`NATIVE_RUN_FALLBACK`: the reference leaves the workspace, a command is not
-finite), runs in Python.
+model, the C measurement (`plant.native`), the compiled functions, a controller whose
+`native_kernel` names a kernel (`Controller.native_kernel`), no observer, a path of at most
+`MAX_KNOTS` knots. Anything else runs in Python; so does a run the C cannot finish as the
+Python would (`NATIVE_RUN_FALLBACK`: the reference outside the compiled Φk⁻¹'s limits, a
+command or a tip not finite), from its start. `run_controller(native=False)` never comes here.
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from loadersim.interface import Measurement
 from loadersim.metrics import COMPLETION_TOLERANCE
 from loadersim.plant.core import STOP_NAMES
 from loadersim.plant.native import MAX_KNOTS, N, NS, R, X, _library
+
 CONTROLLERS = {"pid": 1, "smc": 2, "nmpc": 3}
 """The controller kernels of `native_run.c`, by the name `Controller.native_kernel` gives."""
 DIAGNOSTIC = {"pid": "saturated", "smc": "sliding_norm"}
@@ -32,6 +36,7 @@ DIAGNOSTIC = {"pid": "saturated", "smc": "sliding_norm"}
 CHUNK = 256
 """Control steps per call into C (12.8 s at T = 0.05 s)."""
 FALLBACK, WARNED = -1, -2
+"""`native_run.c`'s NATIVE_RUN_ codes: hand the run back to Python; MuJoCo warned."""
 
 
 @dataclass
@@ -52,7 +57,7 @@ class LoopRecord:
     pins: dict[str, np.ndarray]
     signals: dict[str, np.ndarray]
     diagnostics: dict[str, np.ndarray]
-    last: object
+    last: Measurement
 
 
 def kernel_for(plant, controller, observer) -> tuple[str, tuple[float, ...]] | None:
@@ -75,6 +80,8 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
     Raises:
         SimulationError: MuJoCo warned.
     """
+    if len(trajectory.arc) > MAX_KNOTS:
+        return None
     library, native = _library(), plant._kernel
     m = plant.model
     name, gains = kernel
@@ -162,10 +169,9 @@ def _diagnostics_width(controller) -> int:
 
 
 def _constants(plant, controller, name, gains, trajectory, steps, settle_steps, functions, n_diag) -> np.ndarray:
+    """The run's constants (`plant.native.RUN`)."""
     r = np.zeros(R["_size"])
     n = len(trajectory.arc)
-    if n > MAX_KNOTS:
-        raise ValueError(f"a path of {n} knots; the C run takes {MAX_KNOTS}")
     r[R["n_arc"]] = n
     r[R["arc"]:R["arc"] + n] = trajectory._arc_list
     r[R["knots"]:R["knots"] + 3 * n] = np.ravel(trajectory._knots)
@@ -229,7 +235,8 @@ def _nmpc_left(controller, state, functions, u, diagnostic) -> dict[str, np.ndar
     controller._progress = float(state[NS["progress"]]) if state[NS["has_progress"]] else None
     controller.fallbacks, controller._failed_in_a_row = int(state[NS["fallbacks"]]), int(state[NS["failed"]])
     pipeline = controller._pipeline
-    for previous in [np.zeros(3)] + list(u[:-1])[-pipeline._sent.maxlen:]:  # what each compute pushed
+    pushed = [np.zeros(3)] + list(u[:-1])  # each compute pushed the command before it
+    for previous in pushed[-pipeline._sent.maxlen:]:
         pipeline.push(previous)
     controller._rates = pipeline._sent[-1]
     d = diagnostic

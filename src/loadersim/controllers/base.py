@@ -71,14 +71,6 @@ class Controller(ABC):
         `methods_unchanged`)."""
         return None
 
-
-def methods_unchanged(controller, originals: dict) -> bool:
-    """Whether the controller's class still has each of `originals` (name → what its module
-    defined, as the class holds it: a staticmethod is compared as one): a subclass that overrides one, or a test that patches one, changes what
-    the controller computes, and a C kernel would not follow."""
-    cls = type(controller)
-    return all(inspect.getattr_static(cls, name, None) is function for name, function in originals.items())
-
     @abstractmethod
     def compute(self, measurement: Measurement, reference: Reference, previous: np.ndarray) -> Command:
         """Maps the measurement at time t to the command held over [t, t + T).
@@ -88,3 +80,12 @@ def methods_unchanged(controller, originals: dict) -> bool:
             reference: the target trajectory.
             previous: the command applied over [t − T, t) [m/s]; zeros at the start.
         """
+
+
+def methods_unchanged(controller, originals: dict) -> bool:
+    """Whether the controller's class still has each of `originals` (name → what its module
+    defined, as the class holds it: a staticmethod is compared as one). A subclass that
+    overrides one, or a test that patches one, changes what the controller computes, and a C
+    kernel would not follow."""
+    cls = type(controller)
+    return all(inspect.getattr_static(cls, name, None) is function for name, function in originals.items())

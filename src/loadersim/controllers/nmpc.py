@@ -396,9 +396,10 @@ class NMPC(Controller):
         from loadersim.controllers.codegen import CompiledFunction
 
         shape, shift = self.problem.shape, self.problem.shape.shift
-        if (not methods_unchanged(self, _KERNEL_METHODS) or self._pipeline.delay > 0 or self.settings.disturbance != "none"
-                or shape.tip_offset or shape.lag_time is not None
-                or not all(isinstance(f, CompiledFunction) for f in (getattr(self, "_step", None), self._tail_fn, self._answer))
+        compiled = (getattr(self, "_step", None), self._tail_fn, self._answer)  # IPOPT has no step
+        if (not methods_unchanged(self, _KERNEL_METHODS) or self._pipeline.delay > 0
+                or self.settings.disturbance != "none" or shape.tip_offset or shape.lag_time is not None
+                or not all(isinstance(f, CompiledFunction) for f in compiled)
                 or not np.all(np.isin(shift, (0.0, 1.0))) or not np.all(np.count_nonzero(shift, axis=1) == 1)):
             return None
         return "nmpc", ()
