@@ -9,6 +9,9 @@ step of the hydraulic plant digging (six times MuJoCo's own step); in C the peri
 more than MuJoCo's steps (benchmarks/bench_step.py). tests/test_native.py holds the two to the
 same runs.
 
+The same library holds the kinematic plant's period and measurement (`NativeMeasurement`) and a
+whole run on the kinematic plant with its controller (`native_run.c`, `loadersim.native_run`).
+
 The C is compiled once per MuJoCo version with the machine's C compiler against the headers and
 library the `mujoco` wheel ships, and cached beside the NMPC's (`controllers.codegen`). Without
 a compiler, with `LOADERSIM_NATIVE=0`, or for what the kernel does not cover (a soil model on
@@ -175,9 +178,9 @@ def _library():
     library.loadersim_kinematic_step.restype = ctypes.c_int
     library.loadersim_kinematic_step.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int] + [ctypes.c_void_p] * 4
     library.loadersim_snapshot_size.restype = ctypes.c_size_t
+    library.loadersim_snapshot_size.argtypes = [ctypes.c_void_p]
     library.loadersim_kinematic_run.restype = ctypes.c_int
     library.loadersim_kinematic_run.argtypes = [ctypes.c_void_p] * 16 + [ctypes.c_int]
-    library.loadersim_snapshot_size.argtypes = [ctypes.c_void_p]
     return library
 
 
