@@ -47,6 +47,9 @@ def test_the_native_period_gives_the_python_run(case):
     for key, series in b.drive_signals.items():
         np.testing.assert_allclose(a.drive_signals[key], series, rtol=1e-12, atol=1e-9, err_msg=key)
     assert a.metrics.max_e_d == pytest.approx(b.metrics.max_e_d, rel=1e-12)
+    assert a.pin_loads.keys() == b.pin_loads.keys()
+    for pin, series in b.pin_loads.items():  # read in C with the pile's load added, where it acts
+        np.testing.assert_allclose(a.pin_loads[pin], series, rtol=1e-12, atol=1e-6, err_msg=pin)
 
 
 def test_the_kinematic_plant_has_no_native_period(plant):

@@ -496,8 +496,8 @@ class Plant:
             torque = np.array([0.0, -self.digging.moment, 0.0])  # the curl moment, counter-clockwise in x–z
             loads.append((self._bucket_body, np.array([fx, 0.0, fy]), self.data.site_xpos[self._site["P"]].copy(),
                           torque))
-        if native and not loads and self._kernel is not None:  # the same reads, from C
-            self._kernel.pin_loads()
+        if native and self._kernel is not None:  # the same reads, from C
+            self._kernel.pin_loads(*loads[0]) if loads else self._kernel.pin_loads()
             return self._native_pins()
         pins = self._pins.read(loads)
         if self.tyres:

@@ -174,7 +174,7 @@ def _library():
     library.loadersim_measure.restype = ctypes.c_int
     library.loadersim_measure.argtypes = [ctypes.c_void_p] * 4
     library.loadersim_pin_loads.restype = None
-    library.loadersim_pin_loads.argtypes = [ctypes.c_void_p] * 4
+    library.loadersim_pin_loads.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
     library.loadersim_kinematic_step.restype = ctypes.c_int
     library.loadersim_kinematic_step.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int] + [ctypes.c_void_p] * 4
     library.loadersim_snapshot_size.restype = ctypes.c_size_t
@@ -403,6 +403,7 @@ class NativeMeasurement:
                           ctypes.c_void_p(c.ctypes.data), ctypes.c_void_p(self.out.ctypes.data))
         self._load_pointers = self._pointers[:3] + (ctypes.c_void_p(self.loads.ctypes.data),)
         self._pin_loads = library.loadersim_pin_loads
+        self._load = np.zeros(9)  # a body's force, point and torque for `pin_loads`
         self._u = np.zeros(3)
         # the state the last period's closing forward pass saw (loadersim_kinematic_step)
         self._snapshot = np.zeros(library.loadersim_snapshot_size(self._pointers[0]), dtype=np.uint8)
@@ -418,10 +419,16 @@ class NativeMeasurement:
         force, 6 stop flags)."""
         self._measure(*self._pointers)
 
-    def pin_loads(self) -> None:
-        """`PinLoads.read()` with no load to add, into `loads`: each pin's (F_x, F_y) [N], then
-        the axle loads (front, rear) [N] (NaN without axles)."""
-        self._pin_loads(*self._load_pointers)
+    def pin_loads(self, body: int = -1, force=None, point=None, torque=None) -> None:
+        """`PinLoads.read()` into `loads`: each pin's (F_x, F_y) [N], then the axle loads (front,
+        rear) [N] (NaN without axles); with a body, the load the model applies to it as joint
+        forces (force [N] at a world point [m], torque [N m]) added for the reading."""
+        if body < 0:
+            self._pin_loads(*self._load_pointers, -1, None)
+            return
+        load = self._load
+        load[:3], load[3:6], load[6:] = force, point, torque
+        self._pin_loads(*self._load_pointers, body, load.ctypes.data)
 
     def pins(self) -> tuple[dict[str, tuple[float, float]], tuple[float, float]]:
         """`loads` by pin name, and the axle loads (front, rear) [N]."""

@@ -437,13 +437,27 @@ int loadersim_measure(const mjModel *m, const mjData *d, const double *c, double
   return warnings;
 }
 
-/* PinLoads.read and axle_loads (plant/pins.py, plant/axles.py) without a load to add to
- * xfrc_applied: the interaction forces after mj_rnePostConstraint, each tree pin's (F_x, F_z) on
- * its body, each loop pin's first and third rows of its connect's force times its sign, then
- * the axle loads (front, rear) from the chassis's interaction with the world, or on tyres their
- * springs' forces. */
-void loadersim_pin_loads(const mjModel *m, mjData *d, const double *c, double *out) {
+/* PinLoads.read and axle_loads (plant/pins.py, plant/axles.py): the interaction forces after
+ * mj_rnePostConstraint, each tree pin's (F_x, F_z) on its body, each loop pin's first and third
+ * rows of its connect's force times its sign, then the axle loads (front, rear) from the
+ * chassis's interaction with the world, or on tyres their springs' forces. A body ≥ 0 carries
+ * the load (force, world point, torque: 9 values) the model applies as joint forces (the pile's
+ * at the edge), added to its xfrc_applied for the reading only, as PinLoads.read adds it. */
+void loadersim_pin_loads(const mjModel *m, mjData *d, const double *c, double *out, int body, const double *load) {
+  double saved[6];
+  if (body >= 0) {
+    double *x = d->xfrc_applied + 6 * body;
+    const double *f = load, *point = load + 3, *torque = load + 6, *com = d->xipos + 3 * body;
+    double r[3] = {point[0] - com[0], point[1] - com[1], point[2] - com[2]};
+    double moment[3] = {r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]};
+    memcpy(saved, x, sizeof(saved));
+    for (int i = 0; i < 3; i++) {
+      x[i] += f[i];
+      x[3 + i] += moment[i] + torque[i];
+    }
+  }
   mj_rnePostConstraint(m, d);
+  if (body >= 0) memcpy(d->xfrc_applied + 6 * body, saved, sizeof(saved));
   int n = (int)c[M_n_pins];
   for (int i = 0; i < n; i++) {
     const double *pin = c + M_pins + 3 * i;  /* kind (0 tree, 1 loop), body or equality, sign */
@@ -540,6 +554,6 @@ int loadersim_kinematic_step(const mjModel *m, mjData *d, const double *u, const
   for (; n < nstep; n++) mj_step(m, d);
   mj_forward(m, d);
   snapshot(m, d, snap, 1);
-  loadersim_pin_loads(m, d, c, loads);
+  loadersim_pin_loads(m, d, c, loads, -1, NULL);
   return loadersim_measure(m, d, c, out);
 }
