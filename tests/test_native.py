@@ -149,8 +149,18 @@ def _state(plant, controller) -> list:
         return value if isinstance(value, (int, float, str, bool, type(None))) else type(value).__name__
 
     last = plant.true_measurement
+    drives = {} if plant.drives is None else {k: plain(v) for k, v in vars(plant.drives).items()}
+    for part in ("tallies", "traction", "vehicle"):
+        if plant.drives is not None:
+            drives[part] = {k: plain(v) for k, v in vars(getattr(plant.drives, part)).items()}
+    for i, cylinder in enumerate(getattr(plant.drives, "cylinders", ())):
+        drives[f"cylinder {i}"] = {k: plain(v) for k, v in vars(cylinder).items()}
+    for i, servo in enumerate(getattr(plant.drives, "servos", ())):
+        drives[f"servo {i}"] = {k: plain(v) for k, v in vars(servo).items()}
+    digging = {} if plant.digging is None else {k: plain(v) for k, v in vars(plant.digging).items()}
     return [plain(plant._rng.bit_generator.state["state"]), plain(plant._latency), plain(last.xi), plain(last.q),
-            {k: plain(v) for k, v in vars(controller).items()}]
+            plain(last.drive_signals), {k: plain(v) for k, v in vars(controller).items()}, drives, digging,
+            plain(plant.data.qpos), plain(plant.data.qvel), plain(plant.data.xfrc_applied), plain(plant._loads)]
 
 
 @pytest.mark.parametrize("name,overrides", [
@@ -175,6 +185,56 @@ def test_a_run_in_c_is_the_python_run(name, overrides):
     _same_runs(fast, slow)
     assert fast_state == _state(plant, controller)
     assert fast.metrics.completed  # a whole dig, to position 5 and the settle time
+
+
+DRIVE_CASES = {
+    "hydraulic, digging gravel, PID": ("dig_gravel", {}, "pid"),
+    "hydraulic, digging gravel, SMC": ("dig_gravel", {}, "smc"),
+    "hydraulic, digging, the NMPC without lag, tip offset or pump": (
+        "dig_gravel", {"controllers.nmpc.drive_lag": "off", "controllers.nmpc.tip_offset": "none",
+                       "controllers.nmpc.pump_limit": "off"}, "nmpc"),
+    "lag, Balovnev, a payload, SMC": ("group2", {"plant.drives": "lag", "soil.model": "balovnev",
+                                                 "plant.payload": 1000.0}, "smc"),
+    "hydraulic, a valve dead time, latency and noise, PID": (
+        "group2", {"plant.drives": "hydraulic", "plant.dead_time": 0.05, **NOISY}, "pid"),
+    "the class machine on tyres, spool overlap, digging, PID": ("dig_gravel_class", {}, "pid"),
+}
+
+
+@pytest.mark.parametrize("case", [c if i == 0 else pytest.param(c, marks=pytest.mark.slow)
+                                  for i, c in enumerate(DRIVE_CASES)])  # one case among the quick tests
+def test_a_run_in_c_on_the_drives_is_the_python_run(case):
+    """On the lag and hydraulic drives (and the first digging level) the C run steps
+    `NativePeriod`'s state from period to period: the run, its drive signals, and the drives,
+    the pile, MuJoCo's state and the controller after it, bit for bit the Python's."""
+    from loadersim import native_run
+    from loadersim.simulation import build_controller, build_plant
+
+    scenario_name, overrides, name = DRIVE_CASES[case]
+    scenario = load_scenario(scenario_name, overrides=overrides)
+    plant = build_plant(scenario)
+    controller = build_controller(scenario, name, plant)
+    plant.reset()
+    if native_run.kernel_for(plant, controller, None) is None:
+        pytest.skip("no C compiler: the run is Python's")
+    fast = run_controller(scenario, name, plant, controller=controller)
+    fast_state = _state(plant, controller)
+    _same_runs(fast, _in_python(scenario, name, plant, controller=controller))
+    assert fast_state == _state(plant, controller)
+
+
+def test_the_drives_with_the_nmpcs_lag_or_the_driveline_run_in_python():
+    from loadersim import native_run
+    from loadersim.simulation import build_controller, build_plant
+
+    scenario = load_scenario("dig_gravel")
+    plant = build_plant(scenario)
+    plant.reset()
+    assert native_run.kernel_for(plant, build_controller(scenario, "nmpc", plant), None) is None  # its drive lag
+    driveline = load_scenario("group2_driveline")
+    plant = build_plant(driveline)
+    plant.reset()
+    assert native_run.kernel_for(plant, build_controller(driveline, "pid", plant), None) is None
 
 
 def test_a_run_the_c_cannot_take_is_run_in_python(monkeypatch):

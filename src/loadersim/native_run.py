@@ -1,19 +1,24 @@
-"""A whole run on the kinematic plant in C, for the controllers that have a C kernel: PID, SMC
-and the compiled NMPC.
+"""A whole run in C, for the controllers that have a C kernel: PID, SMC and the compiled NMPC.
 
 The loop of `simulation.run_controller`, the controller's `compute`, `Plant.step` and the record
 run in `plant/native_run.c`, with the same operations as the Python, so the run has the same
-numbers (tests/test_native.py); Group 2 costs 1.04× bare MuJoCo with PID and about 1.2× with the
-NMPC, where the Python loop costs 1.27× and 1.55× (benchmarks/bench_step.py). The C runs `CHUNK`
-steps per call, so a long run's record is written into buffers of a bounded size, and the
-measurement noise is drawn per chunk from the plant's generator in the order the Python draws it.
+numbers (tests/test_native.py). On the kinematic plant Group 2 costs 1.04× bare MuJoCo with PID
+and about 1.2× with the NMPC, where the Python loop costs 1.27× and 1.55×; on the lag and
+hydraulic drives (the first digging level included) the C steps `NativePeriod`'s state from
+period to period, so the drives are packed once before the run and unpacked once after it
+(benchmarks/bench_step.py). The C runs `CHUNK` steps per call, so a long run's record is written
+into buffers of a bounded size, and the measurement noise is drawn per chunk from the plant's
+generator in the order the Python draws it.
 
-A run goes to C only where everything in it has a C twin: the kinematic plant without a soil
-model, the C measurement (`plant.native`), the compiled functions, a controller whose
-`native_kernel` names a kernel (`Controller.native_kernel`), no observer, a path of at most
-`MAX_KNOTS` knots. Anything else runs in Python; so does a run the C cannot finish as the
-Python would (`NATIVE_RUN_FALLBACK`: the reference outside the compiled Φk⁻¹'s limits, a
-command or a tip not finite), from its start. `run_controller(native=False)` never comes here.
+A run goes to C only where everything in it has a C twin: the C measurement (`plant.native`),
+the kinematic plant without a soil model or the drives stepped in C (`NativePeriod`: the
+vehicle a servo, not the driveline) with the first digging level at most and no signal beyond
+`SIGNALS`, the compiled functions, a controller whose `native_kernel` names a kernel
+(`Controller.native_kernel`: the NMPC only without its drive lag and tip offset), no observer,
+a path of at most `MAX_KNOTS` knots. Anything else runs in Python; so does a run the C cannot
+finish as the Python would (`NATIVE_RUN_FALLBACK`: the reference outside the compiled Φk⁻¹'s
+limits, a command or a tip not finite), from its start. `run_controller(native=False)` never
+comes here.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ import numpy as np
 from loadersim.interface import Measurement
 from loadersim.metrics import COMPLETION_TOLERANCE
 from loadersim.plant.core import STOP_NAMES
-from loadersim.plant.native import MAX_KNOTS, N, NS, R, X, _library
+from loadersim.plant.native import MAX_KNOTS, N, NS, R, S, X, _library
 
 CONTROLLERS = {"pid": 1, "smc": 2, "nmpc": 3}
 """The controller kernels of `native_run.c`, by the name `Controller.native_kernel` gives."""
@@ -37,6 +42,12 @@ CHUNK = 256
 """Control steps per call into C (12.8 s at T = 0.05 s)."""
 FALLBACK, WARNED = -1, -2
 """`native_run.c`'s NATIVE_RUN_ codes: hand the run back to Python; MuJoCo warned."""
+SIGNALS = ("q_pump", "f_vehicle", "traction_limit", "slip", "time_at_relief", "time_pump_saturated",
+           "time_traction_limited", "hydraulic_energy", "traction_work", "p_lift_cap", "p_lift_rod", "p_tilt_cap",
+           "p_tilt_rod", "f_lift", "f_tilt", "f_soil_x", "f_soil_y", "soil_depth", "payload", "time_in_pile",
+           "soil_work", "axle_front", "axle_rear")
+"""The drive signals a run in C records on the lag and hydraulic drives (`native_run.c`'s
+drive_signals, in this order); a plant that measures any other runs in Python."""
 
 
 @dataclass
@@ -62,8 +73,13 @@ class LoopRecord:
 
 def kernel_for(plant, controller, observer) -> tuple[str, tuple[float, ...]] | None:
     """The controller's C kernel, where this run can go to C; else None."""
-    if observer is not None or plant._kernel is None or plant.drives is not None or plant.digging is not None:
+    if observer is not None or plant._kernel is None:
         return None
+    if plant.drives is None and plant.digging is not None:  # soil on the kinematic plant: Python steps
+        return None
+    if plant.drives is not None and (plant._native is None or plant._payload_body is not None
+                                     or not set(plant._signals()) <= set(SIGNALS)):
+        return None  # the driveline, the second digging level
     named = getattr(controller, "native_kernel", None)  # a plugin need not derive from Controller
     kernel = named() if named is not None else None
     if kernel is None or kernel[0] not in CONTROLLERS:
@@ -95,6 +111,8 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
     ring = np.zeros(3 * max(latency, 1))
     reading = np.array([measured.t, *measured.xi, *measured.q], dtype=float)
     fn = (ctypes.c_void_p * 20)(*[pointer for f in functions for pointer in _pointers(f)])
+    period, external = _drives_state(plant)
+    on_drives = period is not None
     n_loads, nbody = len(native.loads), m.nbody
     chunks, rng, noisy = [], plant._rng, plant._noisy
     while not x[X["done"]]:
@@ -105,13 +123,13 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
         noise = rng.normal(0.0, 1.0, (rows, 6)) * plant._noise_sigma if noisy else np.zeros((1, 6))
         buffers = [np.empty(rows), np.empty((rows, 3)), np.empty((rows, 3)), np.empty((rows, 3)), np.empty(rows),
                    np.empty((rows, 2)), np.empty((rows, 6)), np.empty((rows, n_loads)), np.empty((rows, nbody, 3)),
-                   np.empty((rows, nbody, 4)), np.empty((rows, n_diag))]
+                   np.empty((rows, nbody, 4)), np.empty((rows, n_diag)), np.empty((rows if on_drives else 1, len(SIGNALS)))]
         record = (ctypes.c_void_p * len(buffers))(*(b.ctypes.data for b in buffers))
-        done = library.loadersim_kinematic_run(
+        done = library.loadersim_run(
             native._pointers[0], native._pointers[1], native._pointers[2], native._snapshot.ctypes.data,
-            plant._external.ctypes.data, r.ctypes.data, x.ctypes.data, fn, nmpc[0].ctypes.data, nmpc[1].ctypes.data,
+            external.ctypes.data, r.ctypes.data, x.ctypes.data, fn, nmpc[0].ctypes.data, nmpc[1].ctypes.data,
             noise.ctypes.data, ring.ctypes.data, reading.ctypes.data, native.out.ctypes.data, native.loads.ctypes.data,
-            record, rows)
+            record, rows, period)
         if done == WARNED:
             plant._check_warnings()  # raises, naming the warning
         if done == FALLBACK:
@@ -120,7 +138,24 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
             rng.bit_generator.state = drawn_from
             rng.normal(0.0, 1.0, (done, 6))
         chunks.append([b[:done] for b in buffers])
-    return _record(plant, controller, name, chunks, x, ring, latency, nmpc[1], functions)
+    return _record(plant, controller, name, chunks, x, ring, latency, nmpc[1], functions, on_drives)
+
+
+def _drives_state(plant) -> tuple:
+    """On the lag or hydraulic drives: the `NativePeriod` buffers the C steps the run on (its
+    state packed from the drives' reset state), as pointers, and the external loads it reads;
+    on the kinematic plant (None, the plant's external loads)."""
+    native = plant._native
+    if plant.drives is None:
+        return None, plant._external
+    if plant.digging is not native._digging:
+        native._soil_constants(plant.digging)
+    native._pack(plant, plant.drives, native.state)
+    native.loads[:] = plant.drives.external
+    external = np.ascontiguousarray(plant._external if plant.digging is not None else plant.drives.external,
+                                    dtype=float)
+    buffers = (native.state, native.k, native.ring, native.betas, native.soil, native.loads)
+    return (ctypes.c_void_p * 6)(*(b.ctypes.data for b in buffers)), external
 
 
 def _functions(controller, name: str) -> list:
@@ -191,18 +226,28 @@ def _constants(plant, controller, name, gains, trajectory, steps, settle_steps, 
     r[R["n_diag"]] = n_diag
     r[R["nstep"]], r[R["latency"]], r[R["n_loads"]] = plant._nstep, plant.settings.latency_steps, len(plant._kernel.loads)
     r[R["settle_steps"]], r[R["steps"]], r[R["noisy"]] = settle_steps, steps, float(plant._noisy)
+    if plant.drives is not None:
+        traction = plant.drives.traction
+        r[R["drives"]], r[R["machine_mass"]], r[R["traction_coefficient"]] = 1.0, traction.machine_mass, traction.mu
     return r
 
 
-def _record(plant, controller, name, chunks, x, ring, latency, state, functions) -> LoopRecord:
+def _record(plant, controller, name, chunks, x, ring, latency, state, functions, on_drives) -> LoopRecord:
     """The chunks as one record; the plant and the controller left as the Python leaves them."""
     columns = [np.concatenate(parts) if len(parts) > 1 else parts[0].copy() for parts in zip(*chunks)]
-    t, xi, q, u, loop, force, flags, loads, xpos, xquat, diagnostic = columns
+    t, xi, q, u, loop, force, flags, loads, xpos, xquat, diagnostic, drive_signals = columns
     names = plant._kernel._pin_names
     pins = {pin: loads[:, 2 * i:2 * i + 2].copy() for i, pin in enumerate(names)}
+    if on_drives:  # the drives and the pile as the Python's periods leave them
+        drives, native = plant.drives, plant._native
+        native._unpack(plant, drives, native.state)
+        drives.held = tuple(native.state[S["held"]:S["held"] + 3].tolist())
+        drives.traction.normal, drives.traction.limit = float(x[X["normal"]]), float(native.state[S["traction_limit"]])
     last = plant.true_measurement = plant._native_measurement(plant._native_pins())  # the buffers hold the last state
     signals = {}
-    if plant.axles is not None:
+    if on_drives:
+        signals = {key: drive_signals[:, SIGNALS.index(key)].copy() for key in last.drive_signals}
+    elif plant.axles is not None:
         signals = {"axle_front": loads[:, -2].copy(), "axle_rear": loads[:, -1].copy()}
     stops = [tuple(n for n, f in zip(STOP_NAMES, row) if f) if any(row) else () for row in flags.tolist()]
     if latency:  # the commands still on their way, oldest first

@@ -190,9 +190,9 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         keep_pile: dig into the pile as the plant's last run left it (second digging level: a
             further pass); otherwise a fresh pile.
         label: the result's name (default: the controller's).
-        native: run the whole loop in C where everything in it has a C twin (`native_run`: the
-            kinematic plant, PID, SMC, the compiled NMPC; the same numbers); False: the Python
-            loop always.
+        native: run the whole loop in C where everything in it has a C twin (`native_run`: PID,
+            SMC and the compiled NMPC on the kinematic plant or the drives stepped in C; the same
+            numbers); False: the Python loop always.
     Raises:
         UnreachableTrajectoryError: the trajectory leaves the workspace (before any step).
         SimulationError: MuJoCo warned, or the controller gave a non-finite command.

@@ -65,8 +65,8 @@ class Controller(ABC):
         """Forgets every internal state before a run."""
 
     def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
-        """The C kernel that computes exactly this controller's commands in a run on the
-        kinematic plant (`loadersim.native_run`), as (its name, its gains), or None: the loop
+        """The C kernel that computes exactly this controller's commands in a run in C
+        (`loadersim.native_run`), as (its name, its gains), or None: the loop
         calls `compute` (every plugin, and wherever a method the kernel stands for was replaced,
         `methods_unchanged`)."""
         return None

@@ -389,7 +389,7 @@ class NMPC(Controller):
         self.last_params: np.ndarray | None = None
 
     def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
-        """("nmpc", ()) where a run on the kinematic plant can compute this controller in C
+        """("nmpc", ()) where a run in C can compute this controller
         (`loadersim.native_run`): the NMPC's own methods (`methods_unchanged`), compiled, with the
         feed-forward tail and without a delay, a disturbance estimate, a tip offset or a drive
         lag, and a shift that only moves values (so the C's product is NumPy's, bit for bit)."""

@@ -231,6 +231,7 @@ class _Drives:
         self.held = (0.0, 0.0, 0.0)  # the command of this control period
         self.tallies = Tallies()
         self.q_pump = 0.0
+        self.traction.set_normal_force(self.settings.payload)  # as built: not the last run's last period
         self.vehicle.reset(float(self.data.qpos[self.index.qpos[0]]))
         if self.driveline is not None:
             self.driveline.reset()

@@ -1,13 +1,16 @@
-/* A whole closed-loop run on the kinematic plant in C, for the controllers that have a C kernel
- * (PID, SMC, the compiled NMPC): the loop of `simulation.run_controller`, the controller's
- * `compute`, the reference ξr(t) and its drive-space image, `Plant.step` and the record, with
- * the same floating-point operations in the same order as the Python (controllers/pid.py,
+/* A whole closed-loop run in C, for the controllers that have a C kernel (PID, SMC, the compiled
+ * NMPC), on the kinematic plant or on the lag and hydraulic drives (the first digging level
+ * included): the loop of `simulation.run_controller`, the controller's `compute`, the
+ * reference ξr(t) and its drive-space image, `Plant.step` and the record, with the same
+ * floating-point operations in the same order as the Python (controllers/pid.py,
  * controllers/smc.py, controllers/nmpc.py, constraints.py, trajectory.py,
- * metrics.reached_end), so a run gives the same numbers (tests/test_native.py). The compiled
- * CasADi functions the Python calls (Φk⁻¹, `kinematics.compiled_pose_inverse`; the NMPC's
- * step, tail and answer) are called here through their pointers. `native_run.py` packs the
- * R_, X_, N_ and NS_ vectors (their indices are prepended with the others) and runs a chunk of
- * steps per call, so the record is written into buffers of a bounded size.
+ * metrics.reached_end, drives.py's begin_period and signals), so a run gives the same numbers
+ * (tests/test_native.py). The compiled CasADi functions the Python calls (Φk⁻¹,
+ * `kinematics.compiled_pose_inverse`; the NMPC's step, tail and answer) are called here through
+ * their pointers; the drives' physics steps are loadersim_period's, on NativePeriod's state.
+ * `native_run.py` packs the R_, X_, N_ and NS_ vectors (their indices are prepended with the
+ * others) and runs a chunk of steps per call, so the record is written into buffers of a
+ * bounded size.
  *
  * Where the C cannot go on as the Python would (the reference outside the workspace, a
  * non-finite command or tip) it returns NATIVE_RUN_FALLBACK: the caller runs the whole run
@@ -15,6 +18,7 @@
 
 #define NATIVE_RUN_FALLBACK (-1)
 #define NATIVE_RUN_WARNED (-2)
+#define N_SIGNALS 23
 #include <time.h>
 
 typedef int (*casadi_function)(const double **arg, double **res, long long *iw, double *w, int mem);
@@ -248,17 +252,79 @@ static int nmpc_command(const double *r, double *x, const double *nc, double *ns
   return 1;
 }
 
+/* Plant.step on the lag or hydraulic drives (the vehicle a servo, the first digging level at
+ * most): `_Drives.begin_period` (the command held, the traction limit from the payload and the
+ * soil's downward force), the period's physics steps (loadersim_period, on the state st the
+ * run carries), the closing forward pass, the pins' loads (the pile's force at the edge added)
+ * and the measurement. *normal: the wheels' normal force [N]. Returns the warning count. */
+static int drives_period(const mjModel *m, mjData *d, const double *r, double *st, const double *k,
+                         double *queue, const double *betas, const double *external, double *soil,
+                         double *joint_loads, const double applied[3], const double *c, double *out,
+                         double *loads, int nstep, double *normal) {
+  int digging = k[K_soil_model] != 0.0;
+  double payload = k[K_payload] + (digging ? st[S_dug] : 0.0);  /* Plant.payload */
+  double soil_vertical = digging ? -st[S_force_y] : 0.0;  /* Digging.downward_force */
+  for (int i = 0; i < 3; i++) st[S_held + i] = applied[i];
+  *normal = max2((r[R_machine_mass] + payload) * GRAVITY + soil_vertical, 0.0);  /* Traction.set_normal_force */
+  st[S_traction_limit] = r[R_traction_coefficient] * *normal;
+  loadersim_period(m, d, st, k, queue, betas, external, soil, joint_loads, nstep);
+  mj_forward(m, d);
+  int warnings = warning_count(d);
+  if (warnings) return warnings;
+  if (digging && (st[S_force_x] != 0.0 || st[S_force_y] != 0.0)) {  /* Plant.pin_loads with the pile's force */
+    const double *tip = d->site_xpos + 3 * (int)c[M_site_P];
+    double load[9] = {st[S_force_x], 0.0, st[S_force_y], tip[0], tip[1], tip[2], 0.0, 0.0, 0.0};
+    loadersim_pin_loads(m, d, c, loads, (int)k[K_bucket_body], load);
+  } else {
+    loadersim_pin_loads(m, d, c, loads, -1, NULL);
+  }
+  return loadersim_measure(m, d, c, out);
+}
+
+/* Plant._signals on the lag and hydraulic drives (and the first digging level), every value
+ * the run can record, in `native_run.SIGNALS`' order. */
+static void drive_signals(const mjData *d, const double *st, const double *k, const double *loads, int n_loads,
+                          double *sig) {
+  sig[0] = st[S_q_pump];
+  sig[1] = st[S_vehicle + 1];
+  sig[2] = st[S_traction_limit];
+  double command = st[S_command], speed = d->qvel[(int)k[K_dof]];  /* Traction.slip */
+  sig[3] = st[S_vehicle + 2] == 0.0 || fabs(command) < SLIP_MIN_COMMAND ? 0.0 : 1.0 - speed / command;
+  sig[4] = st[S_relief];
+  sig[5] = st[S_pump_saturated];
+  sig[6] = st[S_traction_limited];
+  sig[7] = st[S_energy];
+  sig[8] = st[S_traction_work];
+  for (int i = 0; i < 2; i++) {
+    const double *cyl = st + S_cyl + i * CYL_STATE, *q = k + K_cyl + i * CYL_CONST;
+    int hydraulic = k[K_level] == 2.0;
+    sig[9 + 2 * i] = hydraulic ? cyl[1] : 0.0;
+    sig[10 + 2 * i] = hydraulic ? cyl[2] : 0.0;
+    sig[13 + i] = hydraulic ? cyl[1] * q[0] - cyl[2] * q[1] : st[S_servo + 3 * i + 1];  /* p_A·A_A − p_B·A_B */
+  }
+  sig[15] = st[S_force_x];
+  sig[16] = st[S_force_y];
+  sig[17] = st[S_depth];
+  sig[18] = st[S_dug];
+  sig[19] = st[S_time_in_pile];
+  sig[20] = st[S_soil_work];
+  sig[21] = loads[n_loads - 2];
+  sig[22] = loads[n_loads - 1];
+}
+
 /* Up to `rows` control steps of the run from the state x (X_), each written into row k of the
  * record buffers: t (1), xi and q (3, the state's), u (3), loop opening (1), cylinder forces
  * (2), stop flags (6), the pin and axle loads (NativeMeasurement.loads), body positions
- * (nbody × 3) and quaternions (nbody × 4), the controller's diagnostics (R_n_diag). `measured` holds
- * the noisy reading (t, ξ, q) the next command is computed from; noise (rows × 6, scaled) is
- * added to the state's ξ and q after each period; ring holds the latency's commands. Returns
- * the rows written (fewer than `rows` once the run has ended: X_done), or a NATIVE_RUN_ code. */
-int loadersim_kinematic_run(const mjModel *m, mjData *d, const double *c, unsigned char *snap,
+ * (nbody × 3) and quaternions (nbody × 4), the controller's diagnostics (R_n_diag), and on the
+ * drives their signals (N_SIGNALS). `measured` holds the noisy reading (t, ξ, q) the next command
+ * is computed from; noise (rows × 6, scaled) is added to the state's ξ and q after each period;
+ * ring holds the latency's commands. On the drives (R_drives) `plant` holds NativePeriod's state,
+ * constants, dead-time ring, FEE table, soil and joint-load buffers. Returns the rows written
+ * (fewer than `rows` once the run has ended: X_done), or a NATIVE_RUN_ code. */
+int loadersim_run(const mjModel *m, mjData *d, const double *c, unsigned char *snap,
                             const double *external, const double *r, double *x, const void **fn,
                             const double *nc, double *ns, const double *noise, double *ring, double *measured,
-                            double *out, double *loads, double **record, int rows) {
+                            double *out, double *loads, double **record, int rows, double **plant) {
   compiled functions[4];
   for (int i = 0; i < 4; i++)
     functions[i] = (compiled){(casadi_function)fn[5 * i], (const double **)fn[5 * i + 1], (double **)fn[5 * i + 2],
@@ -290,6 +356,7 @@ int loadersim_kinematic_run(const mjModel *m, mjData *d, const double *c, unsign
     memcpy(record[7] + (size_t)n_loads * row, loads, sizeof(double) * n_loads);
     memcpy(record[8] + (size_t)3 * m->nbody * row, d->xpos, sizeof(double) * 3 * m->nbody);
     memcpy(record[9] + (size_t)4 * m->nbody * row, d->xquat, sizeof(double) * 4 * m->nbody);
+    if (r[R_drives] != 0.0) drive_signals(d, plant[0], plant[1], loads, n_loads, record[11] + (size_t)N_SIGNALS * row);
     /* Plant.step: the command acts latency periods late */
     double applied[3];
     for (int i = 0; i < 3; i++) applied[i] = u[i];
@@ -303,7 +370,13 @@ int loadersim_kinematic_run(const mjModel *m, mjData *d, const double *c, unsign
     }
     for (int i = 0; i < 3; i++) x[X_previous + i] = u[i];
     x[X_step] = k + 1;
-    if (loadersim_kinematic_step(m, d, applied, external, nstep, c, out, loads, snap)) return NATIVE_RUN_WARNED;
+    if (r[R_drives] != 0.0) {  /* plant: st, k, queue, betas, soil, joint loads (NativePeriod's) */
+      if (drives_period(m, d, r, plant[0], plant[1], plant[2], plant[3], external, plant[4], plant[5], applied, c,
+                        out, loads, nstep, x + X_normal))
+        return NATIVE_RUN_WARNED;
+    } else if (loadersim_kinematic_step(m, d, applied, external, nstep, c, out, loads, snap)) {
+      return NATIVE_RUN_WARNED;
+    }
     measured[0] = out[0];  /* Plant.measure: the state, plus the noise where there is some */
     for (int i = 0; i < 6; i++) measured[1 + i] = r[R_noisy] != 0.0 ? out[1 + i] + noise[6 * row + i] : out[1 + i];
     if (!isfinite(out[1]) || !isfinite(out[2])) return NATIVE_RUN_FALLBACK;  /* nearest_arc's NumPy branch */
