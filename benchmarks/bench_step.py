@@ -4,13 +4,12 @@
 
 Group 2 with NMPC and PID, and the hydraulic plant digging gravel (dig_gravel) with PID and
 NMPC: a run (`run_controller`, everything from build to metrics) against bare MuJoCo of the same
-motion. The whole loop runs in C where it can (`loadersim.native_run`: both controllers on the
-kinematic plant, PID on the hydraulic one, where the NMPC's drive lag keeps it in Python); on
-Group 2 the same runs with the Python loop (`native=False`) beside them. The Python loop's floor: Group 2 with a
+motion. The whole loop runs in C (`loadersim.native_run`); on Group 2 the same runs with the
+Python loop (`native=False`) beside them. The Python loop's floor: Group 2 with a
 controller that only hands back PID's recorded commands (what stepping, measuring and recording
 cost in Python without any control law). Bare MuJoCo: on the kinematic plant the run's commands replayed open loop
 (`Plant.replay`, one `mj_step(m, d, nstep)` per period); on the hydraulic plant the run's applied
-joint forces replayed physics step by physics step (one `mj_step` each: the least any plant that
+joint forces replayed physics step by physics step (one `mj_step` each, from C: the least any plant that
 computes a force every step pays). The hydraulic plant steps in C (`plant.native`) and, for
 comparison, in Python (its reference). Medians of `--repeats` interleaved repeats in one process.
 """

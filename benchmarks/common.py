@@ -82,9 +82,20 @@ def recorded_forces(plant, run):
 
 
 def bare_forces(plant, forces) -> float:
-    """Wall time [s] of mj_step over recorded forces, one physics step each, from home."""
+    """Wall time [s] of mj_step over recorded forces, one physics step each, from home: from C
+    where the native library exists (`loadersim_replay`: nothing but MuJoCo's steps), else from
+    Python (which adds the binding's cost per step)."""
+    from loadersim.plant.native import _library
+
     plant.reset()
     m, d = plant.model, plant.data
+    library = _library()
+    if library is not None:
+        qfrc = np.ascontiguousarray([f[0] for f in forces], dtype=float)
+        xfrc = np.ascontiguousarray([f[1] for f in forces], dtype=float)
+        start = time.perf_counter()
+        library.loadersim_replay(m._address, d._address, qfrc.ctypes.data, xfrc.ctypes.data, len(forces))
+        return time.perf_counter() - start
     start = time.perf_counter()
     for qfrc, xfrc in forces:
         d.qfrc_applied[:] = qfrc

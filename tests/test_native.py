@@ -165,7 +165,8 @@ def _state(plant, controller) -> list:
 
 @pytest.mark.parametrize("name,overrides", [
     ("pid", {}), ("smc", {}), ("nmpc", {}), ("pid", NOISY), ("smc", NOISY), ("nmpc", NOISY),
-    ("pid", {**NOISY, "controllers.pid.anti_windup": True}), ("nmpc", {"controllers.nmpc.tracking": "paper"})])
+    ("pid", {**NOISY, "controllers.pid.anti_windup": True}), ("nmpc", {"controllers.nmpc.tracking": "paper"}),
+    ("nmpc", {**NOISY, "controllers.nmpc.tip_offset": "estimate"})])
 def test_a_run_in_c_is_the_python_run(name, overrides):
     """`native_run`: PID's, SMC's and the compiled NMPC's whole run on the kinematic plant in
     C, against the Python loop bit for bit (the NMPC's solve time aside), with latency, noise
@@ -190,9 +191,12 @@ def test_a_run_in_c_is_the_python_run(name, overrides):
 DRIVE_CASES = {
     "hydraulic, digging gravel, PID": ("dig_gravel", {}, "pid"),
     "hydraulic, digging gravel, SMC": ("dig_gravel", {}, "smc"),
+    "hydraulic, digging, the NMPC (its drive lag, tip offset and pump limit)": ("dig_gravel", {}, "nmpc"),
     "hydraulic, digging, the NMPC without lag, tip offset or pump": (
         "dig_gravel", {"controllers.nmpc.drive_lag": "off", "controllers.nmpc.tip_offset": "none",
                        "controllers.nmpc.pump_limit": "off"}, "nmpc"),
+    "hydraulic, Group 2, the NMPC with latency and noise": ("group2_hydraulic", NOISY, "nmpc"),
+    "the class machine on tyres, digging, the NMPC": ("dig_gravel_class", {}, "nmpc"),
     "lag, Balovnev, a payload, SMC": ("group2", {"plant.drives": "lag", "soil.model": "balovnev",
                                                  "plant.payload": 1000.0}, "smc"),
     "hydraulic, a valve dead time, latency and noise, PID": (
@@ -223,14 +227,15 @@ def test_a_run_in_c_on_the_drives_is_the_python_run(case):
     assert fast_state == _state(plant, controller)
 
 
-def test_the_drives_with_the_nmpcs_lag_or_the_driveline_run_in_python():
+def test_an_nmpc_with_a_delay_or_a_disturbance_estimate_and_the_driveline_run_in_python():
     from loadersim import native_run
     from loadersim.simulation import build_controller, build_plant
 
-    scenario = load_scenario("dig_gravel")
-    plant = build_plant(scenario)
-    plant.reset()
-    assert native_run.kernel_for(plant, build_controller(scenario, "nmpc", plant), None) is None  # its drive lag
+    for overrides in ({"controllers.nmpc.delay": 0.05}, {"controllers.nmpc.disturbance": "estimate"}):
+        scenario = load_scenario("dig_gravel", overrides=overrides)
+        plant = build_plant(scenario)
+        plant.reset()
+        assert native_run.kernel_for(plant, build_controller(scenario, "nmpc", plant), None) is None
     driveline = load_scenario("group2_driveline")
     plant = build_plant(driveline)
     plant.reset()

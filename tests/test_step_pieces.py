@@ -136,6 +136,25 @@ def test_the_compiled_inverse_of_one_pose_is_the_float_and_the_numpy_one(plant, 
     np.testing.assert_array_equal(kin.inverse([0.0, 5.0, 0.3], check=False), floats.inverse([0.0, 5.0, 0.3], check=False))
 
 
+@pytest.mark.parametrize("model", [None, "loader_class.xml"])
+def test_the_compiled_forward_map_of_one_drive_position_is_the_float_one(model):
+    """`compiled_pose_forward` (the NMPC's tip offset in a run in C) against `forward` on floats,
+    bit for bit, inside the strokes and 10 cm beyond them (where it continues as the floats do)."""
+    from loadersim.kinematics import compiled_pose_forward, forward_parameters
+    from loadersim.paths import models_dir
+    from loadersim.plant import Plant
+
+    if compiled_pose_forward() is None:
+        pytest.skip("no C compiler")
+    kinematics = Plant(model and models_dir() / model).kinematics
+    compiled, parameters, lim = compiled_pose_forward(), forward_parameters(kinematics.geometry), kinematics.geometry.limits
+    rng = np.random.default_rng(5)
+    for _ in range(1000):  # measured: 5 000 of 5 000 equal on each machine
+        q = np.array([rng.uniform(-0.5, 3.0), rng.uniform(lim.lift.lo - 0.1, lim.lift.hi + 0.1),
+                      rng.uniform(lim.tilt.lo - 0.1, lim.tilt.hi + 0.1)])
+        np.testing.assert_array_equal(compiled(q, parameters), kinematics.forward(q, check=False))
+
+
 @pytest.mark.parametrize("q", [[0.0, 0.5, 1.2], [0.0, 5.0, 1.2], [0.0, 1.6, 5.0]])
 def test_one_pose_outside_the_workspace_fails_as_the_vectorised_one(kin, q):
     with pytest.raises(WorkspaceError) as vectorised:

@@ -131,22 +131,31 @@ def _intersect(ops: Ops, name: str, c1: Point, r1, c2: Point, r2, side: int, log
     return (c1[0] + a * ex - side * h * ey, c1[1] + a * ey + side * h * ex)
 
 
-def drive_to_points(geometry: Geometry, q, ops: Ops = NUMPY, log: list | None = None) -> dict:
+def pin_radii(geometry: Geometry) -> tuple[float, float, float]:
+    """|A1|, |B1|, |O6| [m]: the lift eye's and the tilt eye's distances from their hinges and
+    the link pin's from the bucket hinge, the radii `drive_to_points` intersects with."""
+    g = geometry.pins
+    return math.hypot(*g.A1), math.hypot(*g.B1), math.hypot(*g.O6)
+
+
+def drive_to_points(geometry: Geometry, q, ops: Ops = NUMPY, log: list | None = None, radii=None) -> dict:
     """Assembles the linkage from drive coordinates (Eqs. 11–15 forward, then Eq. 4).
 
     Returns the world position of every pin [m] and the angles th2, th3, rocker (relative to
-    the boom), th_abs (O3→P) and theta_P [rad].
+    the boom), th_abs (O3→P) and theta_P [rad]. `radii`: `pin_radii` (computed from the pins
+    where not given).
     """
     g, b, log = geometry.pins, geometry.branches, [] if log is None else log
+    r_a1, r_b1, r_o6 = pin_radii(geometry) if radii is None else radii
     s_v, l_l, l_t = q[0], q[1], q[2]
     O2, A0, B0 = ((p[0] + s_v, p[1]) for p in (g.O2, g.A0, g.B0))
-    A1 = _intersect(ops, "lift triangle O2-A0-A1", A0, l_l, O2, math.hypot(*g.A1), b.lift, log)
+    A1 = _intersect(ops, "lift triangle O2-A0-A1", A0, l_l, O2, r_a1, b.lift, log)
     th2 = _angle_from(ops, g.A1, _sub(A1, O2))  # Eq. 11
     O4, O3 = _add(O2, _rotate(ops, th2, g.O4)), _add(O2, _rotate(ops, th2, g.O3))
-    B1 = _intersect(ops, "tilt triangle O4-B0-B1", B0, l_t, O4, math.hypot(*g.B1), b.tilt, log)
+    B1 = _intersect(ops, "tilt triangle O4-B0-B1", B0, l_t, O4, r_b1, b.tilt, log)
     phi = _angle_from(ops, g.B1, _sub(B1, O4))  # Eqs. 12-13
     O5 = _add(O4, _rotate(ops, phi, g.O5))
-    O6 = _intersect(ops, "four-bar O3-O5-O6", O3, math.hypot(*g.O6), O5, g.link_length,
+    O6 = _intersect(ops, "four-bar O3-O5-O6", O3, r_o6, O5, g.link_length,
                     b.link_forward, log)
     th_abs = _angle_from(ops, g.O6, _sub(O6, O3))  # Eqs. 14-15
     P = _add(O3, _rotate(ops, th_abs, g.P))
@@ -232,6 +241,40 @@ def compiled_pose_inverse():
     fn = ca.Function("loadersim_pose_inverse", [xi, p],
                      [ca.vertcat(points["s_v"], points["l_l"], points["l_t"], inside)])
     return compiled(fn)
+
+
+FORWARD_PINS = ("O2", "A0", "B0", "A1", "O4", "O3", "B1", "O5", "O6", "P")
+"""The pins `drive_to_points` reads, in the compiled forward map's parameter vector."""
+
+
+def forward_parameters(geometry: Geometry) -> np.ndarray:
+    """One geometry as the compiled forward map's parameter vector: `FORWARD_PINS` (x, y) [m],
+    `pin_radii` [m], the link length [m], β [rad], the lift, tilt and link branches (±1)."""
+    g, b = geometry.pins, geometry.branches
+    values = [v for name in FORWARD_PINS for v in getattr(g, name)] + list(pin_radii(geometry))
+    values += [g.link_length, g.beta, b.lift, b.tilt, b.link_forward]
+    return np.array(values, dtype=float)
+
+
+@lru_cache(maxsize=1)
+def compiled_pose_forward():
+    """Φk of one drive position for any geometry, compiled C (`controllers.codegen`): (q,
+    `forward_parameters`) → ξ = (x_P, y_P, θ_P) [m, m, rad], continued past the assembly limit
+    as `forward(check=False)` is; None without a C compiler. The same operations as
+    `drive_to_points` on floats (`CASADI_AS_NUMPY`), so the same numbers (tested): the NMPC's
+    tip offset in a run in C (`loadersim.native_run`)."""
+    from loadersim.controllers.codegen import compiled
+
+    q = ca.SX.sym("q", 3)
+    p = ca.SX.sym("geometry", 2 * len(FORWARD_PINS) + 8)
+    at = 2 * len(FORWARD_PINS)
+    pins = SimpleNamespace(**{name: (p[2 * i], p[2 * i + 1]) for i, name in enumerate(FORWARD_PINS)},
+                           link_length=p[at + 3], beta=p[at + 4])
+    geometry = SimpleNamespace(pins=pins, branches=SimpleNamespace(lift=p[at + 5], tilt=p[at + 6],
+                                                                   link_forward=p[at + 7]))
+    points = drive_to_points(geometry, [q[0], q[1], q[2]], CASADI_AS_NUMPY, radii=(p[at], p[at + 1], p[at + 2]))
+    return compiled(ca.Function("loadersim_pose_forward", [q, p],
+                                [ca.vertcat(points["P"][0], points["P"][1], points["theta_P"])]))
 
 
 class Kinematics:

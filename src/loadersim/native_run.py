@@ -14,7 +14,7 @@ A run goes to C only where everything in it has a C twin: the C measurement (`pl
 the kinematic plant without a soil model or the drives stepped in C (`NativePeriod`: the
 vehicle a servo, not the driveline) with the first digging level at most and no signal beyond
 `SIGNALS`, the compiled functions, a controller whose `native_kernel` names a kernel
-(`Controller.native_kernel`: the NMPC only without its drive lag and tip offset), no observer,
+(`Controller.native_kernel`: the NMPC without a delay or a disturbance estimate), no observer,
 a path of at most `MAX_KNOTS` knots. Anything else runs in Python; so does a run the C cannot
 finish as the Python would (`NATIVE_RUN_FALLBACK`: the reference outside the compiled Φk⁻¹'s
 limits, a command or a tip not finite), from its start. `run_controller(native=False)` never
@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from loadersim.interface import Measurement
+from loadersim.kinematics import compiled_pose_forward, forward_parameters
 from loadersim.metrics import COMPLETION_TOLERANCE
 from loadersim.plant.core import STOP_NAMES
 from loadersim.plant.native import MAX_KNOTS, N, NS, R, S, X, _library
@@ -110,7 +111,7 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
     latency = plant.settings.latency_steps
     ring = np.zeros(3 * max(latency, 1))
     reading = np.array([measured.t, *measured.xi, *measured.q], dtype=float)
-    fn = (ctypes.c_void_p * 20)(*[pointer for f in functions for pointer in _pointers(f)])
+    fn = (ctypes.c_void_p * 25)(*[pointer for f in functions for pointer in _pointers(f)])
     period, external = _drives_state(plant)
     on_drives = period is not None
     n_loads, nbody = len(native.loads), m.nbody
@@ -160,14 +161,18 @@ def _drives_state(plant) -> tuple:
 
 def _functions(controller, name: str) -> list:
     """The compiled functions the kernel calls, in `native_run.c`'s order (None: not called):
-    Φk⁻¹ (its parameters written into its buffer: the C writes only ξ), then the NMPC's step,
-    tail and answer."""
-    if name == "nmpc":
-        return [None, controller._step, controller._tail_fn, controller._answer]
+    Φk⁻¹, the NMPC's step, tail and answer, Φk (the tip offset's); the geometry of each map is
+    written into its buffer here (the C writes only its first argument)."""
     kinematics = controller.context.kinematics
+    if name == "nmpc":
+        forward = None
+        if controller.problem.shape.tip_offset:
+            forward = compiled_pose_forward()
+            forward._inputs[1][:] = forward_parameters(kinematics.geometry)
+        return [None, controller._step, controller._tail_fn, controller._answer, forward]
     inverse = kinematics._pose_inverse
     inverse._inputs[1][:] = kinematics._pose_parameters
-    return [inverse, None, None, None]
+    return [inverse, None, None, None, None]
 
 
 def _pointers(f) -> tuple:
@@ -189,10 +194,15 @@ def _nmpc_vectors(controller, trajectory) -> tuple[np.ndarray, np.ndarray]:
     values = dict(n_z=shape.n_z, n_u=shape.n_u, n_v=shape.n_v, n_c=shape.n_c, n_p=shape.n_p, n_param=len(template),
                   at_q0=slices["q0"].start, at_u_prev=slices["u_prev"].start, at_s0=slices["s0"].start,
                   at_tail=slices["tail"].start, v_ref=trajectory.settings.speed,
-                  paper=float(controller.settings.tracking == "paper"), shift=head,
+                  paper=float(controller.settings.tracking == "paper"), lag=float(shape.lag is not None),
+                  at_rates=slices["rates"].start if "rates" in slices else 0,
+                  tip_offset=float(shape.tip_offset),
+                  at_tip_offset=slices["tip_offset"].start if "tip_offset" in slices else 0, shift=head,
                   tail_index=head + shape.n_z ** 2, template=head + shape.n_z ** 2 + shape.n_u)
     for key, value in values.items():
         nc[N[key]] = value
+    if shape.lag is not None:  # a = e^(−T/τ), as `CommandPipeline.first_move` has it over one period
+        nc[N["lag_a"]:N["lag_a"] + 3] = shape.lag[0]
     return nc, np.zeros(NS["_size"] + shape.n_z + 3 * shape.n_p)
 
 
@@ -222,7 +232,7 @@ def _constants(plant, controller, name, gains, trajectory, steps, settle_steps, 
     r[R["period"]] = T
     for key, values in zip(("u_min", "u_max", "du_min", "du_max"), controller.context.constraints.arrays(T)):
         r[R[key]:R[key] + 3] = values
-    r[R["mem"]:R["mem"] + 4] = [0 if f is None else f._call_args[4].value for f in functions]
+    r[R["mem"]:R["mem"] + 5] = [0 if f is None else f._call_args[4].value for f in functions]
     r[R["n_diag"]] = n_diag
     r[R["nstep"]], r[R["latency"]], r[R["n_loads"]] = plant._nstep, plant.settings.latency_steps, len(plant._kernel.loads)
     r[R["settle_steps"]], r[R["steps"]], r[R["noisy"]] = settle_steps, steps, float(plant._noisy)
@@ -283,7 +293,9 @@ def _nmpc_left(controller, state, functions, u, diagnostic) -> dict[str, np.ndar
     pushed = [np.zeros(3)] + list(u[:-1])  # each compute pushed the command before it
     for previous in pushed[-pipeline._sent.maxlen:]:
         pipeline.push(previous)
-    controller._rates = pipeline._sent[-1]
+    controller._rates = state[NS["rates"]:NS["rates"] + 3].copy() if shape.lag is not None else pipeline._sent[-1]
+    if state[NS["has_offset"]]:
+        controller._tip_offset = state[NS["offset"]:NS["offset"] + 3].copy()
     d = diagnostic
     out = {"solve_time": d[:, 0].copy(), "status": np.array([STATUS[int(v)] for v in d[:, 1]], dtype=object),
            "slack": d[:, 2].copy(), "cost": d[:, 3].copy(), "progress": d[:, 4].copy(),

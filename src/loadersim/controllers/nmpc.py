@@ -390,15 +390,20 @@ class NMPC(Controller):
 
     def native_kernel(self) -> tuple[str, tuple[float, ...]] | None:
         """("nmpc", ()) where a run in C can compute this controller
-        (`loadersim.native_run`): the NMPC's own methods (`methods_unchanged`), compiled, with the
-        feed-forward tail and without a delay, a disturbance estimate, a tip offset or a drive
-        lag, and a shift that only moves values (so the C's product is NumPy's, bit for bit)."""
+        (`loadersim.native_run`): the NMPC's own methods (`methods_unchanged`), compiled (Φk for
+        a tip offset too), with the feed-forward tail and without a delay or a disturbance
+        estimate, and a shift that only moves values (so the C's product is NumPy's, bit for
+        bit)."""
         from loadersim.controllers.codegen import CompiledFunction
+
+        from loadersim.kinematics import compiled_pose_forward
 
         shape, shift = self.problem.shape, self.problem.shape.shift
         compiled = (getattr(self, "_step", None), self._tail_fn, self._answer)  # IPOPT has no step
+        if shape.tip_offset:
+            compiled += (compiled_pose_forward(),)
         if (not methods_unchanged(self, _KERNEL_METHODS) or self._pipeline.delay > 0
-                or self.settings.disturbance != "none" or shape.tip_offset or shape.lag_time is not None
+                or self.settings.disturbance != "none"
                 or not all(isinstance(f, CompiledFunction) for f in compiled)
                 or not np.all(np.isin(shift, (0.0, 1.0))) or not np.all(np.count_nonzero(shift, axis=1) == 1)):
             return None

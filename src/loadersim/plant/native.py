@@ -80,25 +80,28 @@ MAX_KNOTS = 8
 """Path knots (positions) a run in C takes at most; the dig path has 6."""
 RUN = (("n_arc", 1), ("arc", MAX_KNOTS), ("knots", 3 * MAX_KNOTS), ("length", 1), ("speed", 1), ("end_arc", 1),
        ("n_segments", 1), ("segments", 6 * (MAX_KNOTS - 1)), ("controller", 1), ("gain", 4), ("period", 1),
-       ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3), ("mem", 4), ("nstep", 1),
+       ("u_min", 3), ("u_max", 3), ("du_min", 3), ("du_max", 3), ("mem", 5), ("nstep", 1),
        ("latency", 1), ("n_loads", 1), ("settle_steps", 1), ("steps", 1), ("noisy", 1), ("n_diag", 1),
        ("drives", 1), ("machine_mass", 1), ("traction_coefficient", 1))
 """A run's constants in C (`loadersim_run`, `loadersim.native_run`): the path (its
 knots' arc lengths and poses, its segments for the nearest point, the arc length that counts as
 position 5), the controller (kind, gains, period, the bounds of Eq. 19), the memory of each
-compiled function (Φk⁻¹, and the NMPC's step, tail and answer), and the run's physics steps per
+compiled function (Φk⁻¹, the NMPC's step, tail and answer, Φk), and the run's physics steps per
 period, latency, loads per row, settle steps, most steps, noise and diagnostics per row; on the
 lag or hydraulic drives (`drives` 1) the machine's mass on the wheels [kg] and its traction
 coefficient [-] (`drives.Traction`)."""
 NMPC_RUN = (("n_z", 1), ("n_u", 1), ("n_v", 1), ("n_c", 1), ("n_p", 1), ("n_param", 1), ("at_q0", 1),
-            ("at_u_prev", 1), ("at_s0", 1), ("at_tail", 1), ("v_ref", 1), ("paper", 1), ("shift", 1),
+            ("at_u_prev", 1), ("at_s0", 1), ("at_tail", 1), ("v_ref", 1), ("paper", 1), ("lag", 1),
+            ("lag_a", 3), ("at_rates", 1), ("tip_offset", 1), ("at_tip_offset", 1), ("shift", 1),
             ("tail_index", 1), ("template", 1))
 """The NMPC's constants in a run in C: its sizes, where q0, u_prev, s_0 and the tail sit in its
-parameter vector, the path speed [m/s], whether it tracks the paper's points, and where the
-shift (n_z × n_z), the tail's next-knot index (n_u) and the parameter template follow."""
+parameter vector, the path speed [m/s], whether it tracks the paper's points, with a drive lag
+its factors a = e^(−T/τ) per drive and where the rates sit, with a tip offset where it sits, and
+where the shift (n_z × n_z), the tail's next-knot index (n_u) and the parameter template follow."""
 NMPC_RUN_STATE = (("has_plan", 1), ("has_tail", 1), ("has_progress", 1), ("progress", 1), ("fallbacks", 1),
-                  ("failed", 1), ("plan", 0))
-"""The NMPC's state in a run in C; the plan (n_z) and its tail (3 n_p) follow from `plan` on."""
+                  ("failed", 1), ("rates", 3), ("has_offset", 1), ("offset", 3), ("plan", 0))
+"""The NMPC's state in a run in C (with a drive lag the drives' rates [m/s], with a tip offset
+the filtered offset [m, m, rad]); the plan (n_z) and its tail (3 n_p) follow from `plan` on."""
 RUN_STATE = (("step", 1), ("done", 1), ("reached_at", 1), ("previous", 3), ("sum", 3), ("last", 3),
              ("has_last", 1), ("ring_head", 1), ("normal", 1))
 """What a run in C carries from one chunk of steps to the next: the next step, whether the run
@@ -128,12 +131,13 @@ def _header() -> str:
     lines += [f"#define X_{n} {i}" for n, i in X.items() if n != "_size"]
     lines += [f"#define N_{n} {i}" for n, i in N.items() if n != "_size"]
     lines += [f"#define NS_{n} {i}" for n, i in NS.items() if n != "_size"]
-    from loadersim.controllers.nmpc import FEASIBILITY_TOLERANCE, MAX_FALLBACKS_IN_A_ROW
+    from loadersim.controllers.nmpc import FEASIBILITY_TOLERANCE, MAX_FALLBACKS_IN_A_ROW, TIP_OFFSET_GAIN
 
     from loadersim.plant.drives import SLIP_MIN_COMMAND
 
     lines += [f"#define FEASIBILITY_TOLERANCE {FEASIBILITY_TOLERANCE!r}",
-              f"#define MAX_FALLBACKS_IN_A_ROW {MAX_FALLBACKS_IN_A_ROW}", f"#define SLIP_MIN_COMMAND {SLIP_MIN_COMMAND!r}"]
+              f"#define MAX_FALLBACKS_IN_A_ROW {MAX_FALLBACKS_IN_A_ROW}", f"#define SLIP_MIN_COMMAND {SLIP_MIN_COMMAND!r}",
+              f"#define TIP_OFFSET_GAIN {TIP_OFFSET_GAIN!r}"]
     lines += [f"#define CYL_STATE {len(CYL_STATE)}", f"#define CYL_CONST {len(CYL_CONST)}",
               f"#define PRESSURE_TOLERANCE {PRESSURE_TOLERANCE!r}",
               f"#define CENTRE_SATURATED_SHARE {CENTRE_SATURATED_SHARE!r}"]
@@ -185,6 +189,8 @@ def _library():
     library.loadersim_kinematic_step.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int] + [ctypes.c_void_p] * 4
     library.loadersim_snapshot_size.restype = ctypes.c_size_t
     library.loadersim_snapshot_size.argtypes = [ctypes.c_void_p]
+    library.loadersim_replay.restype = None
+    library.loadersim_replay.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
     library.loadersim_run.restype = ctypes.c_int
     library.loadersim_run.argtypes = [ctypes.c_void_p] * 16 + [ctypes.c_int, ctypes.c_void_p]
     return library

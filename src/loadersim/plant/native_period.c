@@ -557,3 +557,14 @@ int loadersim_kinematic_step(const mjModel *m, mjData *d, const double *u, const
   loadersim_pin_loads(m, d, c, loads, -1, NULL);
   return loadersim_measure(m, d, c, out);
 }
+
+/* Bare MuJoCo of a recorded motion (the benchmarks' physical limit): n physics steps, each with
+ * its applied joint forces (qfrc, n × nv) and body wrenches (xfrc, n × nbody × 6), one mj_step
+ * each, nothing else. */
+void loadersim_replay(const mjModel *m, mjData *d, const double *qfrc, const double *xfrc, int n) {
+  for (int i = 0; i < n; i++) {
+    memcpy(d->qfrc_applied, qfrc + (size_t)i * m->nv, sizeof(double) * m->nv);
+    memcpy(d->xfrc_applied, xfrc + (size_t)i * 6 * m->nbody, sizeof(double) * 6 * m->nbody);
+    mj_step(m, d);
+  }
+}

@@ -149,23 +149,39 @@ static double seconds(void) {
   return now.tv_sec + 1e-9 * now.tv_nsec;
 }
 
-/* NMPC.compute (Eqs. 20-30) without a delay, a disturbance estimate, a tip offset or a drive
- * lag, compiled: fn[1] the Gauss-Newton step, fn[2] the feed-forward tail, fn[3] the answer of
- * a plan. nc holds the N_ sizes and offsets, the shift (n_z × n_z), the tail's next-knot index
- * and the parameter vector's template (`NMPC._parameters`); ns the controller's state: whether
- * it has a plan, a tail and a progress, the progress s_0 [m], the fallbacks and those in a row,
- * then the plan (n_z) and its tail (3 n_p). diag: solve time [s], status (0 ok, 1 fallback, 2
- * braking), slack, cost, progress [m], the plan (n_z), the predicted tip (2 n_p) [m], with
- * contouring the progress speed [m/s]. */
+/* NMPC.compute (Eqs. 20-30) without a delay or a disturbance estimate, compiled: fn[1] the
+ * Gauss-Newton step, fn[2] the feed-forward tail, fn[3] the answer of a plan, fn[4] Φk (the
+ * tip offset's). nc holds the N_ sizes and offsets, the shift (n_z × n_z), the tail's
+ * next-knot index and the parameter vector's template (`NMPC._parameters`); ns the
+ * controller's state: whether it has a plan, a tail and a progress, the progress s_0 [m], the
+ * fallbacks and those in a row, the drives' rates, the tip offset, then the plan (n_z) and its
+ * tail (3 n_p). diag: solve time [s], status (0 ok, 1 fallback, 2 braking), slack, cost,
+ * progress [m], the plan (n_z), the predicted tip (2 n_p) [m], with contouring the progress
+ * speed [m/s]. */
 static int nmpc_command(const double *r, double *x, const double *nc, double *ns, const compiled *fn,
                         const double *measured, double u[3], double *diag) {
   int n_z = (int)nc[N_n_z], n_u = (int)nc[N_n_u], n_v = (int)nc[N_n_v], n_c = (int)nc[N_n_c];
   int n_p = (int)nc[N_n_p], n_param = (int)nc[N_n_param], n_ans = 2 + 2 * n_p;
-  const compiled *step = fn + 1, *tail_fn = fn + 2, *answer_fn = fn + 3;
+  const compiled *step = fn + 1, *tail_fn = fn + 2, *answer_fn = fn + 3, *forward = fn + 4;
   const double *shift = nc + (int)nc[N_shift], *tail_index = nc + (int)nc[N_tail_index];
   const double *previous = x + X_previous;
   double *plan = ns + NS_plan, *plan_tail = plan + n_z;
   double T = r[R_period];
+  if (nc[N_tip_offset] != 0.0) {  /* _offset: measured tip − Φk(q), filtered */
+    double *q = (double *)forward->arg[0];
+    for (int i = 0; i < 3; i++) {
+      if (!isfinite(measured[4 + i])) return 0;  /* forward's NumPy branch */
+      q[i] = measured[4 + i];
+    }
+    call(forward, 3);
+    for (int i = 0; i < 3; i++) {
+      double miss = measured[1 + i] - forward->res[0][i];
+      ns[NS_offset + i] = ns[NS_has_offset] == 0.0 ? miss : ns[NS_offset + i] + TIP_OFFSET_GAIN * (miss - ns[NS_offset + i]);
+    }
+    ns[NS_has_offset] = 1.0;
+  }
+  if (nc[N_lag] != 0.0)  /* CommandPipeline.first_move: the rates after the last command's period */
+    for (int i = 0; i < 3; i++) ns[NS_rates + i] = previous[i] + nc[N_lag_a + i] * (ns[NS_rates + i] - previous[i]);
   double s0;  /* _start_of_horizon: the nearest path point, or the controller's own progress */
   if (nc[N_paper] != 0.0 || ns[NS_has_progress] == 0.0) {
     if (!isfinite(measured[1]) || !isfinite(measured[2])) return 0;
@@ -193,6 +209,10 @@ static int nmpc_command(const double *r, double *x, const double *nc, double *ns
     p[(int)nc[N_at_u_prev] + i] = previous[i];
   }
   p[(int)nc[N_at_s0]] = s0;
+  for (int i = 0; i < 3; i++) {
+    if (nc[N_lag] != 0.0) p[(int)nc[N_at_rates] + i] = ns[NS_rates + i];
+    if (nc[N_tip_offset] != 0.0) p[(int)nc[N_at_tip_offset] + i] = ns[NS_offset + i];
+  }
   memcpy((double *)tail_fn->arg[0], z0, sizeof(double) * n_z);  /* _tail */
   memcpy((double *)tail_fn->arg[1], p, sizeof(double) * n_param);
   call(tail_fn, 3 * n_p + 1);
@@ -325,8 +345,8 @@ int loadersim_run(const mjModel *m, mjData *d, const double *c, unsigned char *s
                             const double *external, const double *r, double *x, const void **fn,
                             const double *nc, double *ns, const double *noise, double *ring, double *measured,
                             double *out, double *loads, double **record, int rows, double **plant) {
-  compiled functions[4];
-  for (int i = 0; i < 4; i++)
+  compiled functions[5];
+  for (int i = 0; i < 5; i++)
     functions[i] = (compiled){(casadi_function)fn[5 * i], (const double **)fn[5 * i + 1], (double **)fn[5 * i + 2],
                               (long long *)fn[5 * i + 3], (double *)fn[5 * i + 4], (int)r[R_mem + i]};
   int nstep = (int)r[R_nstep], latency = (int)r[R_latency], n_loads = (int)r[R_n_loads];
