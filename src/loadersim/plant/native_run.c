@@ -293,7 +293,7 @@ static int drives_period(const mjModel *m, mjData *d, const double *r, double *s
   if (warnings) return warnings;
   if (digging && (st[S_force_x] != 0.0 || st[S_force_y] != 0.0)) {  /* Plant.pin_loads with the pile's force */
     const double *tip = d->site_xpos + 3 * (int)c[M_site_P];
-    double load[9] = {st[S_force_x], 0.0, st[S_force_y], tip[0], tip[1], tip[2], 0.0, 0.0, 0.0};
+    double load[9] = {st[S_force_x], 0.0, st[S_force_y], tip[0], tip[1], tip[2], 0.0, -0.0, 0.0};  /* −moment, 0 here */
     loadersim_pin_loads(m, d, c, loads, (int)k[K_bucket_body], load);
   } else {
     loadersim_pin_loads(m, d, c, loads, -1, NULL);
