@@ -227,30 +227,27 @@ def run_controller(scenario: Scenario, name: str, plant: Plant | None = None,
         record = _python_loop(plant, controller, name, reference, trajectory, n, settle_steps, meas, observer,
                               pile, profile)
     wall = time.perf_counter() - start
-    meas = record.last
-    arr = {"t": record.t, "xi": record.xi, "q": record.q, "u": record.u, "loop": record.loop, "force": record.force,
-           "xpos": record.xpos, "xquat": record.xquat}
-    signals, pins, diagnostics = record.signals, record.pins, record.diagnostics
-    arr["xi_ref"] = trajectory.reference(arr["t"]).T  # (n, 3), after the loop: one vector call
-    arr["q_ref"] = plant.kinematics.inverse(arr["xi_ref"].T).T
-    errors = path_errors(trajectory, arr["xi"])
+    meas, signals, pins, diagnostics = record.last, record.signals, record.pins, record.diagnostics
+    xi_ref = trajectory.reference(record.t).T  # (n, 3), after the loop: one vector call
+    q_ref = plant.kinematics.inverse(xi_ref.T).T
+    errors = path_errors(trajectory, record.xi)
     e_d, e_th, _ = errors
     hydraulics = drive_metrics(signals, meas.drive_signals, float(meas.t))
     metrics = compute_metrics(
-        trajectory, arr["t"], arr["xi"], arr["u"], scenario.constraints, T, plant.true_measurement.xi, diagnostics,
-        errors, max_loop_opening_mm=float(arr["loop"].max() * 1e3),
+        trajectory, record.t, record.xi, record.u, scenario.constraints, T, plant.true_measurement.xi, diagnostics,
+        errors, max_loop_opening_mm=float(record.loop.max() * 1e3),
         steps_at_a_stop=int(sum(bool(s) for s in record.stops)), wall_time_s=wall,
-        pin_loads=pin_load_metrics(arr["t"], pins),
-        axles=axle_metrics(arr["t"], signals, on_tyres=bool(plant.tyres)),
+        pin_loads=pin_load_metrics(record.t, pins),
+        axles=axle_metrics(record.t, signals, on_tyres=bool(plant.tyres)),
         hydraulics=hydraulics, digging=digging_metrics(
             signals, meas.drive_signals, plant.digging.rated if plant.digging else float("inf"), hydraulics,
             lambda flags: sorted({trajectory.nearest_position(a) for a in errors[2][flags]})))
     return RunResult(
-        scenario=scenario.name, controller=label or name, trajectory=trajectory, t=arr["t"], xi=arr["xi"],
-        q=arr["q"], u=arr["u"], xi_ref=arr["xi_ref"], q_ref=arr["q_ref"], e_d=e_d, e_theta=e_th,
-        loop_opening=arr["loop"], cylinder_force=arr["force"], stops=record.stops,
+        scenario=scenario.name, controller=label or name, trajectory=trajectory, t=record.t, xi=record.xi,
+        q=record.q, u=record.u, xi_ref=xi_ref, q_ref=q_ref, e_d=e_d, e_theta=e_th,
+        loop_opening=record.loop, cylinder_force=record.force, stops=record.stops,
         diagnostics=diagnostics, metrics=metrics, wall_time=wall, final_xi=plant.true_measurement.xi,
-        body_xpos=arr["xpos"], body_xquat=arr["xquat"], drive_signals=signals, pin_loads=pins,
+        body_xpos=record.xpos, body_xquat=record.xquat, drive_signals=signals, pin_loads=pins,
         pile=None if pile is None else {"x": pile["x"], "before": pile["before"], "after": profile.height.copy(),
                                         "times": np.array(pile["times"]), "snapshots": np.array(pile["snapshots"])})
 
