@@ -6,8 +6,9 @@
  * controllers/smc.py, controllers/nmpc.py, constraints.py, trajectory.py,
  * metrics.reached_end, drives.py's begin_period and signals), so a run gives the same numbers
  * (tests/test_native.py). The compiled CasADi functions the Python calls (Φk⁻¹,
- * `kinematics.compiled_pose_inverse`; the NMPC's step, tail and answer) are called here through
- * their pointers; the drives' physics steps are loadersim_period's, on NativePeriod's state.
+ * `kinematics.compiled_pose_inverse`; the NMPC's step, tail and answer; Φk for its tip offset,
+ * `kinematics.compiled_pose_forward`) are called here through their pointers; the drives'
+ * physics steps are loadersim_period's, on NativePeriod's state.
  * `native_run.py` packs the R_, X_, N_ and NS_ vectors (their indices are prepended with the
  * others) and runs a chunk of steps per call, so the record is written into buffers of a
  * bounded size.
