@@ -106,6 +106,7 @@ class Plant:
                                 f"of the physics step {self.model.opt.timestep} s")
         self.control_period = control_period
         self._nstep = int(round(steps))
+        self._h = float(self.model.opt.timestep)  # [s] read once: the Python physics steps ask every step
         m = self.model
         name2id = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
         self._drive_qpos = np.array([m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ACTUATOR_NAMES])
@@ -381,7 +382,7 @@ class Plant:
                 self.data.qfrc_applied[:] = self._loads  # external + soil, from _dig
                 mujoco.mj_step(self.model, self.data)
             if self._energy is not None:
-                self._energy.after_step(self.timestep)
+                self._energy.after_step(self._h)
 
     def replay(self, commands) -> None:
         """Holds each command of a (n, 3) series [m/s] for one period, from home, with no
@@ -420,10 +421,10 @@ class Plant:
             velocity = self._velocity
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._site["P"], velocity, 0)
             fx, fy, moment = self.digging.update(tip.item(0), tip.item(2), psi, velocity.item(3), velocity.item(5),
-                                                 -velocity.item(1), self.timestep,  # CCW in x–z is about −y
+                                                 -velocity.item(1), self._h,  # CCW in x–z is about −y
                                                  self._payload_body.outline_world(d))
         else:
-            fx, fy = self.digging.update(tip.item(0), tip.item(2), self.timestep)
+            fx, fy = self.digging.update(tip.item(0), tip.item(2), self._h)
         self._soil_load[:] = 0.0
         if fx or fy or moment:
             force, torque, point = self._ft

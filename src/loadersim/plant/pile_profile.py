@@ -111,10 +111,10 @@ class PileProfile:
         [m], any order): its area A [m²] over the outline's upper envelope, the centroid's x [m]
         and the envelope's height there [m]; (0, nan, nan) where nothing lies above it."""
         ax, ay = outline[:, 0], outline[:, 1]
-        bx, by = np.roll(ax, -1), np.roll(ay, -1)
+        bx, by = np.concatenate((ax[1:], ax[:1])), np.concatenate((ay[1:], ay[:1]))  # np.roll(·, −1), cheaper
         i0 = int(np.searchsorted(self.x, ax.min()))
         i1 = int(np.searchsorted(self.x, ax.max()))
-        if i1 <= i0:
+        if i1 <= i0 or ay.min() >= self.height[i0:i1].max():  # the outline clear of the pile: nothing above it
             return 0.0, math.nan, math.nan
         xs = self.x[i0:i1, None]
         lo, hi = np.minimum(ax, bx), np.maximum(ax, bx)

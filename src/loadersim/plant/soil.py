@@ -190,12 +190,13 @@ def tool_from_model(model) -> Tool:
 def fee_factors(rake: float, phi: float, delta: float, beta):
     """N_γ, N_c, N_a, N_q of the FEE for failure-plane angle(s) β [rad] (McKyes 1985)."""
     beta = np.asarray(beta, dtype=float)
-    cot = lambda a: 1.0 / np.tan(a)  # noqa: E731
-    d = np.cos(rake + delta) + np.sin(rake + delta) * cot(beta + phi)
-    n_gamma = (cot(rake) + cot(beta)) / (2 * d)
-    n_c = (1 + cot(beta) * cot(beta + phi)) / d
-    n_a = (1 - cot(rake) * cot(beta + phi)) / d
-    n_q = (cot(rake) + cot(beta)) / d
+    # each cotangent once (the second level evaluates this every physics step)
+    cot_rake, cot_beta, cot_beta_phi = 1.0 / np.tan(rake), 1.0 / np.tan(beta), 1.0 / np.tan(beta + phi)
+    d = np.cos(rake + delta) + np.sin(rake + delta) * cot_beta_phi
+    n_gamma = (cot_rake + cot_beta) / (2 * d)
+    n_c = (1 + cot_beta * cot_beta_phi) / d
+    n_a = (1 - cot_rake * cot_beta_phi) / d
+    n_q = (cot_rake + cot_beta) / d
     return n_gamma, n_c, n_a, n_q
 
 
