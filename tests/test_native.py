@@ -321,3 +321,24 @@ def test_an_nmpc_run_in_c_falls_back_and_brakes_as_the_python_does(monkeypatch):
     fast_state = _state(plant, nmpc)
     _same_runs(fast, _in_python(scenario, "nmpc", plant, controller=nmpc))
     assert fast_state == _state(plant, nmpc)
+
+
+@pytest.mark.parametrize("scenario_name,name", [("group2", "nmpc"), ("dig_gravel", "pid")])
+def test_a_run_in_c_in_many_chunks_is_the_python_run(monkeypatch, scenario_name, name):
+    """Chunks of 16 steps (a long run's record in bounded buffers): the state carried between
+    chunks and the noise drawn chunk by chunk give the Python's run, and leave its generator."""
+    from loadersim import native_run
+    from loadersim.simulation import build_controller, build_plant
+
+    monkeypatch.setattr(native_run, "CHUNK", 16)
+    scenario = load_scenario(scenario_name, overrides=NOISY)
+    plant = build_plant(scenario)
+    controller = build_controller(scenario, name, plant)
+    plant.reset()
+    if native_run.kernel_for(plant, controller, None) is None:
+        pytest.skip("no C compiler: the run is Python's")
+    fast = run_controller(scenario, name, plant, controller=controller)
+    assert len(fast.t) > 10 * 16 and len(fast.t) % 16  # many chunks, the last one partly used
+    fast_state = _state(plant, controller)
+    _same_runs(fast, _in_python(scenario, name, plant, controller=controller))
+    assert fast_state == _state(plant, controller)
