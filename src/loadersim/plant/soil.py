@@ -227,6 +227,7 @@ class Resistance:
         self.gamma = m.density * GRAVITY  # unit weight [N/m³]
         self.phi, self.delta = math.radians(m.phi_deg), math.radians(m.delta_deg)
         self.vertical_ratio = 1.0 / math.tan(tool.rake + self.delta)  # F_v / F_h
+        self._factors_kept: tuple | None = None  # (rake, top, failure planes, FEE factors) of `fee_at`'s last rake
         top = math.pi - FAILURE_ANGLE_GUARD - tool.rake - self.delta - self.phi
         self.admissible = top > FAILURE_ANGLE_GUARD
         if settings.model == "fee" and self.admissible:
@@ -287,14 +288,25 @@ class Resistance:
         top = math.pi - FAILURE_ANGLE_GUARD - rake - self.delta - self.phi
         if top <= FAILURE_ANGLE_GUARD:
             return self.settings.max_force, math.nan
-        betas = FAILURE_ANGLE_GUARD + (top - FAILURE_ANGLE_GUARD) * _UNIT_GRID  # np.linspace's samples
-        n_g, n_c, n_a, n_q = fee_factors(rake, self.phi, self.delta, betas)
+        betas, (n_g, n_c, n_a, n_q) = self._factors_at(rake, top)
         m = self.material
         q = m.surcharge + surcharge
         forces = self.tool.width * (self.gamma * d * d * n_g + d * (m.cohesion * n_c + m.adhesion * n_a + q * n_q))
         forces = np.where(forces > 0, forces, np.inf)
         i = int(np.argmin(forces))
         return min(float(forces[i]), self.settings.max_force), float(betas[i])
+
+    def _factors_at(self, rake: float, top: float) -> tuple[np.ndarray, tuple]:
+        """The failure planes sampled below ``top`` [rad] and the FEE's factors on them at
+        ``rake`` [rad], kept for the last rake: a bucket held at the 30° floor limit, and the
+        step's two calls (the surcharge's reach, then the force), ask for the same rake again."""
+        kept = self._factors_kept
+        if kept is not None and kept[0] == rake and kept[1] == top:
+            return kept[2], kept[3]
+        betas = FAILURE_ANGLE_GUARD + (top - FAILURE_ANGLE_GUARD) * _UNIT_GRID  # np.linspace's samples
+        factors = fee_factors(rake, self.phi, self.delta, betas)
+        self._factors_kept = (rake, top, betas, factors)
+        return betas, factors
 
     def forces_at(self, d: float, rake: float, surcharge: float = 0.0) -> tuple[float, float]:
         """(F_h, F_v) [N] at depth d for a blade at ``rake`` [rad] (F_v > 0 pulls the edge down),
