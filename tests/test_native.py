@@ -7,11 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from loadersim import native_run
 from loadersim.paths import models_dir
 from loadersim.plant import Plant
 from loadersim.plant.native import native_period
 from loadersim.scenario import load_scenario
-from loadersim.simulation import run_controller
+from loadersim.simulation import build_controller, build_plant, run_controller
 
 CASES = {
     "hydraulic, digging gravel (FEE, cohesionless)": ("dig_gravel", {}),
@@ -64,7 +65,6 @@ def test_a_native_plant_can_be_asked_to_step_in_python():
 @pytest.mark.parametrize("drives,model", [("kinematic", None), ("hydraulic", None),
                                           ("hydraulic", "loader_class.xml")])  # on tyres: their forces
 def test_the_native_measurement_is_the_python_one_at_the_stops_too(drives, model):
-    from loadersim.paths import models_dir
     from loadersim.plant.drives import PlantSettings
 
     plant = Plant(model and models_dir() / model, settings=PlantSettings(drives=drives))
@@ -163,6 +163,27 @@ def _state(plant, controller) -> list:
             plain(plant.data.qpos), plain(plant.data.qvel), plain(plant.data.xfrc_applied), plain(plant._loads)]
 
 
+def _for_c(scenario, name: str):
+    """The scenario's plant and controller `name`, the plant reset; skipped where the run
+    cannot go to C."""
+    plant = build_plant(scenario)
+    controller = build_controller(scenario, name, plant)
+    plant.reset()
+    if native_run.kernel_for(plant, controller, None) is None:
+        pytest.skip("no C compiler: the run is Python's")
+    return plant, controller
+
+
+def _c_run_is_the_python_run(scenario, name: str, plant, controller):
+    """The run in C, then in Python on the same plant and controller: the same run and the same
+    state left behind (`_same_runs`, `_state`); returns the C's run."""
+    fast = run_controller(scenario, name, plant, controller=controller)
+    fast_state = _state(plant, controller)
+    _same_runs(fast, _in_python(scenario, name, plant, controller=controller))
+    assert fast_state == _state(plant, controller)
+    return fast
+
+
 @pytest.mark.parametrize("name,overrides", [
     ("pid", {}), ("smc", {}), ("nmpc", {}), ("pid", NOISY), ("smc", NOISY), ("nmpc", NOISY),
     ("pid", {**NOISY, "controllers.pid.anti_windup": True}), ("nmpc", {"controllers.nmpc.tracking": "paper"}),
@@ -172,19 +193,8 @@ def test_a_run_in_c_is_the_python_run(name, overrides):
     C, against the Python loop bit for bit (the NMPC's solve time aside), with latency, noise
     and a payload; the plant (its noise generator, latency queue, last measurement) and the
     controller (its plan, tail, progress, pipeline, ...) are left as the Python leaves them."""
-    from loadersim import native_run
-    from loadersim.simulation import build_controller, build_plant
-
     scenario = load_scenario("group2", overrides=overrides)
-    plant = build_plant(scenario)
-    controller = build_controller(scenario, name, plant)
-    if native_run.kernel_for(plant, controller, None) is None:
-        pytest.skip("no C compiler: the run is Python's")
-    fast = run_controller(scenario, name, plant, controller=controller)
-    fast_state = _state(plant, controller)
-    slow = _in_python(scenario, name, plant, controller=controller)
-    _same_runs(fast, slow)
-    assert fast_state == _state(plant, controller)
+    fast = _c_run_is_the_python_run(scenario, name, *_for_c(scenario, name))
     assert fast.metrics.completed  # a whole dig, to position 5 and the settle time
 
 
@@ -211,25 +221,12 @@ def test_a_run_in_c_on_the_drives_is_the_python_run(case):
     """On the lag and hydraulic drives (and the first digging level) the C run steps
     `NativePeriod`'s state from period to period: the run, its drive signals, and the drives,
     the pile, MuJoCo's state and the controller after it, bit for bit the Python's."""
-    from loadersim import native_run
-    from loadersim.simulation import build_controller, build_plant
-
     scenario_name, overrides, name = DRIVE_CASES[case]
     scenario = load_scenario(scenario_name, overrides=overrides)
-    plant = build_plant(scenario)
-    controller = build_controller(scenario, name, plant)
-    plant.reset()
-    if native_run.kernel_for(plant, controller, None) is None:
-        pytest.skip("no C compiler: the run is Python's")
-    fast = run_controller(scenario, name, plant, controller=controller)
-    fast_state = _state(plant, controller)
-    _same_runs(fast, _in_python(scenario, name, plant, controller=controller))
-    assert fast_state == _state(plant, controller)
+    _c_run_is_the_python_run(scenario, name, *_for_c(scenario, name))
 
 
 def test_an_nmpc_with_a_delay_or_a_disturbance_estimate_and_the_driveline_run_in_python():
-    from loadersim import native_run
-    from loadersim.simulation import build_controller, build_plant
 
     for overrides in ({"controllers.nmpc.delay": 0.05}, {"controllers.nmpc.disturbance": "estimate"}):
         scenario = load_scenario("dig_gravel", overrides=overrides)
@@ -245,9 +242,7 @@ def test_an_nmpc_with_a_delay_or_a_disturbance_estimate_and_the_driveline_run_in
 def test_a_run_the_c_cannot_take_is_run_in_python(monkeypatch):
     """Where the compiled Φk⁻¹ says a pose is outside its limits, the Python goes on in NumPy:
     the C hands the whole run back (here at once: every limit of its copy of the geometry shut)."""
-    from loadersim import native_run
     from loadersim.kinematics import POSE_LIMITS, POSE_PINS
-    from loadersim.simulation import build_controller, build_plant
 
     scenario = load_scenario("group2")
     plant = build_plant(scenario)
@@ -266,9 +261,7 @@ def test_a_run_the_c_cannot_take_is_run_in_python(monkeypatch):
 
 
 def test_a_controller_that_changes_compute_runs_in_python(plant):
-    from loadersim import native_run
     from loadersim.controllers.pid import PID
-    from loadersim.simulation import build_controller
 
     class Tweaked(PID):
         def compute(self, measurement, reference, previous):
@@ -284,7 +277,6 @@ def test_a_controller_that_changes_compute_runs_in_python(plant):
 
 def test_an_nmpc_whose_methods_were_replaced_runs_in_python(plant, monkeypatch):
     from loadersim.controllers.nmpc import NMPC
-    from loadersim.simulation import build_controller
 
     nmpc = build_controller(load_scenario("group2"), "nmpc", plant)
     if nmpc.native_kernel() is None:
@@ -300,7 +292,6 @@ def test_an_nmpc_run_in_c_falls_back_and_brakes_as_the_python_does(monkeypatch):
     """A parameter the cost cannot use (the path speed NaN; the contouring tail never reads it)
     fails every solve: the C applies the shifted plan, then brakes, exactly as `NMPC.compute`
     does."""
-    from loadersim.simulation import build_controller, build_plant
 
     scenario = load_scenario("group2", overrides={"simulation.timeout": 4.0})
     plant = build_plant(scenario)
@@ -315,30 +306,16 @@ def test_an_nmpc_run_in_c_falls_back_and_brakes_as_the_python_does(monkeypatch):
         return p
 
     monkeypatch.setattr(nmpc.problem, "params", unusable_speed)
-    fast = run_controller(scenario, "nmpc", plant, controller=nmpc)
+    fast = _c_run_is_the_python_run(scenario, "nmpc", plant, nmpc)
     status = list(fast.diagnostics["status"])
     assert status[:5] == ["fallback"] * 5 and set(status[5:]) == {"braking"}
-    fast_state = _state(plant, nmpc)
-    _same_runs(fast, _in_python(scenario, "nmpc", plant, controller=nmpc))
-    assert fast_state == _state(plant, nmpc)
 
 
 @pytest.mark.parametrize("scenario_name,name", [("group2", "nmpc"), ("dig_gravel", "pid")])
 def test_a_run_in_c_in_many_chunks_is_the_python_run(monkeypatch, scenario_name, name):
     """Chunks of 16 steps (a long run's record in bounded buffers): the state carried between
     chunks and the noise drawn chunk by chunk give the Python's run, and leave its generator."""
-    from loadersim import native_run
-    from loadersim.simulation import build_controller, build_plant
-
     monkeypatch.setattr(native_run, "CHUNK", 16)
     scenario = load_scenario(scenario_name, overrides=NOISY)
-    plant = build_plant(scenario)
-    controller = build_controller(scenario, name, plant)
-    plant.reset()
-    if native_run.kernel_for(plant, controller, None) is None:
-        pytest.skip("no C compiler: the run is Python's")
-    fast = run_controller(scenario, name, plant, controller=controller)
+    fast = _c_run_is_the_python_run(scenario, name, *_for_c(scenario, name))
     assert len(fast.t) > 10 * 16 and len(fast.t) % 16  # many chunks, the last one partly used
-    fast_state = _state(plant, controller)
-    _same_runs(fast, _in_python(scenario, name, plant, controller=controller))
-    assert fast_state == _state(plant, controller)

@@ -13,7 +13,7 @@ generator in the order the Python draws it.
 A run goes to C only where everything in it has a C twin: the C measurement (`plant.native`),
 the kinematic plant without a soil model or the drives stepped in C (`NativePeriod`: the
 vehicle a servo, not the driveline) with the first digging level at most and no signal beyond
-`SIGNALS`, the compiled functions, a controller whose `native_kernel` names a kernel
+`RUN_SIGNALS`, the compiled functions, a controller whose `native_kernel` names a kernel
 (`Controller.native_kernel`: the NMPC without a delay or a disturbance estimate), no observer,
 a path of at most `MAX_KNOTS` knots. Anything else runs in Python; so does a run the C cannot
 finish as the Python would (`NATIVE_RUN_FALLBACK`: the reference outside the compiled Φk⁻¹'s
@@ -33,22 +33,13 @@ from loadersim.interface import Measurement
 from loadersim.kinematics import compiled_pose_forward, forward_parameters
 from loadersim.metrics import COMPLETION_TOLERANCE
 from loadersim.plant.core import STOP_NAMES
-from loadersim.plant.native import MAX_KNOTS, N, NS, R, S, X, _library
+from loadersim.plant.native import (MAX_KNOTS, N, NS, R, RUN_FALLBACK, RUN_KERNELS, RUN_SIGNALS, RUN_WARNED, S,
+                                    X, _library)
 
-CONTROLLERS = {"pid": 1, "smc": 2, "nmpc": 3}
-"""The controller kernels of `native_run.c`, by the name `Controller.native_kernel` gives."""
 DIAGNOSTIC = {"pid": "saturated", "smc": "sliding_norm"}
 """Each kernel's one diagnostic, as its controller names it in `Command.diagnostics`."""
 CHUNK = 256
 """Control steps per call into C (12.8 s at T = 0.05 s)."""
-FALLBACK, WARNED = -1, -2
-"""`native_run.c`'s NATIVE_RUN_ codes: hand the run back to Python; MuJoCo warned."""
-SIGNALS = ("q_pump", "f_vehicle", "traction_limit", "slip", "time_at_relief", "time_pump_saturated",
-           "time_traction_limited", "hydraulic_energy", "traction_work", "p_lift_cap", "p_lift_rod", "p_tilt_cap",
-           "p_tilt_rod", "f_lift", "f_tilt", "f_soil_x", "f_soil_y", "soil_depth", "payload", "time_in_pile",
-           "soil_work", "axle_front", "axle_rear")
-"""The drive signals a run in C records on the lag and hydraulic drives (`native_run.c`'s
-drive_signals, in this order); a plant that measures any other runs in Python."""
 
 
 @dataclass
@@ -79,14 +70,16 @@ def kernel_for(plant, controller, observer) -> tuple[str, tuple[float, ...]] | N
     if plant.drives is None and plant.digging is not None:  # soil on the kinematic plant: Python steps
         return None
     if plant.drives is not None and (plant._native is None or plant._payload_body is not None
-                                     or not set(plant._signals()) <= set(SIGNALS)):
+                                     or not set(plant._signals()) <= set(RUN_SIGNALS)):
         return None  # the driveline, the second digging level
     named = getattr(controller, "native_kernel", None)  # a plugin need not derive from Controller
     kernel = named() if named is not None else None
-    if kernel is None or kernel[0] not in CONTROLLERS:
+    if kernel is None or kernel[0] not in RUN_KERNELS:
         return None
-    inverse = controller.context.kinematics._pose_inverse
-    return kernel if kernel[0] == "nmpc" or (inverse is not None and hasattr(inverse, "_f")) else None
+    from loadersim.controllers.codegen import CompiledFunction
+
+    inverse = controller.context.kinematics._pose_inverse  # PID's and SMC's reference
+    return kernel if kernel[0] == "nmpc" or isinstance(inverse, CompiledFunction) else None
 
 
 def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, measured) -> LoopRecord | None:
@@ -124,16 +117,16 @@ def run(plant, controller, kernel, trajectory, steps: int, settle_steps: int, me
         noise = rng.normal(0.0, 1.0, (rows, 6)) * plant._noise_sigma if noisy else np.zeros((1, 6))
         buffers = [np.empty(rows), np.empty((rows, 3)), np.empty((rows, 3)), np.empty((rows, 3)), np.empty(rows),
                    np.empty((rows, 2)), np.empty((rows, 6)), np.empty((rows, n_loads)), np.empty((rows, nbody, 3)),
-                   np.empty((rows, nbody, 4)), np.empty((rows, n_diag)), np.empty((rows if on_drives else 1, len(SIGNALS)))]
+                   np.empty((rows, nbody, 4)), np.empty((rows, n_diag)), np.empty((rows if on_drives else 1, len(RUN_SIGNALS)))]
         record = (ctypes.c_void_p * len(buffers))(*(b.ctypes.data for b in buffers))
         done = library.loadersim_run(
             native._pointers[0], native._pointers[1], native._pointers[2], native._snapshot.ctypes.data,
             external.ctypes.data, r.ctypes.data, x.ctypes.data, fn, nmpc[0].ctypes.data, nmpc[1].ctypes.data,
             noise.ctypes.data, ring.ctypes.data, reading.ctypes.data, native.out.ctypes.data, native.loads.ctypes.data,
             record, rows, period)
-        if done == WARNED:
+        if done == RUN_WARNED:
             plant._check_warnings()  # raises, naming the warning
-        if done == FALLBACK:
+        if done == RUN_FALLBACK:
             return None
         if noisy and done < rows:  # the generator as the Python leaves it: one draw per step taken
             rng.bit_generator.state = drawn_from
@@ -149,12 +142,7 @@ def _drives_state(plant) -> tuple:
     native = plant._native
     if plant.drives is None:
         return None, plant._external
-    if plant.digging is not native._digging:
-        native._soil_constants(plant.digging)
-    native._pack(plant, plant.drives, native.state)
-    native.loads[:] = plant.drives.external
-    external = np.ascontiguousarray(plant._external if plant.digging is not None else plant.drives.external,
-                                    dtype=float)
+    external = native.prepare()
     buffers = (native.state, native.k, native.ring, native.betas, native.soil, native.loads)
     return (ctypes.c_void_p * 6)(*(b.ctypes.data for b in buffers)), external
 
@@ -226,7 +214,7 @@ def _constants(plant, controller, name, gains, trajectory, steps, settle_steps, 
     r[R["n_segments"]] = len(segments)
     r[R["segments"]:R["segments"] + 6 * len(segments)] = [v for (sx, sy), (dx, dy), start, length in segments
                                                           for v in (sx, sy, dx, dy, start, length)]
-    r[R["controller"]] = CONTROLLERS[name]
+    r[R["controller"]] = RUN_KERNELS[name]
     r[R["gain"]:R["gain"] + len(gains)] = gains
     T = controller.context.period
     r[R["period"]] = T
@@ -250,13 +238,13 @@ def _record(plant, controller, name, chunks, x, ring, latency, state, functions,
     pins = {pin: loads[:, 2 * i:2 * i + 2].copy() for i, pin in enumerate(names)}
     if on_drives:  # the drives and the pile as the Python's periods leave them
         drives, native = plant.drives, plant._native
-        native._unpack(plant, drives, native.state)
+        native.unpack()
         drives.held = tuple(native.state[S["held"]:S["held"] + 3].tolist())
         drives.traction.normal, drives.traction.limit = float(x[X["normal"]]), float(native.state[S["traction_limit"]])
     last = plant.true_measurement = plant._native_measurement(plant._native_pins())  # the buffers hold the last state
     signals = {}
     if on_drives:
-        signals = {key: drive_signals[:, SIGNALS.index(key)].copy() for key in last.drive_signals}
+        signals = {key: drive_signals[:, RUN_SIGNALS.index(key)].copy() for key in last.drive_signals}
     elif plant.axles is not None:
         signals = {"axle_front": loads[:, -2].copy(), "axle_rear": loads[:, -1].copy()}
     stops = [tuple(n for n, f in zip(STOP_NAMES, row) if f) if any(row) else () for row in flags.tolist()]

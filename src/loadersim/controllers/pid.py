@@ -7,6 +7,10 @@ from dataclasses import dataclass
 from loadersim.controllers.base import Command, Controller, methods_unchanged
 from loadersim.exceptions import SettingsError
 
+SATURATION_TOLERANCE = 1e-12
+"""[m/s] a command the constraints moved by more than this counts as saturated (the
+``saturated`` diagnostic, the anti-windup)."""
+
 
 @dataclass(frozen=True)
 class PIDSettings:
@@ -56,7 +60,7 @@ class PID(Controller):
         raw = [s.kp * (ei + T / s.ti * si + s.td / T * (ei - li)) for ei, si, li in zip(e, total, last)]  # Eq. 31
         u = self.context.constraints.apply(raw, previous, T)
         limited = u.tolist()
-        saturated = [abs(a - b) > 1e-12 for a, b in zip(limited, raw)]
+        saturated = [abs(a - b) > SATURATION_TOLERANCE for a, b in zip(limited, raw)]
         if s.anti_windup:  # freeze the sum where the saturation works against the error
             total = [old if sat and _sign(r - a) == _sign(ei) else new
                      for old, new, sat, r, a, ei in zip(self._sum, total, saturated, raw, limited, e)]

@@ -44,7 +44,7 @@ class SMC(Controller):
         if not methods_unchanged(self, _KERNEL_METHODS):
             return None
         s = self.settings
-        return "smc", (s.c, s.mu, s.k, 0.0)
+        return "smc", (s.c, s.mu, s.k)
 
     def compute(self, measurement, reference, previous) -> Command:
         # per drive in plain floats: three numbers cost less than NumPy's calls (same arithmetic)

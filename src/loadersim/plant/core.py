@@ -106,7 +106,7 @@ class Plant:
                                 f"of the physics step {self.model.opt.timestep} s")
         self.control_period = control_period
         self._nstep = int(round(steps))
-        self._h = float(self.model.opt.timestep)  # [s] read once: the Python physics steps ask every step
+        self._h = float(self.model.opt.timestep)  # [s] `timestep`, read once: the Python physics steps ask every step
         m = self.model
         name2id = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
         self._drive_qpos = np.array([m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ACTUATOR_NAMES])
@@ -307,7 +307,7 @@ class Plant:
     @property
     def timestep(self) -> float:
         """Physics step [s]."""
-        return float(self.model.opt.timestep)
+        return self._h
 
     def reset(self, noise_seed: int | None = None, keep_pile: bool = False) -> Measurement:
         """Puts the machine at rest in its `home` keyframe (the flat dig pose) at t = 0.

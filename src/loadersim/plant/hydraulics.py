@@ -105,6 +105,12 @@ class CylinderState:
         """The flow the spool asks of the pump [m³/s]: its opening times its side's rated flow."""
         return abs(self.opening) * (self.rated_flow if self.opening > 0 else self.rated_flow_retract)
 
+    @property
+    def conductance(self) -> float:
+        """The spool's metering conductance now [m³/(s·√Pa)]: its opening times its side's
+        c_v (the flow through it is conductance · `orifice`(Δp), ≈ √Δp)."""
+        return abs(self.opening) * (self.c_v if self.opening > 0 else self.c_v_retract)
+
     def volumes(self, s: float) -> tuple[float, float]:
         """Chamber plus hose volumes V_A, V_B [m³] at length s [m]."""
         c, h = self.cylinder, self.circuit
@@ -146,8 +152,7 @@ class CylinderState:
         q_a = d_a = q_b = d_b = 0.0  # net inflow to each chamber [m³/s] and d/dp [m³/(s·Pa)]
         self.delivered = 0.0
         if x != 0.0:
-            opening = abs(x) * (self.c_v if x > 0 else self.c_v_retract)
-            feed_p = self.p_cap if x > 0 else self.p_rod
+            opening, feed_p = self.conductance, self.load_pressure
             drain_p = self.p_rod if x > 0 else self.p_cap
             q_in = d_in = 0.0
             if self.open_centre:  # meter in across the whole drop from the pump: the flow follows the load
@@ -246,8 +251,7 @@ def open_centre_state(cylinders, circuit: Hydraulics, flow: float | None = None)
     for c in cylinders:
         centre = min(centre, max(0.0, 1.0 - abs(c.x) / circuit.centre_closed_at))
     bypass = circuit.pump_flow / math.sqrt(circuit.standby_pressure) * centre  # [m³/(s·√Pa)]
-    feeds = [(abs(c.opening) * (c.c_v if c.opening > 0 else c.c_v_retract), c.p_cap if c.opening > 0 else c.p_rod)
-             for c in cylinders if c.opening != 0.0]
+    feeds = [(c.conductance, c.load_pressure) for c in cylinders if c.opening != 0.0]
 
     def taken(p: float) -> float:
         q = bypass * orifice(p - tank, lam)[0]

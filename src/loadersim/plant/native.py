@@ -102,6 +102,19 @@ NMPC_RUN_STATE = (("has_plan", 1), ("has_tail", 1), ("has_progress", 1), ("progr
                   ("failed", 1), ("rates", 3), ("has_offset", 1), ("offset", 3), ("plan", 0))
 """The NMPC's state in a run in C (with a drive lag the drives' rates [m/s], with a tip offset
 the filtered offset [m, m, rad]); the plan (n_z) and its tail (3 n_p) follow from `plan` on."""
+RUN_KERNELS = {"pid": 1, "smc": 2, "nmpc": 3}
+"""The controller kernels of `native_run.c` (KERNEL_PID, …), by the name `Controller.native_kernel`
+gives."""
+RUN_FALLBACK, RUN_WARNED = -1, -2
+"""`loadersim_run`'s codes (NATIVE_RUN_FALLBACK, NATIVE_RUN_WARNED): hand the run back to
+Python; MuJoCo warned."""
+RUN_SIGNALS = ("q_pump", "f_vehicle", "traction_limit", "slip", "time_at_relief", "time_pump_saturated",
+               "time_traction_limited", "hydraulic_energy", "traction_work", "p_lift_cap", "p_lift_rod",
+               "p_tilt_cap", "p_tilt_rod", "f_lift", "f_tilt", "f_soil_x", "f_soil_y", "soil_depth", "payload",
+               "time_in_pile", "soil_work", "axle_front", "axle_rear")
+"""The drive signals a run in C records on the lag and hydraulic drives (`native_run.c`'s
+drive_signals, in this order, N_SIGNALS of them); a plant that measures any other runs in
+Python."""
 RUN_STATE = (("step", 1), ("done", 1), ("reached_at", 1), ("previous", 3), ("sum", 3), ("last", 3),
              ("has_last", 1), ("ring_head", 1), ("normal", 1))
 """What a run in C carries from one chunk of steps to the next: the next step, whether the run
@@ -133,8 +146,13 @@ def _header() -> str:
     lines += [f"#define NS_{n} {i}" for n, i in NS.items() if n != "_size"]
     from loadersim.controllers.nmpc import FEASIBILITY_TOLERANCE, MAX_FALLBACKS_IN_A_ROW, TIP_OFFSET_GAIN
 
-    from loadersim.plant.drives import SLIP_MIN_COMMAND
+    from loadersim.controllers.pid import SATURATION_TOLERANCE
+    from loadersim.plant.drives import GRAVITY, SLIP_MIN_COMMAND
 
+    lines += [f"#define KERNEL_{name.upper()} {code}" for name, code in RUN_KERNELS.items()]
+    lines += [f"#define NATIVE_RUN_FALLBACK ({RUN_FALLBACK})", f"#define NATIVE_RUN_WARNED ({RUN_WARNED})",
+              f"#define N_SIGNALS {len(RUN_SIGNALS)}", f"#define GRAVITY {GRAVITY!r}",
+              f"#define SATURATION_TOLERANCE {SATURATION_TOLERANCE!r}"]
     lines += [f"#define FEASIBILITY_TOLERANCE {FEASIBILITY_TOLERANCE!r}",
               f"#define MAX_FALLBACKS_IN_A_ROW {MAX_FALLBACKS_IN_A_ROW}", f"#define SLIP_MIN_COMMAND {SLIP_MIN_COMMAND!r}",
               f"#define TIP_OFFSET_GAIN {TIP_OFFSET_GAIN!r}"]
@@ -281,17 +299,28 @@ class NativePeriod:
 
     def run(self, nstep: int) -> None:
         """The period's `nstep` physics steps, from the drives' and the pile's state now."""
-        plant, drives, st = self.plant, self.plant.drives, self.state
-        if plant.digging is not self._digging:
-            self._soil_constants(plant.digging)
-        self._pack(plant, drives, st)
-        external = plant._external if plant.digging is not None else drives.external
-        self.loads[:] = drives.external
+        plant, st = self.plant, self.state
+        external = self.prepare()
         m, d = plant.model, plant.data
         self.function(m._address, d._address, st.ctypes.data, self.k.ctypes.data, self.ring.ctypes.data,
-                      self.betas.ctypes.data, np.ascontiguousarray(external, dtype=float).ctypes.data,
-                      self.soil.ctypes.data, self.loads.ctypes.data, nstep)
-        self._unpack(plant, drives, st)
+                      self.betas.ctypes.data, external.ctypes.data, self.soil.ctypes.data, self.loads.ctypes.data,
+                      nstep)
+        self._unpack(plant, plant.drives, st)
+
+    def prepare(self) -> np.ndarray:
+        """The state packed from the drives and the pile as they are now (the pile's constants
+        refreshed if it is another), the joint loads started from the drives' external ones;
+        returns the external loads [N, N·m] the physics steps read (contiguous)."""
+        plant, drives = self.plant, self.plant.drives
+        if plant.digging is not self._digging:
+            self._soil_constants(plant.digging)
+        self._pack(plant, drives, self.state)
+        self.loads[:] = drives.external
+        return np.ascontiguousarray(plant._external if plant.digging is not None else drives.external, dtype=float)
+
+    def unpack(self) -> None:
+        """The drives and the pile set from the state (after periods stepped elsewhere: a run in C)."""
+        self._unpack(self.plant, self.plant.drives, self.state)
 
     def _pack(self, plant, drives, st) -> None:
         st[S["held"]:S["held"] + 3] = drives.held

@@ -9,8 +9,6 @@
 #include <string.h>
 #include <mujoco/mujoco.h>
 
-#define GRAVITY 9.81
-
 static double min2(double a, double b) { return b < a ? b : a; }  /* Python's min(a, b) */
 static double max2(double a, double b) { return b > a ? b : a; }  /* Python's max(a, b) */
 

@@ -17,9 +17,6 @@
  * non-finite command or tip) it returns NATIVE_RUN_FALLBACK: the caller runs the whole run
  * again in Python, which does what the Python does there (and says what was wrong). */
 
-#define NATIVE_RUN_FALLBACK (-1)
-#define NATIVE_RUN_WARNED (-2)
-#define N_SIGNALS 23
 #include <time.h>
 
 typedef int (*casadi_function)(const double **arg, double **res, long long *iw, double *w, int mem);
@@ -72,7 +69,7 @@ static int reference_drive(const double *r, const compiled *inv, double t, doubl
   return 1;
 }
 
-/* SystemConstraints.apply: the rate limit against the previous command, then the magnitude. */
+/* SystemConstraints.apply (Eq. 19): the rate limit against the previous command, then the magnitude. */
 static void constrain(const double *r, const double raw[3], const double previous[3], double u[3]) {
   for (int i = 0; i < 3; i++)
     u[i] = min2(max2(min2(max2(raw[i], previous[i] + r[R_du_min + i]), previous[i] + r[R_du_max + i]),
@@ -96,7 +93,7 @@ static int pid_command(const double *r, double *x, const compiled *inv, double t
   constrain(r, raw, x + X_previous, u);
   int saturated = 0;
   for (int i = 0; i < 3; i++) {
-    int sat = fabs(u[i] - raw[i]) > 1e-12;
+    int sat = fabs(u[i] - raw[i]) > SATURATION_TOLERANCE;
     saturated += sat;
     if (r[R_gain + 3] != 0.0 && sat && sign(raw[i] - u[i]) == sign(e[i])) total[i] = x[X_sum + i];  /* anti-windup */
   }
@@ -181,7 +178,7 @@ static int nmpc_command(const double *r, double *x, const double *nc, double *ns
     }
     ns[NS_has_offset] = 1.0;
   }
-  if (nc[N_lag] != 0.0)  /* CommandPipeline.first_move: the rates after the last command's period */
+  if (nc[N_lag] != 0.0)  /* CommandPipeline.first_move: the rates after the last command's period (Eq. 22 with the lag) */
     for (int i = 0; i < 3; i++) ns[NS_rates + i] = previous[i] + nc[N_lag_a + i] * (ns[NS_rates + i] - previous[i]);
   double s0;  /* _start_of_horizon: the nearest path point, or the controller's own progress */
   if (nc[N_paper] != 0.0 || ns[NS_has_progress] == 0.0) {
@@ -303,7 +300,7 @@ static int drives_period(const mjModel *m, mjData *d, const double *r, double *s
 }
 
 /* Plant._signals on the lag and hydraulic drives (and the first digging level), every value
- * the run can record, in `native_run.SIGNALS`' order. */
+ * the run can record, in `native.RUN_SIGNALS`' order. */
 static void drive_signals(const mjData *d, const double *st, const double *k, const double *loads, int n_loads,
                           double *sig) {
   sig[0] = st[S_q_pump];
@@ -359,8 +356,8 @@ int loadersim_run(const mjModel *m, mjData *d, const double *c, unsigned char *s
       return row;
     }
     double u[3], *diag = record[10] + (size_t)n_diag * row;
-    int ok = kind == 1 ? pid_command(r, x, functions, measured[0], measured + 4, u, diag)
-           : kind == 2 ? smc_command(r, x, functions, measured[0], measured + 4, u, diag)
+    int ok = kind == KERNEL_PID ? pid_command(r, x, functions, measured[0], measured + 4, u, diag)
+           : kind == KERNEL_SMC ? smc_command(r, x, functions, measured[0], measured + 4, u, diag)
                        : nmpc_command(r, x, nc, ns, functions, measured, u, diag);
     if (!ok || !isfinite(u[0]) || !isfinite(u[1]) || !isfinite(u[2])) return NATIVE_RUN_FALLBACK;
     /* the record: the state at t_k and the command held over [t_k, t_k + T) */
